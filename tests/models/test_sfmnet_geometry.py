@@ -182,6 +182,25 @@ def test_relative_motion_error_known_values():
     np.testing.assert_allclose((G.invert_motion(gt) @ gt).numpy()[0], np.eye(4), atol=1e-12)
 
 
+def test_relative_motion_error_is_accurate_for_small_angles_in_float32():
+    """Frame-to-frame rotations are a fraction of a degree: acos((trace - 1) / 2) in float32
+    loses them (cos within 1e-7 of 1 for 0.03 deg); the atan2 form keeps them, with a finite
+    gradient at zero error."""
+    axis = torch.tensor([0.3, -0.8, 0.52], dtype=torch.float64)
+    axis = axis / axis.norm()
+    for angle in (1e-4, 5e-4, 1e-2, 3.0):
+        k = torch.tensor([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]], dtype=torch.float64)
+        rot = torch.linalg.matrix_exp(angle * k)  # Rodrigues: rotation by `angle` about `axis`
+        pred = torch.eye(4, dtype=torch.float64).unsqueeze(0).clone()
+        pred[0, :3, :3] = rot
+        _, r_err = G.relative_motion_error(pred.float(), torch.eye(4).unsqueeze(0))
+        assert r_err.item() == pytest.approx(angle, rel=1e-3, abs=2e-6), angle
+    sines = torch.zeros(1, 3, requires_grad=True)
+    pred = G.motion_matrix(G.euler_sines_to_rotmat(sines), torch.zeros(1, 3), torch.zeros(1, 3))
+    G.relative_motion_error(pred, torch.eye(4).unsqueeze(0))[1].sum().backward()
+    assert torch.isfinite(sines.grad).all()
+
+
 def test_shape_errors_are_clear():
     with pytest.raises(ValueError, match="depth"):
         G.backproject(torch.ones(1, 2, H, W), _intr(dtype=torch.float32))

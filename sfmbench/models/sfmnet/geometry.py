@@ -249,10 +249,15 @@ def relative_motion_error(pred_b_from_a: torch.Tensor, gt_b_from_a: torch.Tensor
     r_err = r_gt_inv @ pred_b_from_a[..., :3, :3]
     t_err = (r_gt_inv @ (pred_b_from_a[..., :3, 3] - t_gt).unsqueeze(-1)).squeeze(-1)
     trace = r_err.diagonal(dim1=-2, dim2=-1).sum(-1)
-    # acos has an infinite slope at 1: clamp just inside so a perfect prediction has a finite gradient.
-    cos = ((trace - 1.0) / 2.0).clamp(-1.0 + 1e-7, 1.0 - 1e-7)
+    # angle = atan2(sin, cos) with sin = |vee(R - R^T)| / 2 and cos = (trace - 1) / 2: the same
+    # angle as acos(cos), but accurate (and with a useful gradient) for the small angles of
+    # consecutive frames, where acos in float32 loses its digits near 1.
+    skew = torch.stack([r_err[..., 2, 1] - r_err[..., 1, 2], r_err[..., 0, 2] - r_err[..., 2, 0],
+                        r_err[..., 1, 0] - r_err[..., 0, 1]], dim=-1)
+    sin = 0.5 * torch.sqrt((skew * skew).sum(-1) + 1e-12)
+    cos = (trace - 1.0) / 2.0
     t_norm = torch.sqrt((t_err * t_err).sum(-1) + 1e-12)
-    return t_norm, torch.acos(cos)
+    return t_norm, torch.atan2(sin, cos)
 
 
 def invert_motion(b_from_a: torch.Tensor) -> torch.Tensor:
