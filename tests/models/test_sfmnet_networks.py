@@ -117,10 +117,31 @@ def test_motion_features_depend_on_the_input_at_initialisation():
     """Without batch norm, PyTorch's default init left pooled features constant to ~1e-6 across
     inputs, so the predicted motion never depended on the pair; He init keeps a signal."""
     torch.manual_seed(0)
-    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W)
+    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, pose_net="unet_fc")
     assert not cfg.motion_batchnorm
     net = MotionNet(cfg)
     with torch.no_grad():
         bottom, _ = net.trunk(torch.rand(4, 6, H, W) - 0.5)
         feats = net.fc(bottom.mean(dim=(2, 3)))
     assert float(feats.std(0).mean()) > 1e-4
+
+
+def test_conv_encoder_pose_net_is_the_cpu_default_and_starts_at_the_prior():
+    torch.manual_seed(0)
+    cfg = make_config("cpu_small", "seq_masks", height=H, width=W)
+    assert cfg.pose_net == "conv_encoder"
+    assert make_config("paper", "seq_masks").pose_net == "unet_fc"  # the paper's FC head
+    net = MotionNet(cfg)
+    assert net.fc is None and net.pose_encoder is not None
+    pair = torch.rand(4, 6, H, W)
+    with torch.no_grad():
+        feats = net.pose_encoder(pair - 0.5)
+        out = net(pair, G.normalized_intrinsics_tensor(None, 4), step=0)
+    # six stride-2 layers: 32x96 -> 1x2 (padding keeps at least one cell)
+    assert feats.shape == (4, cfg.pose_widths[-1], 1, 2)
+    assert float(feats.std(0).mean()) > 1e-4  # the features depend on the pair
+    torch.testing.assert_close(out.cam_rot, torch.eye(3).expand(4, 3, 3))
+    torch.testing.assert_close(out.cam_trans, torch.tensor(cfg.translation_prior_m).expand(4, 3))
+    assert out.obj_rot.shape == (4, cfg.num_masks, 3, 3)
+    with pytest.raises(ValueError, match="pose_net"):
+        make_config("cpu_small", "seq_masks", pose_net="resnet")

@@ -4,8 +4,9 @@ A configuration is fully described by :class:`SfMNetConfig` (JSON-serialisable t
 :func:`config_to_dict` / :func:`config_from_dict`). Presets:
 
 * ``cpu_small`` - the network that learns on 2 CPU cores in a few minutes: 64x208 input,
-  widths 8..128 (structure) and 8..128 (motion), sigmoid-disparity head, and the options the
-  field added since the paper switched on (see :class:`SfMNetConfig` for each).
+  widths 8..128 (structure) and 8..128 (motion), sigmoid-disparity head, the sequence
+  variants' pose from a separate conv encoder (``pose_net="conv_encoder"``), and the options
+  the field added since the paper switched on (see :class:`SfMNetConfig` for each).
 * ``paper`` - the paper-faithful configuration: 128x384, widths 32..1024, ReLU depth head with
   bias 1 clipped at 100, plain L1 photometric loss at full resolution, second-order depth
   smoothness, batch norm in both networks, camera pivot predicted; for GPUs.
@@ -37,6 +38,11 @@ class DepthHead(str, enum.Enum):
 
 
 MODES = ("self", "depth", "egomotion")
+#: The fields that fix the structure network's weights' shapes and meaning: a warm start
+#: (``train(init_structure_from=...)``) needs them equal in both configurations.
+STRUCTURE_SHAPE_FIELDS = ("height", "width", "structure_widths", "depth_head", "num_scales", "multi_scale",
+                          "min_depth_m", "max_depth_m")
+POSE_NETS = ("unet_fc", "conv_encoder")
 
 
 @dataclass(frozen=True)
@@ -81,6 +87,12 @@ class SfMNetConfig:
     #: 80 % of the pooled features died within 400 steps and the pose stopped depending on the
     #: pair) or "relu" (paper)
     motion_activation: str = "leaky_relu"
+    #: where the rigid motions come from: "unet_fc" (the paper: two FC layers over the motion
+    #: U-Net's coarsest features, here average-pooled) or "conv_encoder" (a separate plain conv
+    #: encoder over the pair, a 1x1 conv head and a spatial mean, as in SfMLearner/monodepth2)
+    pose_net: str = "unet_fc"
+    #: channel widths of the "conv_encoder" pose network (each layer a stride-2 conv)
+    pose_widths: tuple[int, ...] = (16, 32, 64, 128, 256, 256)
     pivot_mode: PivotMode = PivotMode.ABOUT_PIVOT
     #: predict a pivot for the camera motion too (the paper does; it only re-parameterises t)
     camera_pivot: bool = False
@@ -107,7 +119,14 @@ class SfMNetConfig:
     # --- optimisation ----------------------------------------------------------------
     batch_size: int = 4
     lr: float = 1e-3
+    #: step decay of the learning rate: multiplied by ``lr_decay_factor`` from the step
+    #: ``lr_decay_at`` x (total steps of the run) on (0 = constant learning rate)
+    lr_decay_at: float = 0.0
+    lr_decay_factor: float = 0.1
     grad_clip: float = 10.0
+    #: the structure network gets no update for this many first steps (a warm-started
+    #: structure net then keeps its depth while the motion network catches up)
+    structure_frozen_steps: int = 0
     steps: int = 600
 
     def __post_init__(self) -> None:
@@ -126,6 +145,12 @@ class SfMNetConfig:
             raise ValueError(f"input {self.height}x{self.width} must be divisible by {div} for {levels} down-samplings")
         if not 1 <= self.num_scales <= levels:
             raise ValueError(f"num_scales must be in 1..{levels}")
+        if self.pose_net not in POSE_NETS:
+            raise ValueError(f"pose_net must be one of {POSE_NETS}, got {self.pose_net!r}")
+        if not self.pose_widths:
+            raise ValueError("pose_widths must name at least one layer")
+        if not 0.0 <= self.lr_decay_at < 1.0 or not 0.0 < self.lr_decay_factor <= 1.0:
+            raise ValueError("need 0 <= lr_decay_at < 1 and 0 < lr_decay_factor <= 1")
         if not 0 < self.min_depth_m < self.init_depth_m < self.max_depth_m:
             raise ValueError("need 0 < min_depth_m < init_depth_m < max_depth_m")
 
@@ -173,8 +198,12 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self", 
         # 1500 steps (same pose for every pair, 2-degree turns missed); rotation cannot collapse
         # with depth, so it gets 0.1, translation a gentler 0.05 around the prior
         # (stereo has no motion network: its fields keep the dataclass defaults)
+        # pose from its own conv encoder: with the FC head over the motion U-Net's pooled
+        # features the predicted yaw stayed constant across pairs even under ego-motion
+        # supervision; the separate encoder tracks the turns (see benchmarks/sfmnet_learning.py)
         **({} if variant is Variant.STEREO else {"rotation_scale": CPU_ROTATION_SCALE,
-                                                 "translation_scale": CPU_TRANSLATION_SCALE}),
+                                                 "translation_scale": CPU_TRANSLATION_SCALE,
+                                                 "pose_net": "conv_encoder"}),
     )
     return replace(cfg, **overrides) if overrides else cfg
 
@@ -230,7 +259,7 @@ def config_from_dict(d: dict[str, Any]) -> SfMNetConfig:
         raise ValueError(f"unknown SfMNetConfig fields {sorted(unknown)}")
     if "weights" in d:
         d["weights"] = LossWeights(**d["weights"])
-    for key in ("structure_widths", "motion_widths", "translation_prior_m"):
+    for key in ("structure_widths", "motion_widths", "translation_prior_m", "pose_widths"):
         if key in d:
             d[key] = tuple(d[key])
     return SfMNetConfig(**d)

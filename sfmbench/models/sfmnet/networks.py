@@ -128,6 +128,24 @@ class StructureNet(nn.Module):
         return [head(feats[s]) for s, head in enumerate(self.heads)]
 
 
+class PoseEncoder(nn.Module):
+    """Plain conv encoder over a pair (SfMLearner's pose net shape): (B, Cin, H, W) ->
+    (B, widths[-1], H / 2^L, W / 2^L); stride-2 convs with 7x7, 5x5, then 3x3 kernels, no norm."""
+
+    def __init__(self, in_channels: int, widths: tuple[int, ...], act: str):
+        super().__init__()
+        layers: list[nn.Module] = []
+        cin = in_channels
+        for i, cout in enumerate(widths):
+            k = 7 if i == 0 else 5 if i == 1 else 3
+            layers += [nn.Conv2d(cin, cout, k, stride=2, padding=k // 2), _activation(act)]
+            cin = cout
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
 @dataclass
 class MotionOutput:
     """Motion-net outputs for a pair. Shapes: masks (B, K, H, W) in [0, 1]; cam_rot (B, 3, 3);
@@ -163,7 +181,13 @@ class MotionNet(nn.Module):
         n_motions = 1 + self.k
         self.n_motions = n_motions
         # per motion: 3 sines, 3 translation, 1 pivot depth
-        self.motion_head = nn.Linear(cfg.fc_width, n_motions * 7)
+        self.pose_encoder = None
+        if cfg.pose_net == "conv_encoder":
+            self.fc = None
+            self.pose_encoder = PoseEncoder(6, cfg.pose_widths, cfg.motion_activation)
+            self.motion_head = nn.Conv2d(cfg.pose_widths[-1], n_motions * 7, 1)
+        else:
+            self.motion_head = nn.Linear(cfg.fc_width, n_motions * 7)
         nn.init.zeros_(self.motion_head.weight)
         nn.init.zeros_(self.motion_head.bias)
         self.pivot_heat = nn.Conv2d(widths[0], n_motions, 1)
@@ -173,7 +197,8 @@ class MotionNet(nn.Module):
         # He initialisation of the trunk and the FC layers: with PyTorch's default init and no
         # batch norm the pooled features varied across inputs by ~1e-6 and the predicted motion
         # stayed the same for every pair through training.
-        for m in list(self.trunk.modules()) + list(self.fc.modules()):
+        extra = self.fc if self.fc is not None else self.pose_encoder
+        for m in list(self.trunk.modules()) + list(extra.modules()):
             if isinstance(m, (nn.Conv2d, nn.Linear)):
                 nn.init.kaiming_normal_(m.weight, a=LEAKY_SLOPE if cfg.motion_activation == "leaky_relu" else 0.0,
                                         nonlinearity="leaky_relu")
@@ -190,8 +215,10 @@ class MotionNet(nn.Module):
             raise ValueError(f"pair must be (B, 6, H, W), got {tuple(pair.shape)}")
         cfg = self.cfg
         bottom, feats = self.trunk(pair - 0.5)
-        fc = self.fc(bottom.mean(dim=(2, 3)))
-        raw = self.motion_head(fc).view(b, self.n_motions, 7)
+        if self.pose_encoder is not None:
+            raw = self.motion_head(self.pose_encoder(pair - 0.5)).mean(dim=(2, 3)).view(b, self.n_motions, 7)
+        else:
+            raw = self.motion_head(self.fc(bottom.mean(dim=(2, 3)))).view(b, self.n_motions, 7)
         sines = (cfg.rotation_scale * raw[..., 0:3]).clamp(-1.0, 1.0)
         scale = torch.tensor([cfg.translation_scale] + [cfg.object_translation_scale] * self.k,
                              dtype=pair.dtype, device=pair.device).view(1, -1, 1)
