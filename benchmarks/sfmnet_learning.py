@@ -14,7 +14,7 @@ against the ``const_depth`` and ``layout_prior`` floors:
 Usage::
 
     python benchmarks/sfmnet_learning.py [--data-root DIR] [--profile default] [--steps N]
-        [--runs stereo,seq_nomasks,seq_masks,seq_nomasks_noprior,...] [--seed 0] [--work DIR]
+        [--runs stereo,seq_nomasks,seq_masks,seq_masks_stereo_init,...] [--seed 0] [--work DIR]
         [--json OUT.json]
 
 Without ``--data-root`` the built-in scenes (preset ``default``, seed 0) are written to
@@ -36,14 +36,24 @@ MIN_DEPTH_M, MAX_DEPTH_M = 1e-3, 80.0
 TARGET_RATIO = 0.70
 
 #: name -> (registry model, config, what it uses beyond the images)
+_NO_PRIOR = {"translation_prior_m": [0.0, 0.0, 0.0]}
+_PRIOR = "motion prior: t = (0,0,-0.6 m) + 0.05 x net"
+#: stereo warm start: the structure net starts from sfmnet_stereo (trained first, same steps),
+#: and is frozen for the first WARM_FROZEN_STEPS steps while the pose network catches up
+WARM_FROZEN_STEPS = 200
+_WARM = {"warm_start": "stereo", "overrides": {**_NO_PRIOR, "structure_frozen_steps": WARM_FROZEN_STEPS}}
 RUNS: dict[str, tuple[str, dict, str]] = {
     "stereo": ("sfmnet_stereo", {}, "stereo baseline (known)"),
-    "seq_nomasks": ("sfmnet_seq_nomasks", {}, "motion prior: t = (0,0,-0.6 m) + 0.05 x net"),
-    "seq_masks": ("sfmnet_seq_masks", {}, "motion prior: t = (0,0,-0.6 m) + 0.05 x net"),
-    "seq_nomasks_noprior": ("sfmnet_seq_nomasks", {"overrides": {"translation_prior_m": [0.0, 0.0, 0.0]}}, "none (fully self-supervised)"),
-    "seq_masks_noprior": ("sfmnet_seq_masks", {"overrides": {"translation_prior_m": [0.0, 0.0, 0.0]}}, "none (fully self-supervised)"),
-    "seq_nomasks_depthsup": ("sfmnet_seq_nomasks", {"mode": "depth"}, "depth supervision"),
-    "seq_masks_automask": ("sfmnet_seq_masks", {"overrides": {"auto_mask": True}}, "motion prior; auto-masking"),
+    "seq_nomasks": ("sfmnet_seq_nomasks", {"overrides": _NO_PRIOR}, "none (fully self-supervised)"),
+    "seq_masks": ("sfmnet_seq_masks", {"overrides": _NO_PRIOR}, "none (fully self-supervised)"),
+    "seq_nomasks_stereo_init": ("sfmnet_seq_nomasks", _WARM, "structure net warm-started by the stereo variant"),
+    "seq_masks_stereo_init": ("sfmnet_seq_masks", _WARM, "structure net warm-started by the stereo variant"),
+    "seq_nomasks_prior": ("sfmnet_seq_nomasks", {}, _PRIOR),
+    "seq_masks_prior": ("sfmnet_seq_masks", {}, _PRIOR),
+    "seq_nomasks_unet_fc": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "pose_net": "unet_fc"}},
+                            "none; pose from FC over the motion U-Net (the paper's head)"),
+    "seq_nomasks_depthsup": ("sfmnet_seq_nomasks", {"mode": "depth", "overrides": _NO_PRIOR}, "depth supervision"),
+    "seq_masks_automask": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "auto_mask": True}}, "none; auto-masking"),
 }
 
 
@@ -92,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--work", default="runs/sfmnet_learning", help="work folder (checkpoints, built-in data)")
     ap.add_argument("--profile", default="default", choices=("smoke", "default", "paper"))
     ap.add_argument("--steps", type=int, default=None, help="override the profile's steps")
-    ap.add_argument("--runs", default="stereo,seq_nomasks,seq_masks", help=f"comma list of: {', '.join(RUNS)}")
+    ap.add_argument("--runs", default="stereo,seq_nomasks,seq_masks,seq_nomasks_stereo_init,seq_masks_stereo_init", help=f"comma list of: {', '.join(RUNS)}")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--json", default=None, help="write the table as JSON here")
@@ -145,6 +155,8 @@ def main(argv: list[str] | None = None) -> int:
         config = dict(config, profile=args.profile, seed=args.seed)
         if args.steps is not None:
             config["steps"] = args.steps
+            if "warm_start" in config:
+                config["warm_start_steps"] = args.steps
         run_method(f"sfmnet_{name}", model_name, config, uses, train_stereo if name.startswith("stereo") else train_seq)
 
     layout = next(r["si_log"] for r in rows if r["method"] == "layout_prior")

@@ -143,7 +143,7 @@ TUM_POSE = Suite(
                         f"default profile: {TUM_DEFAULT_STEPS} steps per sequence"),
         MethodSpec("opencv_vo", "depth_pnp", config=frozen_map({"scale": "depth_pnp"}), supervision=NONE,
                    scale=ScaleProtocol.METRIC, note="essential matrix + PnP on Kinect depth"),
-        MethodSpec("opencv_rgbd", supervision=NONE, scale=ScaleProtocol.METRIC, note="cv2.rgbd odometry"),
+        MethodSpec("opencv_rgbd", supervision=NONE, scale=ScaleProtocol.METRIC, note="OpenCV RGB-D odometry (cv2.Odometry)"),
         MethodSpec("colmap", supervision=NONE, scale=ScaleProtocol.GT_PAIR_NORM, note="monocular SfM"),
         MethodSpec("identity_pose", supervision=NONE, scale=ScaleProtocol.METRIC, note="floor: no motion"),
     ),

@@ -79,3 +79,28 @@ def test_train_cli_on_tiny_builtin_scenes(tmp_path):
     assert main(args + ["--resume"]) == 0
     assert main(["train", "--dataset", "kitti_raw", "--data-root", str(tmp_path / "nowhere"), "--variant", "stereo",
                  "--out", str(out)]) == 2
+
+
+def test_stereo_warm_start_is_named_and_reuses_the_stereo_fit(street, tmp_path):
+    from sfmbench.errors import PluginError
+    from sfmbench.types import Supervision
+
+    model = create_model("sfmnet_seq_masks", profile="smoke", steps=2, warm_start="stereo", warm_start_steps=2,
+                         overrides=SMALL)
+    assert Supervision.STEREO in model.supervision and Supervision.NONE not in model.supervision
+    cfg = model.config()
+    assert cfg["warm_start"]["kind"] == "stereo" and cfg["warm_start"]["model"]["name"] == "sfmnet_stereo"
+    plain = create_model("sfmnet_seq_masks", profile="smoke", steps=2, overrides=SMALL)
+    assert "warm_start" not in plain.config() and plain.supervision == frozenset({Supervision.NONE})
+    ctx = FitContext(seed=0, work_dir=str(tmp_path))
+    # the stereo fit it starts from is the one sfmnet_stereo makes with the same settings
+    stereo = create_model("sfmnet_stereo", profile="smoke", steps=2, overrides=SMALL)
+    stereo.fit(street, ctx)
+    model.fit(street, ctx)
+    assert model._warm.checkpoint_path == stereo.checkpoint_path
+    assert len(list(tmp_path.glob("sfmnet_stereo_*"))) == 1
+    assert model.predict(street[0], ctx)[0].masks.shape[0] == 3
+    with pytest.raises(PluginError, match="warm_start"):
+        create_model("sfmnet_stereo", warm_start="stereo")
+    with pytest.raises(PluginError, match="warm_start"):
+        create_model("sfmnet_seq_nomasks", warm_start="imagenet")

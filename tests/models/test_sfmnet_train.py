@@ -144,3 +144,48 @@ def test_ddp_two_cpu_processes_identical_weights(tmp_path):
             assert torch.equal(r0[k], r1[k]), (variant, k)
         assert any(not torch.equal(r0[k], r_init[k].detach()) for k in r0), f"{variant}: DDP run did not change the weights"
         assert read_checkpoint(tmp_path / variant / "checkpoint.pt")["step"] == 3
+
+
+def test_learning_rate_step_decay():
+    from sfmbench.models.sfmnet.train import learning_rate
+
+    constant = _cfg(lr=1e-3)
+    assert [learning_rate(constant, s, 10) for s in (0, 9)] == [1e-3, 1e-3]
+    decayed = _cfg(lr=1e-3, lr_decay_at=0.6, lr_decay_factor=0.1)
+    assert [learning_rate(decayed, s, 10) for s in (0, 5, 6, 9)] == pytest.approx([1e-3, 1e-3, 1e-4, 1e-4])
+    with pytest.raises(ValueError, match="lr_decay_at"):
+        _cfg(lr_decay_at=1.0)
+
+
+def test_warm_start_copies_the_structure_net_and_freezing_keeps_it(street, tmp_path):
+    from sfmbench.errors import InputError
+
+    stereo = train(_cfg("stereo"), street, tmp_path / "stereo", seed=0, steps=2, progress=False)
+    src = read_checkpoint(stereo)["model"]
+    frozen = _cfg("seq_nomasks", structure_frozen_steps=3)
+    path, model = train_model(frozen, street, tmp_path / "seq", seed=1, steps=3, progress=False,
+                              init_structure_from=stereo)
+    for name, p in model.structure.named_parameters():  # weights untouched (BN statistics may move)
+        assert torch.equal(p.detach(), src[f"structure.{name}"]), name
+    init = SfMNet_motion_init(frozen, seed=1)
+    assert any(not torch.equal(p.detach(), init[n]) for n, p in model.motion.named_parameters())
+    ckpt = read_checkpoint(path)
+    assert len(ckpt["init_structure_sha256"]) == 64
+    # unfrozen, the structure net trains on from the stereo weights
+    _, free = train_model(_cfg("seq_nomasks"), street, tmp_path / "free", seed=1, steps=2, progress=False,
+                          init_structure_from=stereo)
+    assert any(not torch.equal(p.detach(), src[f"structure.{n}"]) for n, p in free.structure.named_parameters())
+    # resuming with another (or no) warm start is refused; a structure net of another shape too
+    with pytest.raises(InputError, match="warm-started"):
+        train(frozen, street, tmp_path / "seq", seed=1, steps=4, resume=True, progress=False)
+    wide = train(_cfg("stereo", structure_widths=(16, 16, 32, 64, 128)), street, tmp_path / "wide", steps=1, progress=False)
+    with pytest.raises(InputError, match="structure_widths"):
+        train(frozen, street, tmp_path / "bad", steps=1, progress=False, init_structure_from=wide)
+
+
+def SfMNet_motion_init(cfg, seed):
+    """The motion net's weights at initialisation for ``seed`` (as train() builds them)."""
+    from sfmbench.models.sfmnet.networks import SfMNet
+
+    torch.manual_seed(seed)
+    return {n: p.detach().clone() for n, p in SfMNet(cfg).motion.named_parameters()}

@@ -15,6 +15,12 @@ Configuration keys (all optional):
 ``seed``     training seed; default: ``FitContext.seed``.
 ``overrides`` dict of :class:`~.config.SfMNetConfig` field overrides (e.g.
              ``{"translation_prior_m": [0, 0, 0]}`` for the prior-free sequence variant).
+``warm_start`` sequence variants: ``none`` (default, fully self-supervised) or ``stereo``: first
+             fit ``sfmnet_stereo`` (same profile and seed, ``warm_start_steps`` steps) on the
+             same training sequences, and start this variant's structure network from it.
+             Stereo pairs are then training supervision (the row must say so); with the same
+             work folder the stereo fit is the stereo row's own (cached, not trained twice).
+``warm_start_steps`` steps of that stereo fit (default: the stereo profile's).
 
 Outputs per frame i (``predict``): depth of frame i at the frame's own resolution (bilinear
 upsampling of the network's full-resolution output); for the pair (i, i+1), sequence variants
@@ -41,18 +47,19 @@ import torch.nn.functional as F
 from ...errors import InputError
 from ...types import Capability, Prediction, Sequence, Supervision
 from ..base import FitContext, Method
-from .config import MODES, SfMNetConfig, Variant, config_to_dict, make_config
+from .config import MODES, STRUCTURE_SHAPE_FIELDS, SfMNetConfig, Variant, config_to_dict, make_config
 from .data import normalized_intrinsics, resize_image
 from .losses import pair_geometry
 from .train import load_model, train
 
 PROFILES = ("smoke", "default", "paper")
+WARM_STARTS = ("none", "stereo")
 SMOKE_STEPS = 5
 DEFAULT_STEPS = 1500
 #: Bumped whenever code changes what training produces for the same configuration (network
 #: initialisation, loss details); part of ``config()``, so cached results and checkpoints of
 #: older code are not reused.
-SFMNET_CODE_VERSION = 2
+SFMNET_CODE_VERSION = 3
 _PRESET_OF_PROFILE = {"smoke": "cpu_small", "default": "cpu_small", "paper": "paper"}
 
 
@@ -70,7 +77,8 @@ class _SfMNetMethod(Method):
 
     def __init__(self, profile: str = "default", steps: int | None = None, mode: str = "self",
                  checkpoint: str | None = None, device: str | None = None, seed: int | None = None,
-                 overrides: dict[str, Any] | None = None):
+                 overrides: dict[str, Any] | None = None, warm_start: str = "none",
+                 warm_start_steps: int | None = None):
         if profile not in PROFILES:
             raise ValueError(f"profile must be one of {PROFILES}, got {profile!r}")
         if mode not in MODES:
@@ -83,18 +91,34 @@ class _SfMNetMethod(Method):
         if self.checkpoint is not None and not self.checkpoint.is_file():
             raise InputError(f"{self.name}: checkpoint {self.checkpoint} not found")
         self.device, self.seed = device, seed
+        if warm_start not in WARM_STARTS:
+            raise ValueError(f"warm_start must be one of {WARM_STARTS}, got {warm_start!r}")
+        if warm_start != "none" and self.variant is Variant.STEREO:
+            raise ValueError("warm_start applies to the sequence variants, not to sfmnet_stereo")
+        self.warm_start = warm_start
+        self._warm: _SfMNetMethod | None = None
+        if warm_start == "stereo":
+            # the stereo net shares this one's structure shape (resolution, widths, head)
+            shape = {k: v for k, v in dict(overrides or {}).items() if k in STRUCTURE_SHAPE_FIELDS}
+            self._warm = SfMNetStereo(profile=profile, steps=warm_start_steps, device=device, seed=seed,
+                                      overrides=shape or None)
         self.model = None
+        self.checkpoint_path: Path | None = None
         if self.variant is Variant.STEREO:
             self.supervision = frozenset({Supervision.STEREO})
         else:
             self.supervision = frozenset({{"self": Supervision.NONE, "depth": Supervision.DEPTH,
                                            "egomotion": Supervision.EGOMOTION}[mode]})
+            if self._warm is not None:
+                self.supervision = (self.supervision - {Supervision.NONE}) | {Supervision.STEREO}
 
     def config(self) -> dict[str, Any]:
         out: dict[str, Any] = {"name": self.name, "code_version": SFMNET_CODE_VERSION, "profile": self.profile, "mode": self.mode, "steps": self.steps,
                                "seed": self.seed, "net": config_to_dict(self.net_config)}
         if self.checkpoint is not None:
             out["checkpoint_sha256"] = _file_sha256(self.checkpoint)
+        if self._warm is not None:
+            out["warm_start"] = {"kind": self.warm_start, "model": self._warm.config()}
         return out
 
     # ------------------------------------------------------------------ fit
@@ -107,8 +131,12 @@ class _SfMNetMethod(Method):
         key = hashlib.sha256(json.dumps(self.config() | {"seed": seed}, sort_keys=True).encode()).hexdigest()[:12]
         root = Path(ctx.work_dir) if ctx.work_dir else Path(tempfile.mkdtemp(prefix="sfmnet_"))
         out_dir = root / f"{self.name}_{key}"
+        init = None
+        if self._warm is not None:
+            self._warm.fit(train_sequences, ctx)
+            init = self._warm.checkpoint_path
         path = train(self.net_config, train_sequences, out_dir, seed=seed, device=device, steps=self.steps,
-                     resume=True, progress=ctx.log is None, log=ctx.log)
+                     resume=True, progress=ctx.log is None, log=ctx.log, init_structure_from=init)
         self._load(path, device)
 
     def _load(self, path: Path, device: str) -> None:
@@ -116,6 +144,7 @@ class _SfMNetMethod(Method):
         if cfg.variant is not self.variant:
             raise InputError(f"{path}: checkpoint is for variant {cfg.variant.value}, not {self.variant.value}")
         self.model, self.net_config, self._device = model, cfg, device
+        self.checkpoint_path = Path(path)
 
     # ------------------------------------------------------------------ predict
     def _tensor(self, image: np.ndarray) -> torch.Tensor:

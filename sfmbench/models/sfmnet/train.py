@@ -29,7 +29,7 @@ import torch.distributed as dist
 from ...errors import InputError
 from ...io.atomic import atomic_path, write_json
 from ...types import Sequence
-from .config import SfMNetConfig, Variant, config_from_dict, config_to_dict, config_to_json
+from .config import STRUCTURE_SHAPE_FIELDS, SfMNetConfig, Variant, config_from_dict, config_to_dict, config_to_json
 from .data import augment_pair, make_dataset
 from .losses import sfmnet_losses
 from .networks import SfMNet
@@ -84,8 +84,36 @@ class StepBatches:
         return self._order[pos * self.batch_size : (pos + 1) * self.batch_size]
 
 
+def learning_rate(config: SfMNetConfig, step: int, total_steps: int) -> float:
+    """Learning rate of ``step`` (0-based) in a run of ``total_steps``: ``config.lr``, times
+    ``config.lr_decay_factor`` from ``floor(lr_decay_at * total_steps)`` on when decay is set.
+    A function of the step alone, so a resumed run follows the same schedule."""
+    if config.lr_decay_at and step >= int(config.lr_decay_at * total_steps):
+        return config.lr * config.lr_decay_factor
+    return config.lr
+
+
+def warm_start_structure(model: SfMNet, checkpoint: str | Path) -> str:
+    """Copy the structure network of ``checkpoint`` into ``model`` (same widths, heads and
+    resolution required); returns the checkpoint file's SHA-256."""
+    import hashlib
+
+    path = Path(checkpoint)
+    ckpt = read_checkpoint(path)
+    src = config_from_dict(json.loads(ckpt["config_json"]))
+    dst = model.cfg
+    for name in STRUCTURE_SHAPE_FIELDS:
+        if getattr(src, name) != getattr(dst, name):
+            raise InputError(f"{path}: its structure network has {name}={getattr(src, name)!r}, "
+                             f"this configuration {getattr(dst, name)!r}; cannot warm-start from it")
+    prefix = "structure."
+    state = {k[len(prefix):]: v for k, v in ckpt["model"].items() if k.startswith(prefix)}
+    model.structure.load_state_dict(state)
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
 def save_checkpoint(path: Path, model: torch.nn.Module, optimizer, cfg: SfMNetConfig, seed: int, step: int,
-                    history: dict[str, list[float]]) -> None:
+                    history: dict[str, list[float]], init_structure_sha256: str = "") -> None:
     payload = {
         "format": CHECKPOINT_FORMAT,
         "config_json": config_to_json(cfg),
@@ -94,6 +122,7 @@ def save_checkpoint(path: Path, model: torch.nn.Module, optimizer, cfg: SfMNetCo
         "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
         "optimizer": optimizer.state_dict() if optimizer is not None else {},
         "history": {k: [float(x) for x in v] for k, v in history.items()},
+        "init_structure_sha256": init_structure_sha256,
     }
     with atomic_path(path) as tmp:
         torch.save(payload, tmp)
@@ -147,20 +176,24 @@ def save_loss_curve(path: Path, history: dict[str, list[float]], title: str) -> 
 
 def train(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], out_dir: str | Path, seed: int = 0,
           device: str = "cpu", steps: int | None = None, resume: bool = False, progress: bool = True,
-          checkpoint_every: int = DEFAULT_CHECKPOINT_EVERY, log: Callable[[str], None] | None = None) -> Path:
+          checkpoint_every: int = DEFAULT_CHECKPOINT_EVERY, log: Callable[[str], None] | None = None,
+          init_structure_from: str | Path | None = None) -> Path:
     """Train SfM-Net on ``train_sequences`` and return the checkpoint path (``out_dir/checkpoint.pt``).
 
     ``steps`` overrides ``config.steps``. With ``resume`` an existing checkpoint in ``out_dir``
     with the same configuration continues (steps done are not repeated); a different
-    configuration is an error.
+    configuration is an error. ``init_structure_from``: a checkpoint (any variant) whose
+    structure network initialises this one's (a warm start, e.g. from the stereo variant); its
+    SHA-256 is recorded in the checkpoint and config.json.
     """
-    return train_model(config, train_sequences, out_dir, seed, device, steps, resume, progress, checkpoint_every, log)[0]
+    return train_model(config, train_sequences, out_dir, seed, device, steps, resume, progress, checkpoint_every, log,
+                       init_structure_from)[0]
 
 
 def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], out_dir: str | Path, seed: int = 0,
                 device: str = "cpu", steps: int | None = None, resume: bool = False, progress: bool = True,
-                checkpoint_every: int = DEFAULT_CHECKPOINT_EVERY, log: Callable[[str], None] | None = None
-                ) -> tuple[Path, SfMNet]:
+                checkpoint_every: int = DEFAULT_CHECKPOINT_EVERY, log: Callable[[str], None] | None = None,
+                init_structure_from: str | Path | None = None) -> tuple[Path, SfMNet]:
     """:func:`train`, also returning this rank's trained model (for DDP checks)."""
     out = Path(out_dir)
     ckpt_path = out / CHECKPOINT_NAME
@@ -174,6 +207,9 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
         dataset = make_dataset(config.variant.value, train_sequences, config.height, config.width)
         batches = StepBatches(len(dataset), config.batch_size, seed, rank, world)
         model = SfMNet(config).to(device)
+        init_sha = ""
+        if init_structure_from is not None:
+            init_sha = warm_start_structure(model, init_structure_from)
         optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
         start = 0
         history: dict[str, list[float]] = {"step": [], "total": [], "seconds": []}
@@ -182,6 +218,9 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
             saved = config_from_dict(json.loads(ckpt["config_json"]))
             if config_to_dict(saved) | {"steps": 0} != config_to_dict(config) | {"steps": 0} or ckpt["seed"] != seed:
                 raise InputError(f"{ckpt_path}: checkpoint was trained with another configuration or seed; "
+                                 "use a new --out folder or drop --resume")
+            if ckpt.get("init_structure_sha256", "") != init_sha:
+                raise InputError(f"{ckpt_path}: checkpoint was warm-started from another structure network; "
                                  "use a new --out folder or drop --resume")
             model.load_state_dict(ckpt["model"])
             optimizer.load_state_dict(ckpt["optimizer"])
@@ -210,8 +249,13 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
             loss, terms, _ = sfmnet_losses(config, batch, depths, motion, depths_t1)
             if not math.isfinite(float(loss.detach())):
                 raise FloatingPointError(f"SfM-Net loss became {float(loss)} at step {step} ({terms})")
+            for group in optimizer.param_groups:
+                group["lr"] = learning_rate(config, step, total_steps)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
+            if step < config.structure_frozen_steps:
+                for p in model.structure.parameters():
+                    p.grad = None  # Adam skips parameters without a gradient
             if config.grad_clip:
                 torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
             optimizer.step()
@@ -225,14 +269,15 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
                 bar.set_postfix({k[:8]: f"{v:.4f}" for k, v in terms.items()}, refresh=False)
             done = step + 1
             if rank == 0 and (done % checkpoint_every == 0) and done < total_steps:
-                save_checkpoint(ckpt_path, model, optimizer, config, seed, done, history)
+                save_checkpoint(ckpt_path, model, optimizer, config, seed, done, history, init_sha)
         if bar is not None:
             bar.close()
         if rank == 0:
             if start < total_steps or not ckpt_path.is_file():
-                save_checkpoint(ckpt_path, model, optimizer, config, seed, max(start, total_steps), history)
+                save_checkpoint(ckpt_path, model, optimizer, config, seed, max(start, total_steps), history, init_sha)
             write_json(out / "config.json", {"config": config_to_dict(config), "seed": seed, "steps": total_steps,
-                                             "world_size": world, "device": device})
+                                             "world_size": world, "device": device,
+                                             "init_structure_sha256": init_sha})
             if history["step"]:
                 save_loss_curve(out / "loss_curve.png", history, f"SfM-Net {config.variant.value} ({config.mode})")
             if log is not None:
