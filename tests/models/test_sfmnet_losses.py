@@ -49,6 +49,23 @@ def test_smoothness_known_values():
     assert float(L.smoothness_edge_aware(disp, edge)) < float(L.smoothness_edge_aware(disp, flat))
 
 
+def test_second_order_edge_aware_smoothness_known_values():
+    flat = torch.zeros(1, 3, 5, 8, dtype=torch.float64)
+    # a disparity ramp (a plane seen at an angle) is free; first-order smoothness is not
+    ramp = (1.0 + torch.arange(8, dtype=torch.float64)).view(1, 1, 1, 8).expand(1, 1, 5, 8).contiguous()
+    assert float(L.smoothness_edge_aware_second_order(ramp, flat)) == pytest.approx(0.0, abs=1e-12)
+    assert float(L.smoothness_edge_aware(ramp, flat)) > 0.0
+    # a kink: mean-normalised d = (1,1,1,1,2,3,4,5) / 2.25 has one |d_xx| = 1 / 2.25 among the
+    # 6 x 5 second differences along x, none along y
+    kink = torch.tensor([1, 1, 1, 1, 2, 3, 4, 5], dtype=torch.float64).view(1, 1, 1, 8).expand(1, 1, 5, 8).contiguous()
+    expected = (1.0 / 2.25) * 5 / (6 * 5)
+    assert float(L.smoothness_edge_aware_second_order(kink, flat)) == pytest.approx(expected, rel=1e-6)  # EPS in the mean
+    # an image edge at the kink lowers its cost by exp(-|central difference|)
+    edge = flat.clone()
+    edge[..., 4:] = 0.5
+    assert float(L.smoothness_edge_aware_second_order(kink, edge)) == pytest.approx(expected * math.exp(-0.5), rel=1e-6)
+
+
 def test_supervision_terms_known_values():
     gt = torch.full((1, 1, 4, 4), 2.0, dtype=torch.float64)
     gt[0, 0, 0, 0] = 0.0  # invalid

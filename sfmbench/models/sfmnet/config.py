@@ -54,6 +54,8 @@ class LossWeights:
     smooth_depth2: float = 0.0
     #: edge-aware first-order smoothness of mean-normalised disparity (Godard et al.)
     smooth_disp_edge: float = 1e-3
+    #: edge-aware second-order smoothness of mean-normalised disparity (planar surfaces free)
+    smooth_disp2_edge: float = 0.0
     smooth_flow: float = 0.0
     smooth_mask: float = 0.0
     #: forward-backward depth consistency |d_t + W_t - d_t+1(x + U, y + V)| (metres)

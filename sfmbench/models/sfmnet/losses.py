@@ -69,6 +69,19 @@ def smoothness_edge_aware(disp: torch.Tensor, image: torch.Tensor) -> torch.Tens
     return (dx * torch.exp(-ix)).mean() + (dy * torch.exp(-iy)).mean()
 
 
+def smoothness_edge_aware_second_order(disp: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
+    """Second-order smoothness of mean-normalised disparity (B, 1, H, W): |d_xx| and |d_yy|
+    down-weighted by exp(-|central image difference|); zero on planes of constant disparity
+    slope (a road, a facade seen at an angle); scalar."""
+    _check_img("disp", disp)
+    d = disp / (disp.mean(dim=(2, 3), keepdim=True) + EPS)
+    dxx = (d[..., :, 2:] - 2 * d[..., :, 1:-1] + d[..., :, :-2]).abs()
+    dyy = (d[..., 2:, :] - 2 * d[..., 1:-1, :] + d[..., :-2, :]).abs()
+    ix = (image[..., :, 2:] - image[..., :, :-2]).abs().mean(1, keepdim=True)
+    iy = (image[..., 2:, :] - image[..., :-2, :]).abs().mean(1, keepdim=True)
+    return (dxx * torch.exp(-ix)).mean() + (dyy * torch.exp(-iy)).mean()
+
+
 def smoothness_first_order(x: torch.Tensor) -> torch.Tensor:
     """L1 of first differences of (B, C, H, W) (flow, masks); scalar."""
     _check_img("x", x)
@@ -180,7 +193,7 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     stereo = cfg.variant is Variant.STEREO
     known = batch["cam1_from_cam0"] if stereo else None
     terms: dict[str, torch.Tensor] = {}
-    photo, smooth_e, smooth_2 = [], [], []
+    photo, smooth_e, smooth_e2, smooth_2 = [], [], [], []
     full = None
     for s in range(cfg.scales):
         f = 2 ** s
@@ -200,6 +213,8 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         photo.append(masked_mean(err, mask))
         if w.smooth_disp_edge:
             smooth_e.append(smoothness_edge_aware(1.0 / d, t_s) / f)
+        if w.smooth_disp2_edge:
+            smooth_e2.append(smoothness_edge_aware_second_order(1.0 / d, t_s) / f)
         if w.smooth_depth2:
             smooth_2.append(smoothness_second_order(d) / f)
         if s == 0:
@@ -207,6 +222,8 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     terms["photometric"] = torch.stack(photo).mean()
     if smooth_e:
         terms["smooth_disp_edge"] = torch.stack(smooth_e).mean()
+    if smooth_e2:
+        terms["smooth_disp2_edge"] = torch.stack(smooth_e2).mean()
     if smooth_2:
         terms["smooth_depth2"] = torch.stack(smooth_2).mean()
     if w.smooth_flow:
