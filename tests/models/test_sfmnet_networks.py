@@ -6,7 +6,7 @@ import torch
 
 from sfmbench.models.sfmnet import geometry as G
 from sfmbench.models.sfmnet.config import (DepthHead, config_from_dict, config_to_dict, make_config)
-from sfmbench.models.sfmnet.networks import DepthOutput, MotionNet, SfMNet
+from sfmbench.models.sfmnet.networks import DepthOutput, MotionNet, SfMNet, StructureNet
 
 H, W = 32, 96
 
@@ -145,3 +145,17 @@ def test_conv_encoder_pose_net_is_the_cpu_default_and_starts_at_the_prior():
     assert out.obj_rot.shape == (4, cfg.num_masks, 3, 3)
     with pytest.raises(ValueError, match="pose_net"):
         make_config("cpu_small", "seq_masks", pose_net="resnet")
+
+
+def test_normalized_disparity_fixes_the_mean_disparity_at_every_scale():
+    torch.manual_seed(0)
+    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, normalize_disparity=True)
+    net = StructureNet(cfg)
+    with torch.no_grad():
+        for p in net.heads.parameters():
+            p.normal_(0.0, 0.5)  # make the raw maps vary across pixels and images
+        depths = net(torch.rand(3, 3, H, W))
+    assert len(depths) == cfg.scales
+    for d in depths:
+        assert float(d.std()) > 0.0
+        torch.testing.assert_close((1.0 / d).mean(dim=(1, 2, 3)), torch.full((3,), 1.0 / cfg.init_depth_m))

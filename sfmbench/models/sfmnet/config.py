@@ -83,6 +83,10 @@ class SfMNetConfig:
     max_depth_m: float = 100.0
     #: initial depth of the sigmoid-disparity head (its bias is set so sigmoid gives 1/this)
     init_depth_m: float = 10.0
+    #: divide each predicted disparity map by its mean and multiply by 1 / init_depth_m, so
+    #: the mean disparity is fixed: monocular training then cannot drift along the unobservable
+    #: scale (depth collapsing while translation stays small); depth is up to scale anyway
+    normalize_disparity: bool = False
     #: batch norm in the motion network (the paper: yes; the working CPU recipe: no)
     motion_batchnorm: bool = False
     #: activation of the motion network: "leaky_relu" (CPU preset: with ReLU and no batch norm

@@ -122,10 +122,16 @@ class StructureNet(nn.Module):
         super().__init__()
         self.trunk = UNet(3, cfg.structure_widths, norm=True)
         self.heads = nn.ModuleList(DepthOutput(cfg.structure_widths[s], cfg) for s in range(cfg.scales))
+        self.normalize = cfg.normalize_disparity
+        self.init_depth = cfg.init_depth_m
 
     def forward(self, image: torch.Tensor) -> list[torch.Tensor]:
         _, feats = self.trunk(image - 0.5)
-        return [head(feats[s]) for s, head in enumerate(self.heads)]
+        depths = [head(feats[s]) for s, head in enumerate(self.heads)]
+        if self.normalize:
+            # mean disparity of every map fixed at 1 / init_depth_m (see SfMNetConfig)
+            depths = [d * (1.0 / d).mean(dim=(2, 3), keepdim=True) * self.init_depth for d in depths]
+        return depths
 
 
 class PoseEncoder(nn.Module):
