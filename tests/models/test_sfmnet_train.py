@@ -84,7 +84,9 @@ def test_deterministic_for_a_seed(street, tmp_path, variant):
 
 
 def test_checkpoint_resume_equals_uninterrupted(street, tmp_path):
-    cfg = _cfg("seq_nomasks")
+    # a constant learning rate: the step decay depends on the run's total steps, so a 3-step
+    # run is not the first half of a 6-step one (an interrupted 6-step run resumes exactly)
+    cfg = _cfg("seq_nomasks", lr_decay_at=0.0)
     full = read_checkpoint(train(cfg, street, tmp_path / "full", seed=1, steps=6, progress=False))
     train(cfg, street, tmp_path / "part", seed=1, steps=3, progress=False)
     resumed = read_checkpoint(train(cfg, street, tmp_path / "part", seed=1, steps=6, resume=True, progress=False))
@@ -149,7 +151,7 @@ def test_ddp_two_cpu_processes_identical_weights(tmp_path):
 def test_learning_rate_step_decay():
     from sfmbench.models.sfmnet.train import learning_rate
 
-    constant = _cfg(lr=1e-3)
+    constant = _cfg(lr=1e-3, lr_decay_at=0.0)
     assert [learning_rate(constant, s, 10) for s in (0, 9)] == [1e-3, 1e-3]
     decayed = _cfg(lr=1e-3, lr_decay_at=0.6, lr_decay_factor=0.1)
     assert [learning_rate(decayed, s, 10) for s in (0, 5, 6, 9)] == pytest.approx([1e-3, 1e-3, 1e-4, 1e-4])

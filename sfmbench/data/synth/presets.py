@@ -37,15 +37,17 @@ PRESETS: dict[str, Preset] = {
         odometry_sequences=1, odometry_frames=4, tum_frames=4, moseg_sequences=3, moseg_frames=6,
         moseg_label_every=5,
     ),
-    # What `sfmbench run` uses: all six layouts in well under a minute of one core.
+    # What `sfmbench run` uses: all six layouts in about a minute of one core. 40 training drives:
+    # with 6, SfM-Net's stereo variant memorised its 42 training pairs (SI log RMSE 0.326 on the
+    # test drives after 600 steps; 0.294 with 40 drives, 0.276 after 1500 steps).
     "default": Preset(
-        name="default", raw_train_drives=6, raw_test_drives=3, raw_frames=8, stereo_pairs=8,
+        name="default", raw_train_drives=40, raw_test_drives=6, raw_frames=8, stereo_pairs=8,
         odometry_sequences=2, odometry_frames=16, tum_frames=16, moseg_sequences=3, moseg_frames=16,
         moseg_label_every=5,
     ),
     # The default scenes with the photometric nuisances on: sensor noise and lighting change.
     "noisy": Preset(
-        name="noisy", raw_train_drives=6, raw_test_drives=3, raw_frames=8, stereo_pairs=8,
+        name="noisy", raw_train_drives=40, raw_test_drives=6, raw_frames=8, stereo_pairs=8,
         odometry_sequences=2, odometry_frames=16, tum_frames=16, moseg_sequences=3, moseg_frames=16,
         moseg_label_every=5, noise_sigma=1.5, lighting_change=0.06,
     ),

@@ -182,7 +182,9 @@ def train(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], out_dir:
 
     ``steps`` overrides ``config.steps``. With ``resume`` an existing checkpoint in ``out_dir``
     with the same configuration continues (steps done are not repeated); a different
-    configuration is an error. ``init_structure_from``: a checkpoint (any variant) whose
+    configuration is an error. The learning-rate decay (``lr_decay_at``) is a fraction of the
+    run's total steps: an interrupted run resumed with the same ``steps`` continues exactly,
+    one resumed with more steps follows the longer run's schedule from there. ``init_structure_from``: a checkpoint (any variant) whose
     structure network initialises this one's (a warm start, e.g. from the stereo variant); its
     SHA-256 is recorded in the checkpoint and config.json.
     """
