@@ -10,6 +10,8 @@ against the ``const_depth`` and ``layout_prior`` floors:
   over *all* valid pixels, but its RMS taken over moving-object pixels only (exact instance
   masks from ``sfmbench_gt``): how wrong the moving objects are relative to the scene.
 * ``vs_layout``: si_log relative to the layout prior's (target: <= 0.70).
+* ``mask_any_frac`` (runs with motion masks): fraction of test pixels where some mask is above
+  0.5; near 0 means the masks collapsed and the variant ran as ``seq_nomasks`` does.
 
 Usage::
 
@@ -141,8 +143,11 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         model.fit(train_set, ctx)
         fit_s = time.perf_counter() - t0
-        preds = [p.depth for seq in test for p in model.predict(seq, ctx)]
-        row = {"method": label, "uses": uses, **score(preds, gts, movings), "fit_s": round(fit_s, 1)}
+        outs = [p for seq in test for p in model.predict(seq, ctx)]
+        row = {"method": label, "uses": uses, **score([p.depth for p in outs], gts, movings), "fit_s": round(fit_s, 1)}
+        masks = [p.masks for p in outs if p.masks is not None]
+        if masks:  # collapsed masks (all ~0) make a masks-vs-no-masks difference meaningless
+            row["mask_any_frac"] = float(np.mean([(m > 0.5).any(axis=0).mean() for m in masks]))
         rows.append(row)
         print(json.dumps(row), flush=True)
 
@@ -165,8 +170,8 @@ def main(argv: list[str] | None = None) -> int:
     from tabulate import tabulate
 
     print(tabulate([[r["method"], r["uses"], f"{r['si_log']:.3f}", f"{r['vs_layout']:.2f}", f"{r['si_log_moving']:.3f}",
-                     r["fit_s"]] for r in rows],
-                   headers=["method", "uses beyond images", "si_log", "/ layout", "si_log moving px", "fit s"],
+                     f"{r['mask_any_frac']:.3f}" if "mask_any_frac" in r else "", r["fit_s"]] for r in rows],
+                   headers=["method", "uses beyond images", "si_log", "/ layout", "si_log moving px", "masked px", "fit s"],
                    tablefmt="github"))
     print(f"target: si_log <= {TARGET_RATIO:.2f} x layout_prior = {TARGET_RATIO * layout:.3f}")
     if args.json:

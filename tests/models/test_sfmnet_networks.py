@@ -159,3 +159,15 @@ def test_normalized_disparity_fixes_the_mean_disparity_at_every_scale():
     for d in depths:
         assert float(d.std()) > 0.0
         torch.testing.assert_close((1.0 / d).mean(dim=(1, 2, 3)), torch.full((3,), 1.0 / cfg.init_depth_m))
+
+
+@pytest.mark.parametrize("logit", [-2.0, 0.0])
+def test_masks_start_at_the_configured_logit(logit):
+    torch.manual_seed(0)
+    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, mask_init_logit=logit)
+    net = MotionNet(cfg)
+    with torch.no_grad():
+        net.mask_head.weight.zero_()
+        out = net(torch.rand(2, 6, H, W), G.normalized_intrinsics_tensor(None, 2), step=0)
+    expected = torch.sigmoid(torch.tensor(logit))  # logit factor 1 at step 0
+    torch.testing.assert_close(out.masks, torch.full_like(out.masks, float(expected)))

@@ -30,9 +30,6 @@ from .config import DepthHead, SfMNetConfig
 
 UPSAMPLE = 2  # depth-to-space factor per decoder level
 PIVOT_DEPTH_OFFSET_M = 1.0  # pivot z = softplus(.) + this, so a pivot never sits on the camera
-#: Initial mask logit: masks start near sigmoid(-2) = 0.12 (most pixels static), not 0.5, so the
-#: K object motions do not start by sharing the whole scene's motion.
-MASK_INIT_LOGIT = -2.0
 
 
 LEAKY_SLOPE = 0.1  # negative slope of the leaky ReLU option
@@ -199,7 +196,7 @@ class MotionNet(nn.Module):
         self.pivot_heat = nn.Conv2d(widths[0], n_motions, 1)
         self.mask_head = nn.Conv2d(widths[0], self.k, 1) if self.k else None
         if self.mask_head is not None:
-            nn.init.constant_(self.mask_head.bias, MASK_INIT_LOGIT)
+            nn.init.constant_(self.mask_head.bias, cfg.mask_init_logit)
         # He initialisation of the trunk and the FC layers: with PyTorch's default init and no
         # batch norm the pooled features varied across inputs by ~1e-6 and the predicted motion
         # stayed the same for every pair through training.
