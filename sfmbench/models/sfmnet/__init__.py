@@ -30,8 +30,15 @@ Choices where the paper leaves one open (all named options in :class:`.config.Sf
   prior + scale x network output (rotation x0.1, translation x0.05); the sequence variants'
   default prior is 0.6 m forward a frame (cam1_from_cam0 translation (0, 0, -0.6)), a named
   motion prior; ``translation_prior_m = (0, 0, 0)`` is the fully self-supervised setting.
-  Known weakness (measured): within the default budget the pose output stays nearly
-  constant across pairs (the motion trunk's pooled features shrink towards zero), so the
-  sequence variants do not learn depth yet; see benchmarks/sfmnet_learning.py.
-* Mask logits start at -2 (masks ~0.12) and are multiplied by ``min(5, 1 + 1e-3 step)``.
+* Pose: in the CPU preset from a separate conv encoder over the pair (``pose_net=
+  "conv_encoder"``, SfMLearner's shape); the paper's FC layers over the motion U-Net's
+  coarsest features (``"unet_fc"``, paper preset) predicted the same yaw for every pair even
+  under ego-motion supervision. With it the sequence variants learn depth, below the
+  constant-depth floor but above the layout prior (benchmarks/sfmnet_learning.py).
+* Learning rate x0.1 for the last 30 % of the steps in the CPU preset (``lr_decay_at``).
+* Mask logits start at ``mask_init_logit`` (-2: masks ~0.12) and are multiplied by
+  ``min(5, 1 + 1e-3 step)``. Known weakness (measured): with -2 the masks collapse to zero on
+  the built-in streets; with 0 they stay alive but the camera translation collapses.
+* Sequence variants' warm start (method option ``warm_start="stereo"``): the structure net
+  starts from ``sfmnet_stereo``; off by default (the paper's rows are fully self-supervised).
 """
