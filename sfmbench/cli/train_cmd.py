@@ -36,6 +36,9 @@ def register(subparsers) -> None:
     p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1 ...")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    p.add_argument("--init-structure", default=None, metavar="CKPT",
+                   help="start the structure (depth) network from this checkpoint's, e.g. a stereo run's "
+                        "(a warm start: say so wherever the result is reported)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -57,6 +60,6 @@ def run(args: argparse.Namespace) -> int:
     sequences = load_dataset(args.dataset, root, split=split, **options)
     cfg = make_config(args.preset, args.variant, args.mode)
     path = train(cfg, sequences, args.out, seed=args.seed, device=args.device, steps=args.steps,
-                 resume=args.resume, progress=not args.no_progress, log=print)
+                 resume=args.resume, progress=not args.no_progress, log=print, init_structure_from=args.init_structure)
     print(f"checkpoint: {path}")
     return 0

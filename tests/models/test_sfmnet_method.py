@@ -1,6 +1,8 @@
 """SfM-Net methods through the registry, and the ``sfmbench train`` CLI on the tiny built-in scenes."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -77,6 +79,13 @@ def test_train_cli_on_tiny_builtin_scenes(tmp_path):
     assert main(args) == 0
     assert (out / "checkpoint.pt").is_file() and (out / "config.json").is_file()
     assert main(args + ["--resume"]) == 0
+    stereo = tmp_path / "stereo"
+    assert main(["train", "--dataset", "kitti_raw", "--data-root", str(root), "--variant", "stereo", "--steps", "1",
+                 "--out", str(stereo), "--no-progress"]) == 0
+    warm = ["train", "--dataset", "kitti_raw", "--data-root", str(root), "--variant", "seq_nomasks", "--steps", "1",
+            "--out", str(tmp_path / "warm"), "--no-progress", "--init-structure", str(stereo / "checkpoint.pt")]
+    assert main(warm) == 0
+    assert len(json.loads((tmp_path / "warm" / "config.json").read_text())["init_structure_sha256"]) == 64
     assert main(["train", "--dataset", "kitti_raw", "--data-root", str(tmp_path / "nowhere"), "--variant", "stereo",
                  "--out", str(out)]) == 2
 

@@ -87,7 +87,7 @@ class StepBatches:
 def learning_rate(config: SfMNetConfig, step: int, total_steps: int) -> float:
     """Learning rate of ``step`` (0-based) in a run of ``total_steps``: ``config.lr``, times
     ``config.lr_decay_factor`` from ``floor(lr_decay_at * total_steps)`` on when decay is set.
-    A function of the step alone, so a resumed run follows the same schedule."""
+    A function of (step, total steps) only, so a resumed run follows the same schedule."""
     if config.lr_decay_at and step >= int(config.lr_decay_at * total_steps):
         return config.lr * config.lr_decay_factor
     return config.lr
@@ -184,9 +184,11 @@ def train(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], out_dir:
     with the same configuration continues (steps done are not repeated); a different
     configuration is an error. The learning-rate decay (``lr_decay_at``) is a fraction of the
     run's total steps: an interrupted run resumed with the same ``steps`` continues exactly,
-    one resumed with more steps follows the longer run's schedule from there. ``init_structure_from``: a checkpoint (any variant) whose
-    structure network initialises this one's (a warm start, e.g. from the stereo variant); its
-    SHA-256 is recorded in the checkpoint and config.json.
+    one resumed with more steps follows the longer run's schedule from there.
+
+    ``init_structure_from``: a checkpoint (any variant) whose structure network initialises
+    this one's (a warm start, e.g. from the stereo variant); its SHA-256 is recorded in the
+    checkpoint and config.json, and resuming from another start is refused.
     """
     return train_model(config, train_sequences, out_dir, seed, device, steps, resume, progress, checkpoint_every, log,
                        init_structure_from)[0]
