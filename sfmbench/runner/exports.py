@@ -20,7 +20,7 @@ import numpy as np
 
 from ..geometry.transforms import rotmat_to_quat, se3_inverse
 from ..io.atomic import write_npy, write_text
-from ..types import Prediction, Sequence
+from ..types import Frame, Prediction, Sequence
 
 KITTI_FORMATS = ("kitti_raw", "kitti_stereo_2012", "kitti_stereo_2015", "kitti_odometry")
 
@@ -57,15 +57,22 @@ def write_trajectory(directory: Path, seq: Sequence, gt_seq: Sequence, preds: Se
         return []
     anchor = gt_seq.frames[0].world_from_cam
     chain = chain_trajectory(seq, preds, anchor)
-    stamps = []
-    for i, _ in chain:
-        t = gt_seq.frames[i].timestamp
-        stamps.append(float(i) if t is None else float(t))
-    poses = [m for _, m in chain]
-    written = [directory / f"{seq.name}.tum"]
+    stamps = [_stamp(gt_seq.frames[i], i) for i, _ in chain]
+    return _write_tum_and_kitti(directory, seq.name, seq.dataset, stamps, [m for _, m in chain])
+
+
+def _stamp(frame: Frame, i: int) -> float:
+    """The timestamp of ``frame`` (index ``i``) in seconds, or its index where the dataset has none."""
+    return float(i) if frame.timestamp is None else float(frame.timestamp)
+
+
+def _write_tum_and_kitti(directory: Path, name: str, dataset: str, stamps: SequenceABC[float],
+                         poses: SequenceABC[np.ndarray]) -> list[Path]:
+    """``<name>.tum``, and ``<name>.kitti`` for the KITTI formats; returns the paths written."""
+    written = [directory / f"{name}.tum"]
     write_text(written[0], tum_lines(stamps, poses))
-    if seq.dataset in KITTI_FORMATS:
-        written.append(directory / f"{seq.name}.kitti")
+    if dataset in KITTI_FORMATS:
+        written.append(directory / f"{name}.kitti")
         write_text(written[1], kitti_lines(poses))
     return written
 
@@ -99,16 +106,11 @@ def write_ground_truth_trajectory(directory: Path, gt_seq: Sequence) -> list[Pat
     """``<directory>/<sequence>.tum`` (and ``.kitti``) of the ground-truth world_from_cam, for
     ``evo_rpe tum GT EST`` beside the estimates; nothing when a frame has no ground-truth pose."""
     poses, stamps = [], []
-    for i, frame in enumerate(gt_seq.frames):
+    for i, frame in enumerate(gt_seq.frames):  # one pass: lazy frames are decoded on each access
         if frame.world_from_cam is None:
             return []
         poses.append(frame.world_from_cam)
-        stamps.append(float(i) if frame.timestamp is None else float(frame.timestamp))
+        stamps.append(_stamp(frame, i))
     if len(poses) < 2:
         return []
-    written = [directory / f"{gt_seq.name}.tum"]
-    write_text(written[0], tum_lines(stamps, poses))
-    if gt_seq.dataset in KITTI_FORMATS:
-        written.append(directory / f"{gt_seq.name}.kitti")
-        write_text(written[1], kitti_lines(poses))
-    return written
+    return _write_tum_and_kitti(directory, gt_seq.name, gt_seq.dataset, stamps, poses)

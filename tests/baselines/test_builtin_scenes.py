@@ -6,14 +6,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+
+from sfmbench_test_pose_checks import pair_errors
 
 from sfmbench.baselines.colmap import Colmap
 from sfmbench.baselines.floors import FullMask
 from sfmbench.baselines.motion_seg import ClassicalMotionSeg
 from sfmbench.baselines.opencv_rgbd import OpenCVRGBD
 from sfmbench.baselines.opencv_vo import OpenCVVO
-from sfmbench.geometry.transforms import se3_inverse
 from sfmbench.models.base import FitContext
 
 CTX = FitContext(seed=0)
@@ -29,20 +29,6 @@ def builtin(tmp_path_factory):
     return {fmt: (roots[fmt], load_dataset(fmt, roots[fmt])) for fmt in FORMATS}
 
 
-def _pair_errors(seq, preds):
-    """Per pair: (rotation error deg, translation direction error deg, translation error m)."""
-    w = [f.world_from_cam for f in seq.frames]
-    out = []
-    for i, p in enumerate(preds[:-1]):
-        gt = se3_inverse(w[i + 1]) @ w[i]
-        e = p.cam1_from_cam0
-        rot = float(np.degrees(Rotation.from_matrix(e[:3, :3].T @ gt[:3, :3]).magnitude()))
-        n = np.linalg.norm(e[:3, 3]) * np.linalg.norm(gt[:3, 3])
-        tdir = float(np.degrees(np.arccos(np.clip(e[:3, 3] @ gt[:3, 3] / n, -1, 1)))) if n > 0 else 90.0
-        out.append((rot, tdir, float(np.linalg.norm(e[:3, 3] - gt[:3, 3]))))
-    return np.array(out)
-
-
 def _silog(pred_depth, true_depth):
     ok = (pred_depth > 0) & (true_depth > 0)
     d = np.log(pred_depth[ok]) - np.log(true_depth[ok])
@@ -54,7 +40,7 @@ def _room(builtin, suffix):
 
 
 def test_vo_on_street_drives(builtin):
-    errs = np.concatenate([_pair_errors(seq, OpenCVVO().predict(seq, CTX)) for seq in builtin["kitti_raw"][1]])
+    errs = np.concatenate([pair_errors(seq, OpenCVVO().predict(seq, CTX)) for seq in builtin["kitti_raw"][1]])
     assert len(errs) == 9
     # median over the 9 pairs: measured 0.16 deg rotation, 3.4 deg direction; the worst pair
     # (drive 1, moving trucks over 23 % of the frame) is 4.8 / 74 deg, see the masked test.
@@ -69,15 +55,15 @@ def test_vo_with_true_motion_masks_fixes_the_moving_truck_pair(builtin):
     for f in seq.frames:
         with np.load(gt_dir / f"{f.name}.npz") as z:
             masks.append(np.isin(z["body_id"], np.flatnonzero(z["moving"])).astype(np.float32))
-    plain = _pair_errors(seq, OpenCVVO().predict(seq, CTX))
-    masked = _pair_errors(seq, OpenCVVO().predict(seq, CTX, motion_masks=masks))
+    plain = pair_errors(seq, OpenCVVO().predict(seq, CTX))
+    masked = pair_errors(seq, OpenCVVO().predict(seq, CTX, motion_masks=masks))
     assert plain[0, 1] > 30.0            # measured 74 deg
     assert masked[0, 0] < 0.5 and masked[0, 1] < 6.0   # measured 0.09 / 2.7 deg
 
 
 def test_vo_metric_with_depth_on_rooms(builtin):
     for seq in builtin["tum_rgbd"][1]:
-        errs = _pair_errors(seq, OpenCVVO(scale="depth_pnp").predict(seq, CTX))
+        errs = pair_errors(seq, OpenCVVO(scale="depth_pnp").predict(seq, CTX))
         assert errs[:, 0].max() < 0.1      # measured <= 0.054 deg
         assert errs[:, 2].max() < 0.003    # measured <= 1.6 mm (steps of 2-37 mm)
 
@@ -90,7 +76,7 @@ def test_vo_rotation_only_option_on_the_rotating_room(builtin):
         assert a.info["degenerate"] and a.info["reason"] == "near_zero_translation"
         assert np.array_equal(a.cam1_from_cam0, np.eye(4))
         assert b.info["rotation_only"] is True and np.all(b.cam1_from_cam0[:3, 3] == 0)
-    assert _pair_errors(seq, rot_only)[:, 0].max() < 0.15   # measured <= 0.083 (identity: 1.8-1.9)
+    assert pair_errors(seq, rot_only)[:, 0].max() < 0.15   # measured <= 0.083 (identity: 1.8-1.9)
 
 
 def test_vo_sparse_depth_on_a_room(builtin):
@@ -101,7 +87,7 @@ def test_vo_sparse_depth_on_a_room(builtin):
 
 def test_rgbd_odometry_on_rooms(builtin):
     for seq in builtin["tum_rgbd"][1]:
-        errs = _pair_errors(seq, OpenCVRGBD().predict(seq, CTX))
+        errs = pair_errors(seq, OpenCVRGBD().predict(seq, CTX))
         assert errs[:, 0].max() < 0.01 and errs[:, 2].max() < 0.001   # measured <= 0.002 deg, 0.2 mm
 
 
@@ -109,7 +95,7 @@ def test_colmap_registers_a_textured_room_and_matches_truth(builtin):
     seq = _room(builtin, "_teddy")
     preds = Colmap(scale="gt_sequence").predict(seq, CTX)
     assert preds[0].info["n_registered"] == len(seq) and preds[0].info["unregistered"] == []
-    errs = _pair_errors(seq, preds)
+    errs = pair_errors(seq, preds)
     assert errs[:, 0].max() < 0.3 and errs[:, 1].max() < 8.0   # measured <= 0.13 deg, <= 5.3 deg
     assert errs[:, 2].max() < 0.005                            # measured <= 2.3 mm after gt_sequence
     assert max(_silog(p.depth, f.depth) for p, f in zip(preds, seq.frames)) < 0.08   # measured 0.029-0.049

@@ -3,11 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+from sfmbench_test_pose_checks import angle_deg, direction_deg, gt_pairs
 
 from sfmbench.baselines.colmap import Colmap, check_pycolmap_version
 from sfmbench.errors import InputError, PluginError
-from sfmbench.geometry.transforms import se3_inverse
 from sfmbench.models.base import FitContext
 from sfmbench.types import Intrinsics, Sequence
 
@@ -20,17 +19,8 @@ KITTI_ROT_VS_OXTS_DEG = 0.1   # 7-frame run measured <= 0.026 deg; this test use
 KITTI_DEPTH_MEDREL = 0.05     # vs LiDAR after median scaling: 7-frame run measured 0.006-0.014
 
 
-def _angle_deg(R):
-    return float(np.degrees(Rotation.from_matrix(R).magnitude()))
-
-
-def _dir_deg(a, b):
-    return float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1))))
-
-
 def _gt_pairs(seq):
-    w = [f.world_from_cam for f in seq.frames]
-    return [se3_inverse(w[i + 1]) @ w[i] for i in range(len(w) - 1)]
+    return gt_pairs([f.world_from_cam for f in seq.frames])
 
 
 @pytest.fixture(scope="module")
@@ -48,8 +38,8 @@ def test_registers_every_frame_and_matches_truth(box_room, box_run):
     assert info["model_sizes"] == [5] and info["matching"] == "exhaustive"
     for pred, gt in zip(preds[:-1], _gt_pairs(box_room)):
         est = pred.cam1_from_cam0
-        assert _angle_deg(est[:3, :3].T @ gt[:3, :3]) < BOX_ROT_DEG
-        assert _dir_deg(est[:3, 3], gt[:3, 3]) < BOX_TDIR_DEG
+        assert angle_deg(est[:3, :3].T @ gt[:3, :3]) < BOX_ROT_DEG
+        assert direction_deg(est[:3, 3], gt[:3, 3]) < BOX_TDIR_DEG
         assert np.linalg.norm(est[:3, 3]) == pytest.approx(np.linalg.norm(gt[:3, 3]), rel=BOX_GT_SEQ_NORM_REL)
     assert preds[-1].cam1_from_cam0 is None
 
@@ -89,8 +79,8 @@ def test_moving_object_breaks_colmap_until_masked(box_room_moving):
     masks = [(f.instance_mask > 0).astype(np.float32) for f in seq.frames]
     plain = Colmap().predict(seq, FitContext(seed=0))
     masked = Colmap().predict(seq, FitContext(seed=0), motion_masks=masks)
-    err_plain = max(_dir_deg(p.cam1_from_cam0[:3, 3], g[:3, 3]) for p, g in zip(plain[:-1], gts))
-    err_masked = max(_dir_deg(p.cam1_from_cam0[:3, 3], g[:3, 3]) for p, g in zip(masked[:-1], gts))
+    err_plain = max(direction_deg(p.cam1_from_cam0[:3, 3], g[:3, 3]) for p, g in zip(plain[:-1], gts))
+    err_masked = max(direction_deg(p.cam1_from_cam0[:3, 3], g[:3, 3]) for p, g in zip(masked[:-1], gts))
     assert err_plain > 20.0      # measured 59 deg: the textured sphere dominates the matches
     assert err_masked < 8.0      # measured 4.7 and 2.0 deg
     for pred, frame in zip(masked, seq.frames):
@@ -105,9 +95,8 @@ def test_kitti_three_frames_agree_with_oxts_and_lidar(kitti_sequence, kitti_oxts
     preds = Colmap().predict(seq, FitContext(seed=0))
     assert preds[0].info["n_registered"] == 3
     w = kitti_oxts_world_from_cam2[pick]
-    for i, pred in enumerate(preds[:-1]):
-        gt = se3_inverse(w[i + 1]) @ w[i]
-        assert _angle_deg(pred.cam1_from_cam0[:3, :3].T @ gt[:3, :3]) < KITTI_ROT_VS_OXTS_DEG
+    for pred, gt in zip(preds[:-1], gt_pairs(w)):
+        assert angle_deg(pred.cam1_from_cam0[:3, :3].T @ gt[:3, :3]) < KITTI_ROT_VS_OXTS_DEG
     ratios = []   # one reconstruction, one scale: pooled over the frames
     for pred, frame in zip(preds, seq.frames):
         shared = (pred.depth > 0) & (frame.depth > 0)
@@ -147,7 +136,7 @@ def test_two_frame_sequence(box_room):
     gt = _gt_pairs(seq)[0]
     est = preds[0].cam1_from_cam0
     assert preds[0].info["n_registered"] == 2
-    assert _angle_deg(est[:3, :3].T @ gt[:3, :3]) < BOX_ROT_DEG        # measured 0.008 deg
+    assert angle_deg(est[:3, :3].T @ gt[:3, :3]) < BOX_ROT_DEG        # measured 0.008 deg
     assert np.linalg.norm(est[:3, 3] - gt[:3, 3]) < 0.02                # gt_norm: measured 0.001 m
     assert preds[1].cam1_from_cam0 is None and (preds[0].depth > 0).sum() > 50
 

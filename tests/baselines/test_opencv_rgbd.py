@@ -3,11 +3,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+
+from sfmbench_test_pose_checks import pair_errors
 
 from sfmbench.baselines.opencv_rgbd import OpenCVRGBD, check_opencv_odometry
 from sfmbench.errors import PluginError
-from sfmbench.geometry.transforms import se3_inverse
 from sfmbench.models.base import FitContext
 from sfmbench.types import Frame, Intrinsics, Sequence
 
@@ -18,14 +18,8 @@ MOVING_MASKED_TRANS_M = 0.002   # measured 0.6 mm with the sphere masked (6-7 mm
 
 
 def _errors(seq, preds):
-    w = [f.world_from_cam for f in seq.frames]
-    out = []
-    for i, p in enumerate(preds[:-1]):
-        gt = se3_inverse(w[i + 1]) @ w[i]
-        e = p.cam1_from_cam0
-        out.append((float(np.degrees(Rotation.from_matrix(e[:3, :3].T @ gt[:3, :3]).magnitude())),
-                    float(np.linalg.norm(e[:3, 3] - gt[:3, 3]))))
-    return out
+    """Per pair: (rotation error deg, translation error m)."""
+    return [(float(rot), float(trans)) for rot, _, trans in pair_errors(seq, preds)]
 
 
 def test_metric_pose_on_box_room(box_room):

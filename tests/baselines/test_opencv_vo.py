@@ -3,11 +3,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+from sfmbench_test_pose_checks import angle_deg, direction_deg, gt_pairs
 
 from sfmbench.baselines.opencv_vo import (OpenCVVO, rotation_compensated_parallax, sparse_depth_map,
                                           triangulate)
-from sfmbench.geometry.transforms import axis_angle_to_rotmat, make_se3, se3_inverse
+from sfmbench.geometry.transforms import axis_angle_to_rotmat, make_se3
 from sfmbench.models.base import FitContext
 from sfmbench.types import Sequence
 
@@ -28,39 +28,26 @@ BOX_PNP_TRANS_M = 0.01             # metric translation error with depth: measur
 BOX_DEPTH_MEDREL = 0.05            # median relative depth error after median scaling
 
 
-def _angle_deg(R: np.ndarray) -> float:
-    return float(np.degrees(Rotation.from_matrix(R).magnitude()))
-
-
-def _dir_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
-    cos = float(a @ b / np.linalg.norm(a) / np.linalg.norm(b))
-    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
-
-
-def _gt_pairs(world_from_cam):
-    return [se3_inverse(world_from_cam[i + 1]) @ world_from_cam[i] for i in range(len(world_from_cam) - 1)]
-
-
 @pytest.fixture(scope="module")
 def kitti_preds(kitti_sequence):
     return OpenCVVO().predict(kitti_sequence, CTX)
 
 
 def test_kitti_rotation_and_direction_agree_with_oxts(kitti_preds, kitti_oxts_world_from_cam2):
-    gts = _gt_pairs(kitti_oxts_world_from_cam2)
+    gts = gt_pairs(kitti_oxts_world_from_cam2)
     assert len(kitti_preds) == 7 and kitti_preds[-1].cam1_from_cam0 is None
     for pred, gt in zip(kitti_preds[:-1], gts):
         assert pred.info["degenerate"] is False
         est = pred.cam1_from_cam0
-        assert _angle_deg(est[:3, :3].T @ gt[:3, :3]) < KITTI_ROT_VS_OXTS_DEG
-        assert _dir_angle_deg(est[:3, 3], gt[:3, 3]) < KITTI_TDIR_VS_OXTS_DEG
+        assert angle_deg(est[:3, :3].T @ gt[:3, :3]) < KITTI_ROT_VS_OXTS_DEG
+        assert direction_deg(est[:3, 3], gt[:3, 3]) < KITTI_TDIR_VS_OXTS_DEG
         assert np.linalg.norm(est[:3, 3]) == pytest.approx(1.0)  # scale protocol "none": unit norm
 
 
 def test_kitti_rotation_agrees_with_poses_txt(kitti_preds, kitti_sequence):
-    gts = _gt_pairs([f.world_from_cam for f in kitti_sequence.frames])
+    gts = gt_pairs([f.world_from_cam for f in kitti_sequence.frames])
     for pred, gt in zip(kitti_preds[:-1], gts):
-        assert _angle_deg(pred.cam1_from_cam0[:3, :3].T @ gt[:3, :3]) < KITTI_ROT_VS_POSES_TXT_DEG
+        assert angle_deg(pred.cam1_from_cam0[:3, :3].T @ gt[:3, :3]) < KITTI_ROT_VS_POSES_TXT_DEG
         # forward driving: the camera moves along +z, so points move to -z in the next camera
         assert pred.cam1_from_cam0[2, 3] < -0.99
 
@@ -81,12 +68,12 @@ def test_kitti_sparse_depth_agrees_with_lidar(kitti_preds, kitti_sequence):
 @pytest.mark.parametrize("scale", ["none", "gt_norm", "depth_pnp"])
 def test_box_room_pose_and_depth(box_room, scale):
     preds = OpenCVVO(scale=scale).predict(box_room, CTX)
-    gts = _gt_pairs([f.world_from_cam for f in box_room.frames])
+    gts = gt_pairs([f.world_from_cam for f in box_room.frames])
     for i, (pred, gt) in enumerate(zip(preds[:-1], gts)):
         est = pred.cam1_from_cam0
         assert pred.info["degenerate"] is False and pred.info["scale_protocol"] == scale
-        assert _angle_deg(est[:3, :3].T @ gt[:3, :3]) < BOX_ROT_DEG
-        assert _dir_angle_deg(est[:3, 3], gt[:3, 3]) < BOX_TDIR_DEG
+        assert angle_deg(est[:3, :3].T @ gt[:3, :3]) < BOX_ROT_DEG
+        assert direction_deg(est[:3, 3], gt[:3, 3]) < BOX_TDIR_DEG
         true_norm = np.linalg.norm(gt[:3, 3])
         if scale == "none":
             assert np.linalg.norm(est[:3, 3]) == pytest.approx(1.0)
@@ -106,15 +93,15 @@ def test_box_room_pose_and_depth(box_room, scale):
 
 def test_motion_masks_keep_features_off_the_moving_object(box_room_moving):
     seq = box_room_moving
-    gts = _gt_pairs([f.world_from_cam for f in seq.frames])
+    gts = gt_pairs([f.world_from_cam for f in seq.frames])
     masks = [(f.instance_mask > 0).astype(np.float32) for f in seq.frames]
     plain = OpenCVVO().predict(seq, CTX)
     masked = OpenCVVO().predict(seq, CTX, motion_masks=masks)
     via_ctx = OpenCVVO().predict(seq, FitContext(seed=0, options={"motion_masks": masks}))
     for a, b in zip(masked, via_ctx):
         assert np.array_equal(a.depth, b.depth)
-    err_plain = [_dir_angle_deg(p.cam1_from_cam0[:3, 3], g[:3, 3]) for p, g in zip(plain[:-1], gts)]
-    err_masked = [_dir_angle_deg(p.cam1_from_cam0[:3, 3], g[:3, 3]) for p, g in zip(masked[:-1], gts)]
+    err_plain = [direction_deg(p.cam1_from_cam0[:3, 3], g[:3, 3]) for p, g in zip(plain[:-1], gts)]
+    err_masked = [direction_deg(p.cam1_from_cam0[:3, 3], g[:3, 3]) for p, g in zip(masked[:-1], gts)]
     assert max(err_masked) < 2.0             # measured 1.15 and 0.35 deg (unmasked: 7.1 and 1.4)
     assert sum(err_masked) < sum(err_plain)
     for pred, frame in zip(masked, seq.frames):
@@ -123,9 +110,9 @@ def test_motion_masks_keep_features_off_the_moving_object(box_room_moving):
 
 def test_orb_option_runs(box_room):
     preds = OpenCVVO(feature="orb").predict(box_room, CTX)
-    gts = _gt_pairs([f.world_from_cam for f in box_room.frames])
+    gts = gt_pairs([f.world_from_cam for f in box_room.frames])
     for pred, gt in zip(preds[:-1], gts):
-        assert _angle_deg(pred.cam1_from_cam0[:3, :3].T @ gt[:3, :3]) < 1.0
+        assert angle_deg(pred.cam1_from_cam0[:3, :3].T @ gt[:3, :3]) < 1.0
 
 
 def test_deterministic_for_a_seed(box_room):
@@ -229,11 +216,11 @@ def test_kitti_through_the_loader(kitti_raw_tiny, kitti_sequence, kitti_oxts_wor
 
     (seq,) = load_dataset("kitti_raw", kitti_raw_tiny)
     assert seq.intrinsics == kitti_sequence.intrinsics and len(seq) == len(kitti_sequence)
-    ours = _gt_pairs(kitti_oxts_world_from_cam2)
-    theirs = _gt_pairs([f.world_from_cam for f in seq.frames])
+    ours = gt_pairs(kitti_oxts_world_from_cam2)
+    theirs = gt_pairs([f.world_from_cam for f in seq.frames])
     for a, b, pred in zip(ours, theirs, kitti_preds):
         np.testing.assert_allclose(a, b, atol=1e-4)   # measured 7e-6
-        assert _angle_deg(pred.cam1_from_cam0[:3, :3].T @ b[:3, :3]) < KITTI_ROT_VS_OXTS_DEG
+        assert angle_deg(pred.cam1_from_cam0[:3, :3].T @ b[:3, :3]) < KITTI_ROT_VS_OXTS_DEG
     for mine, loaded in zip(kitti_sequence.frames, seq.frames):
         assert np.array_equal(mine.image, loaded.image)
         np.testing.assert_allclose(np.nan_to_num(loaded.depth), mine.depth, atol=1e-3)
