@@ -147,6 +147,19 @@ def test_conv_encoder_pose_net_is_the_cpu_default_and_starts_at_the_prior():
         make_config("cpu_small", "seq_masks", pose_net="resnet")
 
 
+def test_seq_nomasks_with_the_conv_pose_encoder_builds_no_unused_trunk():
+    """Nothing reads the motion U-Net without masks, camera pivot or FC pose head: not built."""
+    nomasks = MotionNet(make_config("cpu_small", "seq_nomasks", height=H, width=W))
+    assert nomasks.trunk is None and nomasks.pivot_heat is None and nomasks.mask_head is None
+    with torch.no_grad():
+        out = nomasks(torch.rand(2, 6, H, W), G.normalized_intrinsics_tensor(None, 2), step=0)
+    assert out.masks.shape == (2, 0, H, W) and out.obj_rot.shape == (2, 0, 3, 3)
+    assert torch.equal(out.cam_pivot, torch.zeros(2, 3))
+    # the trunk is there whenever something reads it
+    for variant, over in (("seq_masks", {}), ("seq_nomasks", {"camera_pivot": True}), ("seq_nomasks", {"pose_net": "unet_fc"})):
+        assert MotionNet(make_config("cpu_small", variant, height=H, width=W, **over)).trunk is not None, (variant, over)
+
+
 def test_normalized_disparity_fixes_the_mean_disparity_at_every_scale():
     torch.manual_seed(0)
     cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, normalize_disparity=True)

@@ -59,7 +59,7 @@ DEFAULT_STEPS = 1500
 #: Bumped whenever code changes what training produces for the same configuration (network
 #: initialisation, loss details); part of ``config()``, so cached results and checkpoints of
 #: older code are not reused.
-SFMNET_CODE_VERSION = 3
+SFMNET_CODE_VERSION = 4
 _PRESET_OF_PROFILE = {"smoke": "cpu_small", "default": "cpu_small", "paper": "paper"}
 
 

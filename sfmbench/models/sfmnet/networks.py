@@ -178,30 +178,34 @@ class MotionNet(nn.Module):
         self.cfg = cfg
         self.k = cfg.k
         widths = cfg.motion_widths
-        self.trunk = UNet(6, widths, norm=cfg.motion_batchnorm, act=cfg.motion_activation)
-        self.fc = nn.Sequential(nn.Linear(widths[-1], cfg.fc_width), _activation(cfg.motion_activation),
-                                nn.Linear(cfg.fc_width, cfg.fc_width), _activation(cfg.motion_activation))
+        conv_pose = cfg.pose_net == "conv_encoder"
+        # The U-Net trunk feeds the masks, the pivot heat maps and the "unet_fc" pose head; with
+        # the conv pose encoder, no masks and no camera pivot (seq_nomasks in the CPU preset)
+        # nothing reads it, so it is not built (and costs no time).
+        self.trunk = (UNet(6, widths, norm=cfg.motion_batchnorm, act=cfg.motion_activation)
+                      if self.k or cfg.camera_pivot or not conv_pose else None)
         n_motions = 1 + self.k
         self.n_motions = n_motions
         # per motion: 3 sines, 3 translation, 1 pivot depth
-        self.pose_encoder = None
-        if cfg.pose_net == "conv_encoder":
-            self.fc = None
+        self.fc = self.pose_encoder = None
+        if conv_pose:
             self.pose_encoder = PoseEncoder(6, cfg.pose_widths, cfg.motion_activation)
             self.motion_head = nn.Conv2d(cfg.pose_widths[-1], n_motions * 7, 1)
         else:
+            self.fc = nn.Sequential(nn.Linear(widths[-1], cfg.fc_width), _activation(cfg.motion_activation),
+                                    nn.Linear(cfg.fc_width, cfg.fc_width), _activation(cfg.motion_activation))
             self.motion_head = nn.Linear(cfg.fc_width, n_motions * 7)
         nn.init.zeros_(self.motion_head.weight)
         nn.init.zeros_(self.motion_head.bias)
-        self.pivot_heat = nn.Conv2d(widths[0], n_motions, 1)
+        self.pivot_heat = nn.Conv2d(widths[0], n_motions, 1) if self.trunk is not None else None
         self.mask_head = nn.Conv2d(widths[0], self.k, 1) if self.k else None
         if self.mask_head is not None:
             nn.init.constant_(self.mask_head.bias, cfg.mask_init_logit)
         # He initialisation of the trunk and the FC layers: with PyTorch's default init and no
         # batch norm the pooled features varied across inputs by ~1e-6 and the predicted motion
         # stayed the same for every pair through training.
-        extra = self.fc if self.fc is not None else self.pose_encoder
-        for m in list(self.trunk.modules()) + list(extra.modules()):
+        he = [mod for mod in (self.trunk, self.fc, self.pose_encoder) if mod is not None]
+        for m in [m for mod in he for m in mod.modules()]:
             if isinstance(m, (nn.Conv2d, nn.Linear)):
                 nn.init.kaiming_normal_(m.weight, a=LEAKY_SLOPE if cfg.motion_activation == "leaky_relu" else 0.0,
                                         nonlinearity="leaky_relu")
@@ -217,7 +221,7 @@ class MotionNet(nn.Module):
         if c != 6:
             raise ValueError(f"pair must be (B, 6, H, W), got {tuple(pair.shape)}")
         cfg = self.cfg
-        bottom, feats = self.trunk(pair - 0.5)
+        bottom, feats = self.trunk(pair - 0.5) if self.trunk is not None else (None, None)
         if self.pose_encoder is not None:
             raw = self.motion_head(self.pose_encoder(pair - 0.5)).mean(dim=(2, 3)).view(b, self.n_motions, 7)
         else:
@@ -228,14 +232,17 @@ class MotionNet(nn.Module):
         trans = scale * raw[..., 3:6]
         trans = torch.cat([trans[:, :1] + self.translation_prior.to(pair.dtype), trans[:, 1:]], dim=1)
         pivot_z = F.softplus(raw[..., 6]) + PIVOT_DEPTH_OFFSET_M  # (B, M)
-        # pivots: softmax heat map -> expected pixel -> back-projected at pivot_z
-        heat = self.pivot_heat(feats[0]).view(b, self.n_motions, h * w).softmax(dim=-1)
-        grid = G.pixel_grid(h, w, device=pair.device, dtype=pair.dtype).view(2, h * w)
-        exp_xy = torch.einsum("bmn,cn->bmc", heat, grid)  # (B, M, 2) pixels
-        cx, cy, fx, fy = (intr_n[:, i].view(b, 1) for i in range(4))
-        px = (exp_xy[..., 0] / w - cx) / fx * pivot_z
-        py = (exp_xy[..., 1] / h - cy) / fy * pivot_z
-        pivots = torch.stack([px, py, pivot_z], dim=-1)
+        if self.pivot_heat is not None:
+            # pivots: softmax heat map -> expected pixel -> back-projected at pivot_z
+            heat = self.pivot_heat(feats[0]).view(b, self.n_motions, h * w).softmax(dim=-1)
+            grid = G.pixel_grid(h, w, device=pair.device, dtype=pair.dtype).view(2, h * w)
+            exp_xy = torch.einsum("bmn,cn->bmc", heat, grid)  # (B, M, 2) pixels
+            cx, cy, fx, fy = (intr_n[:, i].view(b, 1) for i in range(4))
+            px = (exp_xy[..., 0] / w - cx) / fx * pivot_z
+            py = (exp_xy[..., 1] / h - cy) / fy * pivot_z
+            pivots = torch.stack([px, py, pivot_z], dim=-1)
+        else:  # only the camera motion, whose pivot is off (zeroed below)
+            pivots = torch.stack([pivot_z, pivot_z, pivot_z], dim=-1)
         if not cfg.camera_pivot:
             # multiplied by zero rather than replaced, so every parameter stays in the graph
             # (DistributedDataParallel requires a gradient for each one)
