@@ -169,7 +169,7 @@ def test_warm_start_copies_the_structure_net_and_freezing_keeps_it(street, tmp_p
                               init_structure_from=stereo)
     for name, p in model.structure.named_parameters():  # weights untouched (BN statistics may move)
         assert torch.equal(p.detach(), src[f"structure.{name}"]), name
-    init = SfMNet_motion_init(frozen, seed=1)
+    init = _motion_init(frozen, seed=1)
     assert any(not torch.equal(p.detach(), init[n]) for n, p in model.motion.named_parameters())
     ckpt = read_checkpoint(path)
     assert len(ckpt["init_structure_sha256"]) == 64
@@ -185,7 +185,7 @@ def test_warm_start_copies_the_structure_net_and_freezing_keeps_it(street, tmp_p
         train(frozen, street, tmp_path / "bad", steps=1, progress=False, init_structure_from=wide)
 
 
-def SfMNet_motion_init(cfg, seed):
+def _motion_init(cfg, seed):
     """The motion net's weights at initialisation for ``seed`` (as train() builds them)."""
     from sfmbench.models.sfmnet.networks import SfMNet
 

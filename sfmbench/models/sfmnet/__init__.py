@@ -37,8 +37,9 @@ Choices where the paper leaves one open (all named options in :class:`.config.Sf
   constant-depth floor but above the layout prior (benchmarks/sfmnet_learning.py).
 * Learning rate x0.1 for the last 30 % of the steps in the CPU preset (``lr_decay_at``).
 * Mask logits start at ``mask_init_logit`` (-2: masks ~0.12) and are multiplied by
-  ``min(5, 1 + 1e-3 step)``. Known weakness (measured): with -2 the masks collapse to zero on
-  the built-in streets; with 0 they stay alive but the camera translation collapses.
+  ``min(5, 1 + 1e-3 step)``. Known weakness (measured): with -2 the masks collapsed to zero on
+  the built-in streets for one initialisation; with 0 they stay alive but the camera
+  translation collapses; in no setting tried do they help on moving-object pixels.
 * Sequence variants' warm start (method option ``warm_start="stereo"``): the structure net
   starts from ``sfmnet_stereo``; off by default (the paper's rows are fully self-supervised).
 """

@@ -110,8 +110,9 @@ class SfMNetConfig:
     rotation_scale: float = 0.01
     #: mask logits multiplied by min(mask_logit_max, 1 + mask_logit_growth * step)
     #: initial mask logit (bias of the mask head); the growing logit factor multiplies it too,
-    #: so a negative start is driven to zero: -2 (sigmoid 0.12, "most pixels static") ended
-    #: with every mask below 1e-3 after 1500 steps on the built-in streets
+    #: so a negative start is pushed towards zero: -2 (sigmoid 0.12, "most pixels static") ended
+    #: with every mask below 1e-3 after 1500 steps on the built-in streets for one initialisation
+    #: (another kept 39 % of the pixels masked)
     mask_init_logit: float = -2.0
     mask_logit_growth: float = 1e-3
     mask_logit_max: float = 5.0
