@@ -44,12 +44,17 @@ _PRIOR = "motion prior: t = (0,0,-0.6 m) + 0.05 x net"
 #: and is frozen for the first WARM_FROZEN_STEPS steps while the pose network catches up
 WARM_FROZEN_STEPS = 200
 _WARM = {"warm_start": "stereo", "overrides": {**_NO_PRIOR, "structure_frozen_steps": WARM_FROZEN_STEPS}}
+#: stereo pairs in the loss beside the temporal pair (monodepth2's "MS"): no motion prior
+_STEREO_LOSS = {**_NO_PRIOR, "weights": {"photometric_stereo": 1.0}}
+_STEREO_LOSS_USES = "stereo pairs in the loss (known baseline)"
 RUNS: dict[str, tuple[str, dict, str]] = {
     "stereo": ("sfmnet_stereo", {}, "stereo baseline (known)"),
     "seq_nomasks": ("sfmnet_seq_nomasks", {"overrides": _NO_PRIOR}, "none (fully self-supervised)"),
     "seq_masks": ("sfmnet_seq_masks", {"overrides": _NO_PRIOR}, "none (fully self-supervised)"),
     "seq_nomasks_stereo_init": ("sfmnet_seq_nomasks", _WARM, "structure net warm-started by the stereo variant"),
     "seq_masks_stereo_init": ("sfmnet_seq_masks", _WARM, "structure net warm-started by the stereo variant"),
+    "seq_nomasks_stereo_loss": ("sfmnet_seq_nomasks", {"overrides": _STEREO_LOSS}, _STEREO_LOSS_USES),
+    "seq_masks_stereo_loss": ("sfmnet_seq_masks", {"overrides": _STEREO_LOSS}, _STEREO_LOSS_USES),
     "seq_nomasks_prior": ("sfmnet_seq_nomasks", {}, _PRIOR),
     "seq_masks_prior": ("sfmnet_seq_masks", {}, _PRIOR),
     "seq_nomasks_unet_fc": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "pose_net": "unet_fc"}},

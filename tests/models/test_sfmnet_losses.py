@@ -161,3 +161,54 @@ def test_flip_augmentation_keeps_geometry_consistent(street):
     st = augment_pair(st_ds[0], True, torch.Generator().manual_seed(flipped))
     assert torch.equal(st["depth_t"], torch.zeros_like(st["depth_t"]))
     np.testing.assert_allclose(st["intr_n"][0].item(), (W - 1) / W - st_ds[0]["intr_n"][0].item(), atol=1e-7)
+
+
+def test_stereo_term_of_sequence_pairs_reaches_the_floor_with_true_depth(street):
+    """Sequence pairs built with_right carry the right frame and the rig; the photometric_stereo
+    term is at the resampling floor for the true depth, well above it for a wrong one, and it
+    stays consistent under the flip augmentation (the mirrored partner sits at -baseline)."""
+    from sfmbench.models.sfmnet.config import make_config
+    from sfmbench.models.sfmnet.data import augment_pair
+
+    ds = SequencePairs([street], H, W, with_right=True)
+    assert set(ds[0]) >= {"image_r", "right_from_left", "stereo_valid"} and float(ds[0]["stereo_valid"]) == 1.0
+    np.testing.assert_allclose(ds[0]["right_from_left"].numpy(), street.right_from_left, atol=1e-7)
+    assert "image_r" not in SequencePairs([street], H, W)[0]  # the plain dataset is unchanged
+    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, multi_scale=False, ssim=False,
+                      weights={"photometric_stereo": 1.0, "smooth_disp_edge": 0.0})
+    flipped = next(seed for seed in range(100) if float(torch.rand(4, generator=torch.Generator().manual_seed(seed))[0]) < 0.5)
+    for sample in (ds[0], augment_pair(ds[0], False, torch.Generator().manual_seed(flipped))):
+        batch = {k: v.unsqueeze(0).double() for k, v in sample.items()}
+        motion = _zero_motion(batch)
+        terms = {f: L.sfmnet_losses(cfg, batch, [batch["depth_t"] * f], motion)[1]["photometric_stereo"]
+                 for f in (1.0, 0.5, 2.0)}
+        assert terms[1.0] < 0.02 and terms[1.0] < 0.5 * min(terms[0.5], terms[2.0]), terms
+    # pairs without a right partner do not count (the mean over no pixel is 0)
+    batch = {k: v.unsqueeze(0).double() for k, v in ds[0].items()} | {"stereo_valid": torch.zeros(1, dtype=torch.float64)}
+    assert L.sfmnet_losses(cfg, batch, [batch["depth_t"] * 2.0], _zero_motion(batch))[1]["photometric_stereo"] == 0.0
+    plain = {k: v.unsqueeze(0).double() for k, v in SequencePairs([street], H, W)[0].items()}
+    with pytest.raises(ValueError, match="image_r"):
+        L.sfmnet_losses(cfg, plain, [plain["depth_t"]], _zero_motion(plain))
+
+
+def _zero_motion(batch):
+    from sfmbench.models.sfmnet.networks import MotionOutput
+
+    z = lambda *shape: torch.zeros(*shape, dtype=torch.float64)  # noqa: E731
+    return MotionOutput(masks=z(1, 0, H, W), cam_rot=torch.eye(3, dtype=torch.float64)[None], cam_trans=z(1, 3),
+                        cam_pivot=z(1, 3), cam_sines=z(1, 3), obj_rot=z(1, 0, 3, 3), obj_trans=z(1, 0, 3),
+                        obj_pivot=z(1, 0, 3), obj_sines=z(1, 0, 3))
+
+
+def test_stereo_term_needs_right_frames(street):
+    import dataclasses
+
+    from sfmbench.errors import DatasetError
+    from sfmbench.models.sfmnet.data import make_dataset
+
+    mono = dataclasses.replace(street, right_frames=None)
+    ds = make_dataset("seq_nomasks", [street, mono], H, W, with_right=True)
+    valid = [float(s["stereo_valid"]) for s in ds.samples]
+    assert valid.count(1.0) == valid.count(0.0) == len(valid) // 2
+    with pytest.raises(DatasetError, match="right_frames"):
+        make_dataset("seq_nomasks", [mono], H, W, with_right=True)

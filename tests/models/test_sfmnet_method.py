@@ -101,6 +101,8 @@ def test_stereo_warm_start_is_named_and_reuses_the_stereo_fit(street, tmp_path):
     assert cfg["warm_start"]["kind"] == "stereo" and cfg["warm_start"]["model"]["name"] == "sfmnet_stereo"
     plain = create_model("sfmnet_seq_masks", profile="smoke", steps=2, overrides=SMALL)
     assert "warm_start" not in plain.config() and plain.supervision == frozenset({Supervision.NONE})
+    ms = create_model("sfmnet_seq_nomasks", profile="smoke", overrides={**SMALL, "weights": {"photometric_stereo": 1.0}})
+    assert ms.supervision == frozenset({Supervision.STEREO})  # right frames in the loss are named
     ctx = FitContext(seed=0, work_dir=str(tmp_path))
     # the stereo fit it starts from is the one sfmnet_stereo makes with the same settings
     stereo = create_model("sfmnet_stereo", profile="smoke", steps=2, overrides=SMALL)

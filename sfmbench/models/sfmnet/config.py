@@ -50,6 +50,10 @@ class LossWeights:
     """Weight of each loss term (0 switches it off)."""
 
     photometric: float = 1.0
+    #: sequence variants: photometric error of frame t against the right camera's frame t
+    #: warped with the known rig baseline (monodepth2's "MS" training, stereo pairs as
+    #: self-supervision beside the temporal pair; the table row must name the stereo pairs)
+    photometric_stereo: float = 0.0
     #: second-order depth smoothness (paper), on depth in metres
     smooth_depth2: float = 0.0
     #: edge-aware first-order smoothness of mean-normalised disparity (Godard et al.)

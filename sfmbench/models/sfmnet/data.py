@@ -9,7 +9,11 @@ Every sample is a dict of tensors (fixed keys, so the default collate works):
 * ``cam1_from_cam0``: (4, 4) known camera motion (stereo: right_from_left; sequences: from the
   ground-truth poses when both frames have them), ``cam_valid``: () 1.0 when known;
 * ``depth_t``: (1, H, W) ground-truth depth of frame t resized by nearest neighbour, 0 = none;
-* ``flow``: (2, H, W) ground-truth flow resized (vectors scaled), NaN = none.
+* ``flow``: (2, H, W) ground-truth flow resized (vectors scaled), NaN = none;
+* only in sequence pairs built ``with_right=True`` (a stereo term in the loss):
+  ``image_r`` (3, H, W) the right camera's frame t, ``right_from_left`` (4, 4) the known rig
+  transform (metres), ``stereo_valid`` () 1.0 where frame t has a right partner (else
+  ``image_r`` repeats ``image_t`` and the transform is the identity).
 
 Frames are decoded once at construction and kept as uint8 at the training resolution.
 """
@@ -95,8 +99,18 @@ class _PairDataset(Dataset):
         self.samples: list[dict[str, np.ndarray]] = []
 
     def _add(self, img0: np.ndarray, img1: np.ndarray, intr_n: np.ndarray, motion: np.ndarray | None,
-             depth: np.ndarray | None, flow: np.ndarray | None) -> None:
+             depth: np.ndarray | None, flow: np.ndarray | None,
+             right: tuple[np.ndarray | None, np.ndarray | None] | None = None) -> None:
+        """``right``: (right image of frame t or None, right_from_left or None) for pairs that
+        carry a stereo partner (every sample of a dataset has the same keys)."""
         h, w = self.height, self.width
+        extra = {}
+        if right is not None:
+            img_r, rig = right
+            ok = img_r is not None and rig is not None
+            extra = {"image_r": resize_image(img_r if ok else img0, w, h),
+                     "right_from_left": (np.asarray(rig) if ok else np.eye(4)).astype(np.float32),
+                     "stereo_valid": np.float32(ok)}
         self.samples.append({
             "image_t": resize_image(img0, w, h),
             "image_t1": resize_image(img1, w, h),
@@ -105,6 +119,7 @@ class _PairDataset(Dataset):
             "cam_valid": np.float32(motion is not None),
             "depth_t": resize_depth(depth, w, h),
             "flow": resize_flow(flow, w, h),
+            **extra,
         })
 
     def __len__(self) -> int:
@@ -112,6 +127,11 @@ class _PairDataset(Dataset):
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         s = self.samples[i]
+        extra = {}
+        if "image_r" in s:
+            extra = {"image_r": torch.from_numpy(s["image_r"]).permute(2, 0, 1).float() / 255.0,
+                     "right_from_left": torch.from_numpy(s["right_from_left"]),
+                     "stereo_valid": torch.tensor(float(s["stereo_valid"]))}
         return {
             "image_t": torch.from_numpy(s["image_t"]).permute(2, 0, 1).float() / 255.0,
             "image_t1": torch.from_numpy(s["image_t1"]).permute(2, 0, 1).float() / 255.0,
@@ -120,23 +140,34 @@ class _PairDataset(Dataset):
             "cam_valid": torch.tensor(float(s["cam_valid"])),
             "depth_t": torch.from_numpy(s["depth_t"]).unsqueeze(0),
             "flow": torch.from_numpy(s["flow"]).permute(2, 0, 1),
+            **extra,
         }
 
 
 class SequencePairs(_PairDataset):
-    """Consecutive frame pairs (t, t+1) of every sequence, resized to ``height`` x ``width``."""
+    """Consecutive frame pairs (t, t+1) of every sequence, resized to ``height`` x ``width``.
 
-    def __init__(self, sequences: SequenceABC[Sequence], height: int, width: int):
+    ``with_right``: each pair also carries the right camera's frame t and the rig transform
+    (``image_r``, ``right_from_left``, ``stereo_valid``; see the module docstring).
+    """
+
+    def __init__(self, sequences: SequenceABC[Sequence], height: int, width: int, with_right: bool = False):
         super().__init__(height, width)
         for seq in sequences:
             intr_n = normalized_intrinsics(seq.intrinsics, width, height)
             pairs = consecutive_pairs(seq)
+            rights = seq.right_frames if with_right and seq.baseline_m is not None else None
+            if rights is not None and len(rights) != len(seq.frames):
+                raise ValueError(f"{seq.name}: {len(rights)} right frames for {len(seq.frames)} left frames")
             cache: dict[int, Frame] = {}
             for i, j in pairs:
                 f0 = cache.pop(i, None) or seq.frames[i]
                 f1 = seq.frames[j]
                 cache[j] = f1
-                self._add(f0.image, f1.image, intr_n, relative_pose(f0, f1), f0.depth, f0.flow)
+                right = None
+                if with_right:
+                    right = (rights[i].image, seq.right_from_left) if rights is not None else (None, None)
+                self._add(f0.image, f1.image, intr_n, relative_pose(f0, f1), f0.depth, f0.flow, right)
 
 
 class StereoPairs(_PairDataset):
@@ -174,6 +205,8 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
 
     * sequences: both frames mirrored; camera motion ``S M S`` with ``S = diag(-1, 1, 1, 1)``;
       principal point ``cx -> w - 1 - cx``; ground-truth depth mirrored, flow mirrored with u negated;
+      a right image (``image_r``) mirrored too, its rig transform ``S M S`` (the mirrored
+      partner sits at -baseline along x);
     * stereo: the mirrored right image becomes the target and the mirrored left the source, so
       the source still sits at +baseline along x (``right_from_left`` unchanged); the target has
       no ground-truth depth then (zeros).
@@ -195,6 +228,9 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
             out["image_t"], out["image_t1"] = flip(sample["image_t"]), flip(sample["image_t1"])
             out["depth_t"] = flip(sample["depth_t"])
             out["cam1_from_cam0"] = _MIRROR_X @ sample["cam1_from_cam0"] @ _MIRROR_X
+            if "image_r" in sample:
+                out["image_r"] = flip(sample["image_r"])
+                out["right_from_left"] = _MIRROR_X @ sample["right_from_left"] @ _MIRROR_X
             flow = flip(sample["flow"]).clone()
             flow[0] = -flow[0]
             out["flow"] = flow
@@ -203,14 +239,25 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
     b, c, s = (lo + (hi - lo) * u[1:]).tolist()
     out["image_t"] = _jitter(out["image_t"], b, c, s)
     out["image_t1"] = _jitter(out["image_t1"], b, c, s)
+    if "image_r" in out:
+        out["image_r"] = _jitter(out["image_r"], b, c, s)
     return out
 
 
-def make_dataset(variant: str, sequences: SequenceABC[Sequence], height: int, width: int) -> _PairDataset:
+def make_dataset(variant: str, sequences: SequenceABC[Sequence], height: int, width: int,
+                 with_right: bool = False) -> _PairDataset:
+    """Training pairs of ``variant``; ``with_right`` (sequence variants): pairs carry the right
+    frame for a stereo loss term, and at least one sequence must have one."""
     from ...errors import DatasetError
 
-    ds = StereoPairs(sequences, height, width) if variant == "stereo" else SequencePairs(sequences, height, width)
+    if variant == "stereo":
+        ds = StereoPairs(sequences, height, width)
+    else:
+        ds = SequencePairs(sequences, height, width, with_right=with_right)
     if len(ds) == 0:
         what = "stereo pairs (sequences with right_frames and baseline_m)" if variant == "stereo" else "consecutive frame pairs"
         raise DatasetError(f"no {what} in the {len(sequences)} training sequences given to SfM-Net ({variant})")
+    if with_right and variant != "stereo" and not any(float(s["stereo_valid"]) for s in ds.samples):
+        raise DatasetError(f"a stereo loss term needs right frames, but none of the {len(sequences)} training "
+                           "sequences has right_frames and baseline_m (KITTI raw: image_03/data)")
     return ds

@@ -185,15 +185,26 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
 
     ``batch``: image_t, image_t1 (B, 3, H, W); intr_n (B, 4); optional cam1_from_cam0 (B, 4, 4)
     (stereo: the known baseline; sequences: ground truth for egomotion supervision, with
-    ``cam_valid`` (B,)); depth_t (B, 1, H, W) gt; flow (B, 2, H, W) gt.
+    ``cam_valid`` (B,)); depth_t (B, 1, H, W) gt; flow (B, 2, H, W) gt; for the
+    ``photometric_stereo`` term (sequence variants) image_r (B, 3, H, W), right_from_left
+    (B, 4, 4) and stereo_valid (B,).
+
+    ``photometric_stereo`` is the same per-scale photometric error as ``photometric`` (SSIM
+    option included, no auto-masking), with the right frame warped by the known rig
+    transform instead of frame t+1 by the predicted motion; pairs without a right partner
+    (``stereo_valid`` 0) do not count.
     """
     w = cfg.weights
     img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]
     h, wd = img_t.shape[-2:]
     stereo = cfg.variant is Variant.STEREO
     known = batch["cam1_from_cam0"] if stereo else None
+    with_right = bool(w.photometric_stereo) and not stereo
+    if with_right and "image_r" not in batch:
+        raise ValueError("the photometric_stereo term needs image_r, right_from_left and stereo_valid in the batch "
+                         "(a dataset built with with_right=True)")
     terms: dict[str, torch.Tensor] = {}
-    photo, smooth_e, smooth_e2, smooth_2 = [], [], [], []
+    photo, photo_r, smooth_e, smooth_e2, smooth_2 = [], [], [], [], []
     full = None
     for s in range(cfg.scales):
         f = 2 ** s
@@ -211,6 +222,11 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
                 ident = photometric_error(t_s, t1_s, cfg.ssim, cfg.ssim_alpha) + AUTO_MASK_TIE_BREAK
                 mask = mask * (err.detach() < ident).to(mask.dtype)
         photo.append(masked_mean(err, mask))
+        if with_right:
+            r_s = F.avg_pool2d(batch["image_r"], f) if f > 1 else batch["image_r"]
+            geo_r = pair_geometry(d, r_s, intr_s, cfg, known_cam1_from_cam0=batch["right_from_left"])
+            err_r = photometric_error(t_s, geo_r.warped, cfg.ssim, cfg.ssim_alpha)
+            photo_r.append(masked_mean(err_r, geo_r.valid * batch["stereo_valid"].view(-1, 1, 1, 1).to(err_r.dtype)))
         if w.smooth_disp_edge:
             smooth_e.append(smoothness_edge_aware(1.0 / d, t_s) / f)
         if w.smooth_disp2_edge:
@@ -220,6 +236,8 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         if s == 0:
             full = geo
     terms["photometric"] = torch.stack(photo).mean()
+    if photo_r:
+        terms["photometric_stereo"] = torch.stack(photo_r).mean()
     if smooth_e:
         terms["smooth_disp_edge"] = torch.stack(smooth_e).mean()
     if smooth_e2:

@@ -22,6 +22,10 @@ Configuration keys (all optional):
              work folder the stereo fit is the stereo row's own (cached, not trained twice).
 ``warm_start_steps`` steps of that stereo fit (default: the stereo profile's).
 
+Stereo pairs in the loss (monodepth2's "MS" setting): ``overrides={"weights":
+{"photometric_stereo": 1.0}}`` adds the photometric error of frame t against the right
+camera's frame t warped with the known baseline; the supervision is then ``stereo``.
+
 Outputs per frame i (``predict``): depth of frame i at the frame's own resolution (bilinear
 upsampling of the network's full-resolution output); for the pair (i, i+1), sequence variants
 add ``cam1_from_cam0`` (4x4, metres in the network's scale), masks (K x H x W, seq_masks) and
@@ -109,7 +113,9 @@ class _SfMNetMethod(Method):
         else:
             self.supervision = frozenset({{"self": Supervision.NONE, "depth": Supervision.DEPTH,
                                            "egomotion": Supervision.EGOMOTION}[mode]})
-            if self._warm is not None:
+            # a stereo warm start, or the right frames in the loss (weights.photometric_stereo),
+            # make the known stereo baseline part of the training signal
+            if self._warm is not None or self.net_config.weights.photometric_stereo > 0:
                 self.supervision = (self.supervision - {Supervision.NONE}) | {Supervision.STEREO}
 
     def config(self) -> dict[str, Any]:

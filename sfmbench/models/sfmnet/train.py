@@ -40,6 +40,11 @@ DEFAULT_CHECKPOINT_EVERY = 200
 _AUG_SEED_STRIDE = 1_000_003  # augmentation generator seed = f(seed, step, rank), so resume is exact
 
 
+def _short(term: str) -> str:
+    """Progress-bar label of a loss term (distinct for every LossWeights field)."""
+    return term.replace("photometric", "photo").replace("smooth_", "sm_").replace("_sup", "_s")
+
+
 def _dist_env() -> tuple[int, int]:
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
@@ -208,7 +213,8 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
     try:
         torch.manual_seed(seed)
         torch.use_deterministic_algorithms(True, warn_only=True)
-        dataset = make_dataset(config.variant.value, train_sequences, config.height, config.width)
+        dataset = make_dataset(config.variant.value, train_sequences, config.height, config.width,
+                               with_right=config.weights.photometric_stereo > 0)
         batches = StepBatches(len(dataset), config.batch_size, seed, rank, world)
         model = SfMNet(config).to(device)
         init_sha = ""
@@ -270,7 +276,7 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
                 history.setdefault(name, []).append(value)
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix({k[:8]: f"{v:.4f}" for k, v in terms.items()}, refresh=False)
+                bar.set_postfix({_short(k): f"{v:.4f}" for k, v in terms.items()}, refresh=False)
             done = step + 1
             if rank == 0 and (done % checkpoint_every == 0) and done < total_steps:
                 save_checkpoint(ckpt_path, model, optimizer, config, seed, done, history, init_sha)
