@@ -12,11 +12,13 @@ against the ``const_depth`` and ``layout_prior`` floors:
 * ``vs_layout``: si_log relative to the layout prior's (target: <= 0.70).
 * ``mask_any_frac`` (runs with motion masks): fraction of test pixels where some mask is above
   0.5; near 0 means the masks collapsed and the variant ran as ``seq_nomasks`` does.
+  ``mask_on_moving`` / ``mask_on_static``: the same fraction over the moving-object pixels and
+  over the rest (masks that found the moving objects have the first far above the second).
 
 Usage::
 
     python benchmarks/sfmnet_learning.py [--data-root DIR] [--profile default] [--steps N]
-        [--runs stereo,seq_nomasks,seq_masks,seq_masks_stereo_init,...] [--seed 0] [--work DIR]
+        [--runs stereo,seq_nomasks,seq_masks,seq_masks_stereo_loss,...] [--seed 0] [--work DIR]
         [--json OUT.json]
 
 Without ``--data-root`` the built-in scenes (preset ``default``, seed 0) are written to
@@ -109,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--work", default="runs/sfmnet_learning", help="work folder (checkpoints, built-in data)")
     ap.add_argument("--profile", default="default", choices=("smoke", "default", "paper"))
     ap.add_argument("--steps", type=int, default=None, help="override the profile's steps")
-    ap.add_argument("--runs", default="stereo,seq_nomasks,seq_masks,seq_nomasks_stereo_init,seq_masks_stereo_init", help=f"comma list of: {', '.join(RUNS)}")
+    ap.add_argument("--runs", default="stereo,seq_nomasks,seq_masks,seq_nomasks_stereo_loss,seq_masks_stereo_loss,"
+                    "seq_nomasks_stereo_init,seq_masks_stereo_init", help=f"comma list of: {', '.join(RUNS)}")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--json", default=None, help="write the table as JSON here")
@@ -153,6 +156,11 @@ def main(argv: list[str] | None = None) -> int:
         masks = [p.masks for p in outs if p.masks is not None]
         if masks:  # collapsed masks (all ~0) make a masks-vs-no-masks difference meaningless
             row["mask_any_frac"] = float(np.mean([(m > 0.5).any(axis=0).mean() for m in masks]))
+            on = [((p.masks > 0.5).any(axis=0), mv) for p, mv in zip(outs, movings)
+                  if p.masks is not None and mv is not None and mv.any()]
+            # do the masks sit on the moving objects? (fractions of moving / static pixels masked)
+            row["mask_on_moving"] = float(np.mean([m[mv].mean() for m, mv in on])) if on else math.nan
+            row["mask_on_static"] = float(np.mean([m[~mv].mean() for m, mv in on])) if on else math.nan
         rows.append(row)
         print(json.dumps(row), flush=True)
 
@@ -175,8 +183,11 @@ def main(argv: list[str] | None = None) -> int:
     from tabulate import tabulate
 
     print(tabulate([[r["method"], r["uses"], f"{r['si_log']:.3f}", f"{r['vs_layout']:.2f}", f"{r['si_log_moving']:.3f}",
-                     f"{r['mask_any_frac']:.3f}" if "mask_any_frac" in r else "", r["fit_s"]] for r in rows],
-                   headers=["method", "uses beyond images", "si_log", "/ layout", "si_log moving px", "masked px", "fit s"],
+                     f"{r['mask_any_frac']:.3f}" if "mask_any_frac" in r else "",
+                     f"{r['mask_on_moving']:.3f} / {r['mask_on_static']:.3f}" if "mask_on_moving" in r else "",
+                     r["fit_s"]] for r in rows],
+                   headers=["method", "uses beyond images", "si_log", "/ layout", "si_log moving px", "masked px",
+                            "masked moving / static", "fit s"],
                    tablefmt="github"))
     print(f"target: si_log <= {TARGET_RATIO:.2f} x layout_prior = {TARGET_RATIO * layout:.3f}")
     if args.json:

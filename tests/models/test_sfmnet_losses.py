@@ -212,3 +212,25 @@ def test_stereo_term_needs_right_frames(street):
     assert valid.count(1.0) == valid.count(0.0) == len(valid) // 2
     with pytest.raises(DatasetError, match="right_frames"):
         make_dataset("seq_nomasks", [mono], H, W, with_right=True)
+
+
+def test_mask_sparsity_is_the_mean_mask(street):
+    from sfmbench.models.sfmnet.config import make_config
+
+    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, multi_scale=False,
+                      weights={"mask_sparsity": 0.5, "smooth_mask": 0.0, "smooth_disp_edge": 0.0})
+    batch = {k: v.unsqueeze(0).double() for k, v in SequencePairs([street], H, W)[0].items()}
+    motion = _zero_motion(batch)
+    masks = torch.zeros(1, 3, H, W, dtype=torch.float64)
+    masks[:, 0, :, : W // 4] = 1.0          # a quarter of the image in mask 0
+    masks[:, 2] = 0.5                        # mask 2 at one half everywhere
+    z = torch.zeros(1, 3, 3, dtype=torch.float64)
+    motion = type(motion)(**{**motion.__dict__, "masks": masks.requires_grad_(), "obj_rot": torch.eye(3, dtype=torch.float64).expand(1, 3, 3, 3),
+                             "obj_trans": z, "obj_pivot": z, "obj_sines": z})
+    total, terms, _ = L.sfmnet_losses(cfg, batch, [batch["depth_t"]], motion)
+    assert terms["mask_sparsity"] == pytest.approx((0.25 + 0.0 + 0.5) / 3, abs=1e-12)
+    total.backward()
+    # zero object motions: masks change no pixel, so the gradient is the sparsity term's alone
+    np.testing.assert_allclose(masks.grad.numpy(), 0.5 / masks.numel(), rtol=1e-9)
+    nomasks = make_config("cpu_small", "seq_nomasks", height=H, width=W, multi_scale=False, weights={"mask_sparsity": 0.5})
+    assert "mask_sparsity" not in L.sfmnet_losses(nomasks, batch, [batch["depth_t"]], _zero_motion(batch))[1]

@@ -62,6 +62,10 @@ class LossWeights:
     smooth_disp2_edge: float = 0.0
     smooth_flow: float = 0.0
     smooth_mask: float = 0.0
+    #: mean mask value (L1 sparsity: a pixel is static unless an object motion pays for it;
+    #: not in the paper, cf. the sparsity of Li et al. 2020's residual motion field); off in
+    #: the presets: 0.02 and 0.1 drove every mask to 0 within 800 steps on the built-in streets
+    mask_sparsity: float = 0.0
     #: forward-backward depth consistency |d_t + W_t - d_t+1(x + U, y + V)| (metres)
     fb_consistency: float = 0.0
     depth_sup: float = 0.0
@@ -112,12 +116,12 @@ class SfMNetConfig:
     translation_scale: float = 0.01
     object_translation_scale: float = 0.01
     rotation_scale: float = 0.01
-    #: mask logits multiplied by min(mask_logit_max, 1 + mask_logit_growth * step)
-    #: initial mask logit (bias of the mask head); the growing logit factor multiplies it too,
-    #: so a negative start is pushed towards zero: -2 (sigmoid 0.12, "most pixels static") ended
-    #: with every mask below 1e-3 after 1500 steps on the built-in streets for one initialisation
-    #: (another kept 39 % of the pixels masked)
+    #: initial mask logit (bias of the mask head); the growing logit factor (below) multiplies
+    #: it too, so a negative start is pushed towards zero: -2 (sigmoid 0.12, "most pixels
+    #: static") ended with every mask below 1e-3 after 1500 steps on the built-in streets in
+    #: some runs (the CPU preset starts seq_masks at -1)
     mask_init_logit: float = -2.0
+    #: mask logits multiplied by min(mask_logit_max, 1 + mask_logit_growth * step)
     mask_logit_growth: float = 1e-3
     mask_logit_max: float = 5.0
     # --- losses and options from the field since -----------------------------------------
@@ -199,6 +203,7 @@ STREET_TRANSLATION_PRIOR_M = (0.0, 0.0, -STREET_FORWARD_PRIOR_M)
 CPU_ROTATION_SCALE = 0.1
 CPU_LR_DECAY_AT = 0.7
 CPU_TRANSLATION_SCALE = 0.05
+CPU_MASK_INIT_LOGIT = -1.0
 
 
 def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self", **overrides: Any) -> SfMNetConfig:
@@ -223,6 +228,12 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self", 
         **({} if variant is Variant.STEREO else {"rotation_scale": CPU_ROTATION_SCALE,
                                                  "translation_scale": CPU_TRANSLATION_SCALE,
                                                  "pose_net": "conv_encoder"}),
+        # masks: with the dataclass's -2 start and 0.01 x output for object translations, every
+        # mask collapsed (2e-5 of the test pixels masked after 1500 steps with stereo pairs in
+        # the loss); the street's vehicles move ~1 m per frame relative to the camera, which
+        # 0.01 x output reaches only slowly. -1 (sigmoid 0.27) and 0.05 kept the masks alive.
+        **({"mask_init_logit": CPU_MASK_INIT_LOGIT, "object_translation_scale": CPU_TRANSLATION_SCALE}
+           if variant is Variant.SEQ_MASKS else {}),
     )
     return replace(cfg, **overrides) if overrides else cfg
 

@@ -248,6 +248,8 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         terms["smooth_flow"] = smoothness_first_order(full.flow)
     if w.smooth_mask and motion is not None and motion.masks.shape[1]:
         terms["smooth_mask"] = smoothness_first_order(motion.masks)
+    if w.mask_sparsity and motion is not None and motion.masks.shape[1]:
+        terms["mask_sparsity"] = motion.masks.mean()
     if w.fb_consistency and depths_t1 is not None:
         terms["fb_consistency"] = fb_depth_consistency(depths[0], full.w_z, depths_t1[0], full.coords, full.valid)
     if w.depth_sup and batch.get("depth_t") is not None:
