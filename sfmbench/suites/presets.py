@@ -63,6 +63,11 @@ _NO_PRIOR = frozen_map({"overrides": frozen_map({"translation_prior_m": (0.0, 0.
 #: needed to go further: ``sfmbench train --steps N`` and a ``checkpoint`` row config do that.
 #: The street motion prior of SfM-Net's CPU recipe (``translation_prior_m``) stays available as
 #: a model option but is not a default row: the paper's Table 1 rows are fully self-supervised.
+#: The sequence variants with the right frames in the loss as well (monodepth2's "MS"
+#: training; ``weights.photometric_stereo``): extra rows beside the paper's, granted the stereo
+#: pairs and named so; without a motion prior (the stereo term fixes the scale).
+_STEREO_LOSS = frozen_map({"overrides": frozen_map({"translation_prior_m": (0.0, 0.0, 0.0),
+                                                    "weights": frozen_map({"photometric_stereo": 1.0})})})
 KITTI_DEFAULT_STEREO_STEPS = 600
 KITTI_DEFAULT_SEQ_STEPS = 300
 
@@ -99,6 +104,16 @@ KITTI_DEPTH = Suite(
                    profile_config=_default_steps(KITTI_DEFAULT_SEQ_STEPS),
                    note=("monocular sequence, camera motion only; fully self-supervised (no motion prior); "
                          + _steps_note(KITTI_DEFAULT_SEQ_STEPS))),
+        MethodSpec("sfmnet_seq_masks", "seq_masks_stereo_loss", config=_STEREO_LOSS, supervision=STEREO,
+                   scale=ScaleProtocol.MEDIAN,
+                   profile_config=_default_steps(KITTI_DEFAULT_SEQ_STEPS),
+                   note=("sequence, K=3 motion masks, plus stereo pairs in the loss (known baseline; "
+                         "monodepth2's MS setting, not a paper row); " + _steps_note(KITTI_DEFAULT_SEQ_STEPS))),
+        MethodSpec("sfmnet_seq_nomasks", "seq_nomasks_stereo_loss", config=_STEREO_LOSS, supervision=STEREO,
+                   scale=ScaleProtocol.MEDIAN,
+                   profile_config=_default_steps(KITTI_DEFAULT_SEQ_STEPS),
+                   note=("sequence, camera motion only, plus stereo pairs in the loss (known baseline; "
+                         "monodepth2's MS setting, not a paper row); " + _steps_note(KITTI_DEFAULT_SEQ_STEPS))),
         MethodSpec("opencv_vo", supervision=NONE, scale=ScaleProtocol.MEDIAN, note="sparse triangulated depth"),
         MethodSpec("colmap", supervision=NONE, scale=ScaleProtocol.MEDIAN, note="sparse SfM depth"),
         MethodSpec("const_depth", supervision=DEPTH, scale=ScaleProtocol.METRIC, note=_FLOOR_NOTE),
@@ -199,6 +214,12 @@ KITTI_ODOMETRY = Suite(
         MethodSpec("sfmnet_seq_nomasks", "seq_nomasks", config=_NO_PRIOR, supervision=NONE, scale=ScaleProtocol.GT_PAIR_NORM,
                    profile_config=_default_steps(KITTI_DEFAULT_SEQ_STEPS),
                    note="camera motion of the kitti_depth model (same fit), fully self-supervised"),
+        MethodSpec("sfmnet_seq_masks", "seq_masks_stereo_loss", config=_STEREO_LOSS, supervision=STEREO,
+                   scale=ScaleProtocol.GT_PAIR_NORM, profile_config=_default_steps(KITTI_DEFAULT_SEQ_STEPS),
+                   note="camera motion of the kitti_depth model (same fit), stereo pairs in the loss"),
+        MethodSpec("sfmnet_seq_nomasks", "seq_nomasks_stereo_loss", config=_STEREO_LOSS, supervision=STEREO,
+                   scale=ScaleProtocol.GT_PAIR_NORM, profile_config=_default_steps(KITTI_DEFAULT_SEQ_STEPS),
+                   note="camera motion of the kitti_depth model (same fit), stereo pairs in the loss"),
         MethodSpec("opencv_vo", supervision=NONE, scale=ScaleProtocol.GT_PAIR_NORM, note="monocular VO"),
         MethodSpec("colmap", supervision=NONE, scale=ScaleProtocol.GT_PAIR_NORM, note="monocular SfM"),
         MethodSpec("identity_pose", supervision=NONE, scale=ScaleProtocol.METRIC, note="floor: no motion"),
