@@ -3,6 +3,9 @@
     python benchmarks/sfmnet_throughput.py [--presets cpu_small,paper] [--variants stereo,seq_masks]
         [--batch 4] [--threads 2] [--steps 5] [--warmup 2] [--device cpu|cuda]
 
+A variant name ending in ``_stereo_loss`` (e.g. ``seq_masks_stereo_loss``) is that sequence
+variant with the right frame in the loss (``weights.photometric_stereo = 1``).
+
 CPU peak memory is the process's peak resident set (``resource.getrusage``, KiB on Linux), so
 run one configuration per process for a clean figure (the script re-executes itself per
 configuration); on CUDA it is ``torch.cuda.max_memory_allocated``. Images are random (the
@@ -16,6 +19,7 @@ import subprocess
 import sys
 import time
 
+STEREO_LOSS_SUFFIX = "_stereo_loss"
 
 def measure(preset: str, variant: str, batch: int, threads: int, steps: int, warmup: int, device: str) -> dict:
     import resource
@@ -28,7 +32,9 @@ def measure(preset: str, variant: str, batch: int, threads: int, steps: int, war
 
     torch.set_num_threads(threads)
     torch.manual_seed(0)
-    cfg = make_config(preset, variant)
+    stereo_loss = variant.endswith(STEREO_LOSS_SUFFIX)
+    base = variant[: -len(STEREO_LOSS_SUFFIX)] if stereo_loss else variant
+    cfg = make_config(preset, base, weights={"photometric_stereo": 1.0} if stereo_loss else None)
     model = SfMNet(cfg).to(device).train()
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     h, w = cfg.height, cfg.width
@@ -38,6 +44,8 @@ def measure(preset: str, variant: str, batch: int, threads: int, steps: int, war
          "intr_n": torch.tensor([[0.5, 0.46, 0.58, 1.89]]).repeat(batch, 1), "cam1_from_cam0": right,
          "cam_valid": torch.ones(batch), "depth_t": torch.rand(batch, 1, h, w) * 50 + 1,
          "flow": torch.zeros(batch, 2, h, w)}
+    if stereo_loss:
+        b |= {"image_r": torch.rand(batch, 3, h, w), "right_from_left": right, "stereo_valid": torch.ones(batch)}
     b = {k: v.to(device) for k, v in b.items()}
     if device.startswith("cuda"):
         torch.cuda.reset_peak_memory_stats()
@@ -68,7 +76,7 @@ def measure(preset: str, variant: str, batch: int, threads: int, steps: int, war
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--presets", default="cpu_small,paper")
-    ap.add_argument("--variants", default="stereo,seq_nomasks,seq_masks")
+    ap.add_argument("--variants", default="stereo,seq_nomasks,seq_masks,seq_nomasks_stereo_loss,seq_masks_stereo_loss")
     ap.add_argument("--batch", type=int, default=4)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--steps", type=int, default=5)
