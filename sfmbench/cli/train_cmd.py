@@ -39,6 +39,9 @@ def register(subparsers) -> None:
     p.add_argument("--init-structure", default=None, metavar="CKPT",
                    help="start the structure (depth) network from this checkpoint's, e.g. a stereo run's "
                         "(a warm start: say so wherever the result is reported)")
+    p.add_argument("--stereo-loss", type=float, default=None, metavar="W",
+                   help="sequence variants: add the right camera's frame to the loss with weight W "
+                        "(weights.photometric_stereo; monodepth2's MS training: stereo supervision, say so)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -47,9 +50,12 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from ..data import load_dataset
+    from ..errors import InputError
     from ..models.sfmnet.config import make_config
     from ..models.sfmnet.train import train
 
+    if args.stereo_loss is not None and (args.variant == "stereo" or args.stereo_loss < 0):
+        raise InputError("--stereo-loss takes a weight >= 0 and applies to seq_masks / seq_nomasks")
     if args.threads:
         torch.set_num_threads(args.threads)
     root = Path(args.data_root)
@@ -58,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
         split = DEFAULT_SPLIT
     options = {"with_next": True} if args.dataset == "kitti_raw" and split is not None and args.variant != "stereo" else {}
     sequences = load_dataset(args.dataset, root, split=split, **options)
-    cfg = make_config(args.preset, args.variant, args.mode)
+    weights = {"photometric_stereo": args.stereo_loss} if args.stereo_loss is not None else None
+    cfg = make_config(args.preset, args.variant, args.mode, weights=weights)
     path = train(cfg, sequences, args.out, seed=args.seed, device=args.device, steps=args.steps,
                  resume=args.resume, progress=not args.no_progress, log=print, init_structure_from=args.init_structure)
     print(f"checkpoint: {path}")

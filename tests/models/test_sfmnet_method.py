@@ -86,6 +86,11 @@ def test_train_cli_on_tiny_builtin_scenes(tmp_path):
             "--out", str(tmp_path / "warm"), "--no-progress", "--init-structure", str(stereo / "checkpoint.pt")]
     assert main(warm) == 0
     assert len(json.loads((tmp_path / "warm" / "config.json").read_text())["init_structure_sha256"]) == 64
+    ms = ["train", "--dataset", "kitti_raw", "--data-root", str(root), "--variant", "seq_masks", "--steps", "1",
+          "--out", str(tmp_path / "ms"), "--no-progress", "--stereo-loss", "0.5"]
+    assert main(ms) == 0
+    assert json.loads((tmp_path / "ms" / "config.json").read_text())["config"]["weights"]["photometric_stereo"] == 0.5
+    assert main(ms[:6] + ["stereo"] + ms[7:]) == 2  # the stereo variant has no temporal pair to add it to
     assert main(["train", "--dataset", "kitti_raw", "--data-root", str(tmp_path / "nowhere"), "--variant", "stereo",
                  "--out", str(out)]) == 2
 
