@@ -18,7 +18,7 @@ against the ``const_depth`` and ``layout_prior`` floors:
 Usage::
 
     python benchmarks/sfmnet_learning.py [--data-root DIR] [--profile default] [--steps N]
-        [--runs stereo,seq_nomasks,seq_masks,seq_masks_stereo_loss,...] [--seed 0] [--work DIR]
+        [--runs stereo,seq_nomasks,seq_masks,seq_masks_stereo_loss,...] [--seed 0 | --seeds 0,1,2] [--work DIR]
         [--json OUT.json]
 
 Without ``--data-root`` the built-in scenes (preset ``default``, seed 0) are written to
@@ -105,6 +105,20 @@ def score(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarr
             "n_images": len(si), "n_moving_pixels": n_mov}
 
 
+def seed_summary(rows: list[dict], layout: float) -> list[list]:
+    """Per method (in first-seen order): number of seeds, mean and [min, max] of si_log and of
+    the moving-pixel error, mean / layout, and whether the mean meets the target."""
+    out = []
+    for method in dict.fromkeys(r["method"] for r in rows):
+        rs = [r for r in rows if r["method"] == method]
+        si = np.array([r["si_log"] for r in rs])
+        mv = np.array([r["si_log_moving"] for r in rs])
+        out.append([method, len(rs), f"{si.mean():.3f}", f"{si.min():.3f}-{si.max():.3f}", f"{si.mean() / layout:.2f}",
+                    f"{mv.mean():.3f}", f"{mv.min():.3f}-{mv.max():.3f}",
+                    "met" if si.mean() <= TARGET_RATIO * layout else "missed"])
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data-root", default=None, help="kitti_raw root with splits/train.txt and test.txt")
@@ -114,6 +128,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", default="stereo,seq_nomasks,seq_masks,seq_nomasks_stereo_loss,seq_masks_stereo_loss,"
                     "seq_nomasks_stereo_init,seq_masks_stereo_init", help=f"comma list of: {', '.join(RUNS)}")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seeds", default=None,
+                    help="comma list of training seeds (overrides --seed): every run once per seed, then the "
+                         "mean and range per run, the target judged on the mean (one seed is noisy by ~0.02)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--json", default=None, help="write the table as JSON here")
     args = ap.parse_args(argv)
@@ -143,16 +160,18 @@ def main(argv: list[str] | None = None) -> int:
     print(f"data: {root} | train {sum(len(s) for s in train_stereo)} frames / {len(train_stereo)} drives, "
           f"test {len(gts)} frames, moving-object pixels marked in {sum(m is not None and m.any() for m in movings)} frames")
 
-    ctx = FitContext(seed=args.seed, device="cpu", work_dir=str(work / "checkpoints"), profile=args.profile)
+    seeds = [int(x) for x in args.seeds.split(",")] if args.seeds else [args.seed]
     rows = []
 
-    def run_method(label, model_name, config, uses, train_set):
+    def run_method(label, model_name, config, uses, train_set, seed=seeds[0]):
+        ctx = FitContext(seed=seed, device="cpu", work_dir=str(work / "checkpoints"), profile=args.profile)
         model = create_model(model_name, **config)
         t0 = time.perf_counter()
         model.fit(train_set, ctx)
         fit_s = time.perf_counter() - t0
         outs = [p for seq in test for p in model.predict(seq, ctx)]
-        row = {"method": label, "uses": uses, **score([p.depth for p in outs], gts, movings), "fit_s": round(fit_s, 1)}
+        row = {"method": label, "uses": uses, "seed": seed, **score([p.depth for p in outs], gts, movings),
+               "fit_s": round(fit_s, 1)}
         masks = [p.masks for p in outs if p.masks is not None]
         if masks:  # collapsed masks (all ~0) make a masks-vs-no-masks difference meaningless
             row["mask_any_frac"] = float(np.mean([(m > 0.5).any(axis=0).mean() for m in masks]))
@@ -170,26 +189,33 @@ def main(argv: list[str] | None = None) -> int:
         if name not in RUNS:
             raise SystemExit(f"unknown run {name!r}; known: {', '.join(RUNS)}")
         model_name, config, uses = RUNS[name]
-        config = dict(config, profile=args.profile, seed=args.seed)
-        if args.steps is not None:
-            config["steps"] = args.steps
-            if "warm_start" in config:
-                config["warm_start_steps"] = args.steps
-        run_method(f"sfmnet_{name}", model_name, config, uses, train_stereo if name.startswith("stereo") else train_seq)
+        for seed in seeds:
+            cfg = dict(config, profile=args.profile, seed=seed)
+            if args.steps is not None:
+                cfg["steps"] = args.steps
+                if "warm_start" in cfg:
+                    cfg["warm_start_steps"] = args.steps
+            run_method(f"sfmnet_{name}", model_name, cfg, uses, train_stereo if name.startswith("stereo") else train_seq,
+                       seed)
 
     layout = next(r["si_log"] for r in rows if r["method"] == "layout_prior")
     for r in rows:
         r["vs_layout"] = r["si_log"] / layout
     from tabulate import tabulate
 
-    print(tabulate([[r["method"], r["uses"], f"{r['si_log']:.3f}", f"{r['vs_layout']:.2f}", f"{r['si_log_moving']:.3f}",
+    print(tabulate([[r["method"], r["uses"], r["seed"], f"{r['si_log']:.3f}", f"{r['vs_layout']:.2f}", f"{r['si_log_moving']:.3f}",
                      f"{r['mask_any_frac']:.3f}" if "mask_any_frac" in r else "",
                      f"{r['mask_on_moving']:.3f} / {r['mask_on_static']:.3f}" if "mask_on_moving" in r else "",
                      r["fit_s"]] for r in rows],
-                   headers=["method", "uses beyond images", "si_log", "/ layout", "si_log moving px", "masked px",
-                            "masked moving / static", "fit s"],
+                   headers=["method", "uses beyond images", "seed", "si_log", "/ layout", "si_log moving px",
+                            "masked px", "masked moving / static", "fit s"],
                    tablefmt="github"))
     print(f"target: si_log <= {TARGET_RATIO:.2f} x layout_prior = {TARGET_RATIO * layout:.3f}")
+    if len(seeds) > 1:
+        print(f"\nover seeds {seeds}:")
+        print(tabulate(seed_summary(rows, layout), headers=["method", "seeds", "si_log mean", "si_log range", "/ layout",
+                                                             "moving px mean", "moving px range", "target (mean)"],
+                       tablefmt="github"))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
     return 0
