@@ -21,6 +21,7 @@ import time
 
 STEREO_LOSS_SUFFIX = "_stereo_loss"
 
+
 def measure(preset: str, variant: str, batch: int, threads: int, steps: int, warmup: int, device: str) -> dict:
     import resource
 
