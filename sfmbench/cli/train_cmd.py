@@ -54,8 +54,11 @@ def run(args: argparse.Namespace) -> int:
     from ..models.sfmnet.config import make_config
     from ..models.sfmnet.train import train
 
-    if args.stereo_loss is not None and (args.variant == "stereo" or args.stereo_loss < 0):
-        raise InputError("--stereo-loss takes a weight >= 0 and applies to seq_masks / seq_nomasks")
+    weights = {"photometric_stereo": args.stereo_loss} if args.stereo_loss is not None else None
+    try:
+        cfg = make_config(args.preset, args.variant, args.mode, weights=weights)
+    except ValueError as exc:  # e.g. --stereo-loss with the stereo variant, or a negative weight
+        raise InputError(f"sfmbench train: {exc}") from exc
     if args.threads:
         torch.set_num_threads(args.threads)
     root = Path(args.data_root)
@@ -64,8 +67,6 @@ def run(args: argparse.Namespace) -> int:
         split = DEFAULT_SPLIT
     options = {"with_next": True} if args.dataset == "kitti_raw" and split is not None and args.variant != "stereo" else {}
     sequences = load_dataset(args.dataset, root, split=split, **options)
-    weights = {"photometric_stereo": args.stereo_loss} if args.stereo_loss is not None else None
-    cfg = make_config(args.preset, args.variant, args.mode, weights=weights)
     path = train(cfg, sequences, args.out, seed=args.seed, device=args.device, steps=args.steps,
                  resume=args.resume, progress=not args.no_progress, log=print, init_structure_from=args.init_structure)
     print(f"checkpoint: {path}")

@@ -91,6 +91,7 @@ def test_train_cli_on_tiny_builtin_scenes(tmp_path):
     assert main(ms) == 0
     assert json.loads((tmp_path / "ms" / "config.json").read_text())["config"]["weights"]["photometric_stereo"] == 0.5
     assert main(ms[:6] + ["stereo"] + ms[7:]) == 2  # the stereo variant has no temporal pair to add it to
+    assert main(ms[:-1] + ["-1"]) == 2  # a negative weight
     assert main(["train", "--dataset", "kitti_raw", "--data-root", str(tmp_path / "nowhere"), "--variant", "stereo",
                  "--out", str(out)]) == 2
 

@@ -184,3 +184,11 @@ def test_masks_start_at_the_configured_logit(logit):
         out = net(torch.rand(2, 6, H, W), G.normalized_intrinsics_tensor(None, 2), step=0)
     expected = torch.sigmoid(torch.tensor(logit))  # logit factor 1 at step 0
     torch.testing.assert_close(out.masks, torch.full_like(out.masks, float(expected)))
+
+
+def test_configuration_refuses_negative_weights_and_a_stereo_term_on_the_stereo_variant():
+    with pytest.raises(ValueError, match="smooth_mask"):
+        make_config("cpu_small", "seq_masks", weights={"smooth_mask": -0.1})
+    with pytest.raises(ValueError, match="photometric_stereo"):
+        make_config("cpu_small", "stereo", weights={"photometric_stereo": 1.0})
+    assert make_config("cpu_small", "seq_nomasks", weights={"photometric_stereo": 1.0}).weights.photometric_stereo == 1.0

@@ -191,3 +191,15 @@ def _motion_init(cfg, seed):
 
     torch.manual_seed(seed)
     return {n: p.detach().clone() for n, p in SfMNet(cfg).motion.named_parameters()}
+
+
+def test_progress_labels_are_distinct_for_every_loss_term():
+    import dataclasses
+
+    from sfmbench.models.sfmnet.config import LossWeights
+    from sfmbench.models.sfmnet.train import _short
+
+    names = [f.name for f in dataclasses.fields(LossWeights)]
+    labels = [_short(n) for n in names]
+    assert len(set(labels)) == len(names), dict(zip(names, labels))
+    assert _short("photometric_stereo") == "photo_stereo" and _short("photometric") == "photo"

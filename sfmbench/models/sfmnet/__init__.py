@@ -36,10 +36,15 @@ Choices where the paper leaves one open (all named options in :class:`.config.Sf
   under ego-motion supervision. With it the sequence variants learn depth, below the
   constant-depth floor but above the layout prior (benchmarks/sfmnet_learning.py).
 * Learning rate x0.1 for the last 30 % of the steps in the CPU preset (``lr_decay_at``).
-* Mask logits start at ``mask_init_logit`` (-2: masks ~0.12) and are multiplied by
-  ``min(5, 1 + 1e-3 step)``. Known weakness (measured): with -2 the masks collapsed to zero on
-  the built-in streets for one initialisation; with 0 they stay alive but the camera
-  translation collapses; in no setting tried do they help on moving-object pixels.
+* Mask logits start at ``mask_init_logit`` (-2 in the dataclass, -1 in the CPU preset's
+  ``seq_masks``, with object translations at 0.05 x output) and are multiplied by
+  ``min(5, 1 + 1e-3 step)``. Known weakness (measured): at -2 / 0.01 the masks collapsed to
+  zero on the built-in streets; at -1 / 0.05 they lower the moving-pixel depth error against
+  ``seq_nomasks`` in every seed tried, but they cover a smaller share of the moving pixels than
+  of the static ones, so they do not segment the moving objects.
+* Stereo pairs in the loss of the sequence variants (``weights.photometric_stereo``,
+  monodepth2's "MS" training): off in the presets (the paper's rows are monocular); a row that
+  uses it is named ``stereo``-supervised.
 * Sequence variants' warm start (method option ``warm_start="stereo"``): the structure net
   starts from ``sfmnet_stereo``; off by default (the paper's rows are fully self-supervised).
 """

@@ -172,6 +172,12 @@ class SfMNetConfig:
             raise ValueError("need 0 <= lr_decay_at < 1 and 0 < lr_decay_factor <= 1")
         if not 0 < self.min_depth_m < self.init_depth_m < self.max_depth_m:
             raise ValueError("need 0 < min_depth_m < init_depth_m < max_depth_m")
+        negative = [f.name for f in dataclasses.fields(self.weights) if getattr(self.weights, f.name) < 0]
+        if negative:
+            raise ValueError(f"loss weights must be >= 0, got negative {negative}")
+        if self.variant is Variant.STEREO and self.weights.photometric_stereo:
+            raise ValueError("weights.photometric_stereo applies to the sequence variants (the stereo variant's "
+                             "photometric term already warps the right frame)")
 
     @property
     def k(self) -> int:

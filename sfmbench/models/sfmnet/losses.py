@@ -57,11 +57,16 @@ def photometric_error(target: torch.Tensor, warped: torch.Tensor, use_ssim: bool
     return alpha * dssim(target, warped).mean(1, keepdim=True) + (1 - alpha) * l1
 
 
+def _mean_normalised(disp: torch.Tensor) -> torch.Tensor:
+    """Each (B, 1, H, W) disparity map divided by its own mean (scale-free smoothness)."""
+    return disp / (disp.mean(dim=(2, 3), keepdim=True) + EPS)
+
+
 def smoothness_edge_aware(disp: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
     """First-order smoothness of mean-normalised disparity (B, 1, H, W), down-weighted at image
     edges by exp(-|dI|) (Godard et al.); scalar."""
     _check_img("disp", disp)
-    d = disp / (disp.mean(dim=(2, 3), keepdim=True) + EPS)
+    d = _mean_normalised(disp)
     dx = (d[..., :, 1:] - d[..., :, :-1]).abs()
     dy = (d[..., 1:, :] - d[..., :-1, :]).abs()
     ix = (image[..., :, 1:] - image[..., :, :-1]).abs().mean(1, keepdim=True)
@@ -74,7 +79,7 @@ def smoothness_edge_aware_second_order(disp: torch.Tensor, image: torch.Tensor) 
     down-weighted by exp(-|central image difference|); zero on planes of constant disparity
     slope (a road, a facade seen at an angle); scalar."""
     _check_img("disp", disp)
-    d = disp / (disp.mean(dim=(2, 3), keepdim=True) + EPS)
+    d = _mean_normalised(disp)
     dxx = (d[..., :, 2:] - 2 * d[..., :, 1:-1] + d[..., :, :-2]).abs()
     dyy = (d[..., 2:, :] - 2 * d[..., 1:-1, :] + d[..., :-2, :]).abs()
     ix = (image[..., :, 2:] - image[..., :, :-2]).abs().mean(1, keepdim=True)
@@ -199,7 +204,7 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     h, wd = img_t.shape[-2:]
     stereo = cfg.variant is Variant.STEREO
     known = batch["cam1_from_cam0"] if stereo else None
-    with_right = bool(w.photometric_stereo) and not stereo
+    with_right = bool(w.photometric_stereo)  # sequence variants only (the configuration checks)
     if with_right and "image_r" not in batch:
         raise ValueError("the photometric_stereo term needs image_r, right_from_left and stereo_valid in the batch "
                          "(a dataset built with with_right=True)")
