@@ -234,3 +234,23 @@ def test_mask_sparsity_is_the_mean_mask(street):
     np.testing.assert_allclose(masks.grad.numpy(), 0.5 / masks.numel(), rtol=1e-9)
     nomasks = make_config("cpu_small", "seq_nomasks", height=H, width=W, multi_scale=False, weights={"mask_sparsity": 0.5})
     assert "mask_sparsity" not in L.sfmnet_losses(nomasks, batch, [batch["depth_t"]], _zero_motion(batch))[1]
+
+
+def test_out_of_view_pixels_count_unless_masked(street):
+    """mask_out_of_view=True drops the pixels whose warp leaves the source; False keeps every
+    pixel in front of the camera with its border-padded sample (monodepth2)."""
+    from sfmbench.models.sfmnet.config import make_config
+
+    batch = _batch(StereoPairs([street], H, W))
+    near = torch.full_like(batch["depth_t"], 1.0)   # 1 m: disparity of many pixels leaves the image
+    masked = make_config("cpu_small", "stereo", height=H, width=W)
+    kept = make_config("cpu_small", "stereo", height=H, width=W, mask_out_of_view=False)
+    geo_m = L.pair_geometry(near, batch["image_t1"], batch["intr_n"], masked, None, batch["cam1_from_cam0"])
+    geo_k = L.pair_geometry(near, batch["image_t1"], batch["intr_n"], kept, None, batch["cam1_from_cam0"])
+    x, y = geo_m.coords[:, 0], geo_m.coords[:, 1]
+    tol = 1e-4   # geometry.VALID_BORDER_TOLERANCE_PX
+    outside = ((x < -tol) | (x > W - 1 + tol) | (y < -tol) | (y > H - 1 + tol)).unsqueeze(1).to(geo_m.valid.dtype)
+    assert 0.05 < float(outside.mean()) < 0.95
+    np.testing.assert_array_equal(geo_m.valid.numpy(), 1.0 - outside.numpy())
+    np.testing.assert_array_equal(geo_k.valid.numpy(), 1.0)   # every point stays in front
+    np.testing.assert_array_equal(geo_k.warped.numpy(), geo_m.warped.numpy())

@@ -130,6 +130,11 @@ class SfMNetConfig:
     multi_scale: bool = True
     num_scales: int = 4
     auto_mask: bool = False
+    #: drop pixels whose warp leaves the source image from the photometric terms (True), or
+    #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
+    #: lower the loss by pushing hard pixels out of view (near road at the bottom of a forward-
+    #: moving camera's frame, by predicting it too near)
+    mask_out_of_view: bool = True
     #: random horizontal flips + colour jitter of training pairs (data.augment_pair)
     augment: bool = True
     #: depth supervision on log depth (True) or metres (False, the paper's L1)

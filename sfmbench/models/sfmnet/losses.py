@@ -181,7 +181,9 @@ def pair_geometry(depth: torch.Tensor, source: torch.Tensor, intr_n: torch.Tenso
         moved = G.rigid_transform(pts_obj, motion.cam_rot, motion.cam_trans, motion.cam_pivot, cfg.pivot_mode)
     flow, coords, w_z, in_front = G.flow_from_points(moved, pts, intr_n)
     warped, inside = G.warp_backward(source, coords)
-    return ScaleResult(flow=flow, coords=coords, w_z=w_z, valid=inside * in_front.to(inside.dtype), warped=warped)
+    in_front = in_front.to(inside.dtype)
+    valid = inside * in_front if cfg.mask_out_of_view else in_front
+    return ScaleResult(flow=flow, coords=coords, w_z=w_z, valid=valid, warped=warped)
 
 
 def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], motion, depths_t1=None
