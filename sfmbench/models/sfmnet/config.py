@@ -133,7 +133,9 @@ class SfMNetConfig:
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
     #: lower the loss by pushing hard pixels out of view (near road at the bottom of a forward-
-    #: moving camera's frame, by predicting it too near)
+    #: moving camera's frame, by predicting it too near). Keeping them did not help on the
+    #: built-in streets (1500 steps, SI log RMSE): stereo 0.215 / 0.274 / 0.226 over seeds 0-2
+    #: against 0.222 / 0.246 / 0.229, fully self-supervised seq_nomasks 0.550 against 0.506
     mask_out_of_view: bool = True
     #: random horizontal flips + colour jitter of training pairs (data.augment_pair)
     augment: bool = True
