@@ -14,6 +14,12 @@ against the ``const_depth`` and ``layout_prior`` floors:
   0.5; near 0 means the masks collapsed and the variant ran as ``seq_nomasks`` does.
   ``mask_on_moving`` / ``mask_on_static``: the same fraction over the moving-object pixels and
   over the rest (masks that found the moving objects have the first far above the second).
+* ``rot_err_deg``, ``t_dir_err_deg`` (runs that predict camera motion): mean rotation angle of
+  ``inv(gt) est`` and mean angle between the estimated and ground-truth translation directions
+  (``metrics.pose.translation_direction_error_deg``) over the test pairs; ``t_dir_y`` is the
+  mean vertical component of the estimated unit translation (ground truth: about 0): a
+  network that explains the road's depth gradient by tilting its heading instead of learning
+  the depth shows it here.
 
 Usage::
 
@@ -105,6 +111,28 @@ def score(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarr
             "n_images": len(si), "n_moving_pixels": n_mov}
 
 
+def pose_diagnosis(test, per_seq_preds) -> dict[str, float]:
+    """Camera-motion errors of the consecutive test pairs (see the module docstring); empty
+    when the method predicts no camera motion or the frames have no ground-truth poses."""
+    from sfmbench.metrics.pose import rotation_angle_deg, translation_direction_error_deg
+    from sfmbench.models.sfmnet.data import consecutive_pairs, relative_pose
+
+    gt, est = [], []
+    for seq, preds in zip(test, per_seq_preds):
+        for i, j in consecutive_pairs(seq):
+            motion = relative_pose(seq.frames[i], seq.frames[j])
+            if motion is not None and preds[i].cam1_from_cam0 is not None:
+                gt.append(motion)
+                est.append(preds[i].cam1_from_cam0)
+    if not gt:
+        return {}
+    gt, est = np.stack(gt), np.stack(est)
+    rot = rotation_angle_deg(np.linalg.inv(gt)[:, :3, :3] @ est[:, :3, :3])
+    unit = est[:, :3, 3] / np.maximum(np.linalg.norm(est[:, :3, 3], axis=1, keepdims=True), 1e-12)
+    return {"rot_err_deg": float(rot.mean()), "t_dir_err_deg": float(np.nanmean(translation_direction_error_deg(gt, est))),
+            "t_dir_y": float(unit[:, 1].mean()), "n_pairs": len(gt)}
+
+
 def seed_summary(rows: list[dict], layout: float) -> list[list]:
     """Per method (in first-seen order): number of seeds, mean and [min, max] of si_log and of
     the moving-pixel error, mean / layout, and whether the mean meets the target."""
@@ -169,9 +197,10 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         model.fit(train_set, ctx)
         fit_s = time.perf_counter() - t0
-        outs = [p for seq in test for p in model.predict(seq, ctx)]
+        per_seq = [model.predict(seq, ctx) for seq in test]
+        outs = [p for preds in per_seq for p in preds]
         row = {"method": label, "uses": uses, "seed": seed, **score([p.depth for p in outs], gts, movings),
-               "fit_s": round(fit_s, 1)}
+               **pose_diagnosis(test, per_seq), "fit_s": round(fit_s, 1)}
         masks = [p.masks for p in outs if p.masks is not None]
         if masks:  # collapsed masks (all ~0) make a masks-vs-no-masks difference meaningless
             row["mask_any_frac"] = float(np.mean([(m > 0.5).any(axis=0).mean() for m in masks]))
@@ -206,9 +235,10 @@ def main(argv: list[str] | None = None) -> int:
     print(tabulate([[r["method"], r["uses"], r["seed"], f"{r['si_log']:.3f}", f"{r['vs_layout']:.2f}", f"{r['si_log_moving']:.3f}",
                      f"{r['mask_any_frac']:.3f}" if "mask_any_frac" in r else "",
                      f"{r['mask_on_moving']:.3f} / {r['mask_on_static']:.3f}" if "mask_on_moving" in r else "",
+                     f"{r['rot_err_deg']:.2f} / {r['t_dir_err_deg']:.2f} / {r['t_dir_y']:+.3f}" if "rot_err_deg" in r else "",
                      r["fit_s"]] for r in rows],
                    headers=["method", "uses beyond images", "seed", "si_log", "/ layout", "si_log moving px",
-                            "masked px", "masked moving / static", "fit s"],
+                            "masked px", "masked moving / static", "rot / t dir err deg / t_y", "fit s"],
                    tablefmt="github"))
     print(f"target: si_log <= {TARGET_RATIO:.2f} x layout_prior = {TARGET_RATIO * layout:.3f}")
     if len(seeds) > 1:

@@ -151,6 +151,25 @@ def rotation_angle_deg(R: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
+def translation_direction_error_deg(gt_motion: np.ndarray, est_motion: np.ndarray) -> np.ndarray:
+    """Angle (degrees) between the translations of ground-truth and estimated relative motions.
+
+    ``gt_motion``, ``est_motion``: ...x4x4 relative motions of the same pairs (e.g.
+    ``cam1_from_cam0``), or ...x3 translations. Angle ``arccos(clip(t_gt . t_est / (|t_gt|
+    |t_est|), -1, 1))``: independent of scale, so it scores the direction of an up-to-scale
+    estimate. NaN where either translation is shorter than ``MIN_TRANSLATION_FOR_RESCALE_M``.
+    """
+    a, b = np.asarray(gt_motion, np.float64), np.asarray(est_motion, np.float64)
+    if a.shape != b.shape or (a.shape[-2:] != (4, 4) and a.shape[-1:] != (3,)):
+        raise ValueError(f"expected matching ...x4x4 motions or ...x3 translations, got {a.shape} and {b.shape}")
+    if a.shape[-2:] == (4, 4):
+        a, b = a[..., :3, 3], b[..., :3, 3]
+    na, nb = np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1)
+    ok = (na >= MIN_TRANSLATION_FOR_RESCALE_M) & (nb >= MIN_TRANSLATION_FOR_RESCALE_M)
+    cos = np.sum(a * b, axis=-1) / np.where(ok, na * nb, 1.0)
+    return np.where(ok, np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))), np.nan)
+
+
 @dataclass(frozen=True)
 class Stats:
     rmse: float

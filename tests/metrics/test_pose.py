@@ -419,3 +419,24 @@ def test_tum_mode_paper_form_uses_the_same_pairs():
     with pytest.raises(InputError, match="TUM_SCRIPT"):
         P.relative_pose_error(stamps, gt, stamps, est, association=P.Association.EVO,
                               error_form=P.ErrorForm.TUM_SCRIPT)
+
+
+def test_translation_direction_error_known_angles():
+    fwd = np.array([0.0, 0.0, -1.0])
+    est = np.stack([fwd * 3.0,                                              # same direction, other scale: 0
+                    Rotation.from_euler("x", 10, degrees=True).apply(fwd),  # 10 degrees off
+                    -fwd,                                                   # reversed: 180
+                    np.array([1.0, 0.0, 0.0]),                              # perpendicular: 90
+                    np.zeros(3)])                                           # no translation: NaN
+    gt = np.tile(fwd * 0.8, (5, 1))
+    got = P.translation_direction_error_deg(gt, est)
+    np.testing.assert_allclose(got[:4], [0.0, 10.0, 180.0, 90.0], atol=1e-6)
+    assert math.isnan(got[4])
+    # 4x4 motions: only the translation column counts (the rotation does not enter)
+    T_gt, T_est = np.tile(np.eye(4), (2, 1, 1)), np.tile(np.eye(4), (2, 1, 1))
+    T_gt[:, :3, 3] = gt[:2]
+    T_est[:, :3, 3] = est[:2]
+    T_est[:, :3, :3] = Rotation.from_euler("y", 30, degrees=True).as_matrix()
+    np.testing.assert_allclose(P.translation_direction_error_deg(T_gt, T_est), [0.0, 10.0], atol=1e-6)
+    with pytest.raises(ValueError, match="matching"):
+        P.translation_direction_error_deg(T_gt, est[:2])

@@ -174,6 +174,23 @@ def test_normalized_disparity_fixes_the_mean_disparity_at_every_scale():
         torch.testing.assert_close((1.0 / d).mean(dim=(1, 2, 3)), torch.full((3,), 1.0 / cfg.init_depth_m))
 
 
+def test_structure_coords_feed_the_row_as_a_fourth_channel():
+    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, structure_coords=True)
+    net = StructureNet(cfg).eval()
+    seen = {}
+    net.trunk.register_forward_pre_hook(lambda mod, args: seen.update(x=args[0]))
+    image = torch.rand(2, 3, H, W)
+    with torch.no_grad():
+        depths = net(image)
+    x = seen["x"]
+    assert tuple(x.shape) == (2, 4, H, W)
+    torch.testing.assert_close(x[:, :3], image - 0.5)
+    torch.testing.assert_close(x[:, 3], torch.linspace(-1.0, 1.0, H).view(1, H, 1).expand(2, H, W))
+    assert [tuple(d.shape) for d in depths] == [(2, 1, H // 2**s, W // 2**s) for s in range(cfg.scales)]
+    assert net.trunk.enc_same[0][0].in_channels == 4
+    assert StructureNet(make_config("cpu_small", "seq_nomasks", height=H, width=W)).trunk.enc_same[0][0].in_channels == 3
+
+
 @pytest.mark.parametrize("logit", [-2.0, 0.0])
 def test_masks_start_at_the_configured_logit(logit):
     torch.manual_seed(0)

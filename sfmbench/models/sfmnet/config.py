@@ -41,7 +41,7 @@ MODES = ("self", "depth", "egomotion")
 #: The fields that fix the structure network's weights' shapes and meaning: a warm start
 #: (``train(init_structure_from=...)``) needs them equal in both configurations.
 STRUCTURE_SHAPE_FIELDS = ("height", "width", "structure_widths", "depth_head", "num_scales", "multi_scale",
-                          "min_depth_m", "max_depth_m")
+                          "min_depth_m", "max_depth_m", "structure_coords")
 POSE_NETS = ("unet_fc", "conv_encoder")
 
 
@@ -95,6 +95,12 @@ class SfMNetConfig:
     #: the mean disparity is fixed: monocular training then cannot drift along the unobservable
     #: scale (depth collapsing while translation stays small); depth is up to scale anyway
     normalize_disparity: bool = False
+    #: give the structure network the image row as a fourth input channel (-1 at the top, 1 at
+    #: the bottom; CoordConv, Liu et al. 2018): a monocular depth network leans on the vertical
+    #: position (van Dijk & de Croon 2019), and the channel lets it learn "lower is nearer" early,
+    #: before the pose network explains the road's depth gradient by tilting its heading. Only
+    #: the row: the horizontal flip augmentation keeps the network mirror-symmetric.
+    structure_coords: bool = False
     #: batch norm in the motion network (the paper: yes; the working CPU recipe: no)
     motion_batchnorm: bool = False
     #: activation of the motion network: "leaky_relu" (CPU preset: with ReLU and no batch norm

@@ -117,13 +117,19 @@ class StructureNet(nn.Module):
 
     def __init__(self, cfg: SfMNetConfig):
         super().__init__()
-        self.trunk = UNet(3, cfg.structure_widths, norm=True)
+        self.coords = cfg.structure_coords
+        self.trunk = UNet(4 if self.coords else 3, cfg.structure_widths, norm=True)
         self.heads = nn.ModuleList(DepthOutput(cfg.structure_widths[s], cfg) for s in range(cfg.scales))
         self.normalize = cfg.normalize_disparity
         self.init_depth = cfg.init_depth_m
 
     def forward(self, image: torch.Tensor) -> list[torch.Tensor]:
-        _, feats = self.trunk(image - 0.5)
+        x = image - 0.5
+        if self.coords:  # the row coordinate, -1 (top) .. 1 (bottom), as a fourth channel
+            b, _, h, w = image.shape
+            row = torch.linspace(-1.0, 1.0, h, dtype=image.dtype, device=image.device).view(1, 1, h, 1)
+            x = torch.cat([x, row.expand(b, 1, h, w)], dim=1)
+        _, feats = self.trunk(x)
         depths = [head(feats[s]) for s, head in enumerate(self.heads)]
         if self.normalize:
             # mean disparity of every map fixed at 1 / init_depth_m (see SfMNetConfig)
