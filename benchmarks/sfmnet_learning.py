@@ -19,7 +19,8 @@ against the ``const_depth`` and ``layout_prior`` floors:
   (``metrics.pose.translation_direction_error_deg``) over the test pairs; ``t_dir_y`` is the
   mean vertical component of the estimated unit translation (ground truth: about 0): a
   network that explains the road's depth gradient by tilting its heading instead of learning
-  the depth shows it here.
+  the depth shows it here. The floors printed beside them: the identity rotation's error and
+  a constant straight-ahead heading's (:func:`pose_floors`).
 
 Usage::
 
@@ -109,6 +110,28 @@ def score(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarr
             n_mov += int((moving & valid).sum())
     return {"si_log": float(np.mean(si)), "si_log_moving": float(np.mean(mov)) if mov else math.nan,
             "n_images": len(si), "n_moving_pixels": n_mov}
+
+
+def _gt_pair_motions(test) -> np.ndarray:
+    """(N, 4, 4) ground-truth cam1_from_cam0 of the consecutive test pairs with poses."""
+    from sfmbench.models.sfmnet.data import consecutive_pairs, relative_pose
+
+    out = [relative_pose(seq.frames[i], seq.frames[j]) for seq in test for i, j in consecutive_pairs(seq)]
+    out = [m for m in out if m is not None]
+    return np.stack(out) if out else np.zeros((0, 4, 4))
+
+
+def pose_floors(test) -> dict[str, float]:
+    """The camera-motion errors of guessing without images: the identity rotation, and a
+    constant straight-ahead heading (translation along -z, the street prior's direction)."""
+    from sfmbench.metrics.pose import rotation_angle_deg, translation_direction_error_deg
+
+    gt = _gt_pair_motions(test)
+    if not len(gt):
+        return {}
+    ahead = np.tile([0.0, 0.0, -1.0], (len(gt), 1))
+    return {"identity_rot_err_deg": float(rotation_angle_deg(gt[:, :3, :3]).mean()),
+            "straight_ahead_t_dir_err_deg": float(np.nanmean(translation_direction_error_deg(gt[:, :3, 3], ahead)))}
 
 
 def pose_diagnosis(test, per_seq_preds) -> dict[str, float]:
@@ -241,6 +264,10 @@ def main(argv: list[str] | None = None) -> int:
                             "masked px", "masked moving / static", "rot / t dir err deg / t_y", "fit s"],
                    tablefmt="github"))
     print(f"target: si_log <= {TARGET_RATIO:.2f} x layout_prior = {TARGET_RATIO * layout:.3f}")
+    floors = pose_floors(test)
+    if floors:
+        print(f"camera-motion floors (no image used): identity rotation {floors['identity_rot_err_deg']:.2f} deg, "
+              f"straight-ahead heading {floors['straight_ahead_t_dir_err_deg']:.2f} deg")
     if len(seeds) > 1:
         print(f"\nover seeds {seeds}:")
         print(tabulate(seed_summary(rows, layout), headers=["method", "seeds", "si_log mean", "si_log range", "/ layout",
