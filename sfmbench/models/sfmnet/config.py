@@ -97,13 +97,13 @@ class SfMNetConfig:
     normalize_disparity: bool = False
     #: give the structure network the image row as a fourth input channel (-1 at the top, 1 at
     #: the bottom; CoordConv, Liu et al. 2018): a monocular depth network leans on the vertical
-    #: position (van Dijk & de Croon 2019), and the channel lets it learn "lower is nearer" early,
-    #: before the pose network explains the road's depth gradient by tilting its heading. Only
-    #: the row: the horizontal flip augmentation keeps the network mirror-symmetric. Off in the
-    #: presets: on the built-in streets (1500 steps, SI log RMSE) it helped fully self-supervised
-    #: seq_nomasks in every seed (0.469 / 0.476 / 0.524 against 0.506 / 0.522 / 0.543) without
-    #: removing the heading tilt, and hurt seq_masks (0.604 against 0.560) and stereo (0.234
-    #: against 0.222) on seed 0
+    #: position (van Dijk & de Croon 2019); the channel is meant to let it learn "lower is
+    #: nearer" early, so that the pose network need not explain the road's depth gradient by
+    #: tilting its heading. Only the row: the horizontal flip augmentation keeps the network
+    #: mirror-symmetric. Off in the presets: on the built-in streets (1500 steps, SI log RMSE) it
+    #: helped fully self-supervised seq_nomasks in every seed (0.469 / 0.476 / 0.524 against
+    #: 0.506 / 0.522 / 0.543) but the heading tilt stayed, and it hurt seq_masks (0.604 against
+    #: 0.560) and stereo (0.234 against 0.222) on seed 0
     structure_coords: bool = False
     #: batch norm in the motion network (the paper: yes; the working CPU recipe: no)
     motion_batchnorm: bool = False
