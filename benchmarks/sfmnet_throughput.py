@@ -55,8 +55,9 @@ def measure(preset: str, variant: str, batch: int, threads: int, steps: int, war
         if device.startswith("cuda"):
             torch.cuda.synchronize()
         t0 = time.perf_counter()
-        depths, motion, d1 = model(b["image_t"], b["image_t1"], b["intr_n"], i, cfg.weights.fb_consistency > 0)
-        loss, _, _ = sfmnet_losses(cfg, b, depths, motion, d1)
+        depths, motion, d1, prev = model(b["image_t"], b["image_t1"], b["intr_n"], i, cfg.weights.fb_consistency > 0,
+                                         b.get("image_tm1"))
+        loss, _, _ = sfmnet_losses(cfg, b, depths, motion, d1, prev)
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -254,3 +254,69 @@ def test_out_of_view_pixels_count_unless_masked(street):
     np.testing.assert_array_equal(geo_m.valid.numpy(), 1.0 - outside.numpy())
     np.testing.assert_array_equal(geo_k.valid.numpy(), 1.0)   # every point stays in front
     np.testing.assert_array_equal(geo_k.warped.numpy(), geo_m.warped.numpy())
+
+
+def test_min_reprojection_error_known_values_and_gradient():
+    a = torch.tensor([[[[0.1, 0.5, 0.3, 0.2]]]], dtype=torch.float64, requires_grad=True)
+    b = torch.tensor([[[[0.4, 0.2, 0.1, 0.9]]]], dtype=torch.float64, requires_grad=True)
+    va = torch.tensor([[[[1.0, 1.0, 0.0, 0.0]]]], dtype=torch.float64)
+    vb = torch.tensor([[[[1.0, 1.0, 1.0, 0.0]]]], dtype=torch.float64)
+    err, valid = L.min_reprojection_error([a, b], [va, vb])
+    # pixel 0: min(0.1, 0.4); 1: min(0.5, 0.2); 2: only b valid; 3: neither (0, not counted)
+    np.testing.assert_allclose(err.detach().numpy().ravel(), [0.1, 0.2, 0.1, 0.0])
+    np.testing.assert_array_equal(valid.numpy().ravel(), [1.0, 1.0, 1.0, 0.0])
+    err.sum().backward()
+    np.testing.assert_array_equal(a.grad.numpy().ravel(), [1.0, 0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(b.grad.numpy().ravel(), [0.0, 1.0, 1.0, 0.0])
+    with pytest.raises(ValueError, match="validity"):
+        L.min_reprojection_error([a, b], [va])
+
+
+def _camera_motion(cam1_from_cam0):
+    """A MotionOutput (no masks) carrying a given (B, 4, 4) camera motion."""
+    motion = _zero_motion(None)
+    return type(motion)(**{**motion.__dict__, "cam_rot": cam1_from_cam0[:, :3, :3], "cam_trans": cam1_from_cam0[:, :3, 3]})
+
+
+def test_min_reprojection_with_true_geometry_reaches_the_floor_and_needs_the_previous_frame(street):
+    from sfmbench.models.sfmnet.config import make_config
+    from sfmbench.models.sfmnet.data import relative_pose
+
+    ds = SequencePairs([street], H, W, with_prev=True)
+    assert [float(s["prev_valid"]) for s in ds.samples] == [0.0, 1.0]   # pairs (0, 1) and (1, 2)
+    batch = _batch(ds, 1)
+    np.testing.assert_array_equal(ds.samples[1]["image_tm1"], ds.samples[0]["image_t"])
+    prev_motion = torch.from_numpy(relative_pose(street.frames[0], street.frames[1]))[None]  # cam1_from_cam0 of (0, 1)
+    plain = make_config("cpu_small", "seq_nomasks", height=H, width=W, multi_scale=False, augment=False, ssim=False,
+                        weights={"smooth_disp_edge": 0.0})
+    both = make_config("cpu_small", "seq_nomasks", height=H, width=W, multi_scale=False, augment=False, ssim=False,
+                       weights={"smooth_disp_edge": 0.0}, min_reprojection=True)
+    depth = [batch["depth_t"]]
+    cam = _camera_motion(batch["cam1_from_cam0"])
+    one = L.sfmnet_losses(plain, batch, depth, cam)[1]["photometric"]
+    two = L.sfmnet_losses(both, batch, depth, cam, motion_prev=_camera_motion(prev_motion))[1]["photometric"]
+    assert two <= one + 1e-12 and two < 0.02, (one, two)
+    # the true previous motion beats a wrong one (standing still)
+    still = L.sfmnet_losses(both, batch, depth, cam, motion_prev=_zero_motion(batch))[1]["photometric"]
+    assert two < still, (two, still)
+    # no predecessor: the t+1 source alone
+    first = _batch(ds, 0)
+    cam0 = _camera_motion(first["cam1_from_cam0"])
+    assert L.sfmnet_losses(both, first, [first["depth_t"]], cam0, motion_prev=_zero_motion(first))[1]["photometric"] == \
+        pytest.approx(L.sfmnet_losses(plain, first, [first["depth_t"]], cam0)[1]["photometric"], rel=1e-12)
+    with pytest.raises(ValueError, match="image_tm1"):
+        L.sfmnet_losses(both, _batch(SequencePairs([street], H, W), 1), depth, cam, motion_prev=None)
+
+
+def test_min_reprojection_needs_three_consecutive_frames_and_a_sequence_variant(street):
+    import dataclasses
+
+    from sfmbench.errors import DatasetError
+    from sfmbench.models.sfmnet.config import make_config
+    from sfmbench.models.sfmnet.data import make_dataset
+
+    two = dataclasses.replace(street, frames=street.frames[:2], right_frames=street.right_frames[:2])
+    with pytest.raises(DatasetError, match="predecessor"):
+        make_dataset("seq_nomasks", [two], H, W, with_prev=True)
+    with pytest.raises(ValueError, match="min_reprojection"):
+        make_config("cpu_small", "stereo", min_reprojection=True)

@@ -140,6 +140,13 @@ class SfMNetConfig:
     multi_scale: bool = True
     num_scales: int = 4
     auto_mask: bool = False
+    #: sequence variants: frame t-1 as a second source beside t+1 and the per-pixel minimum of
+    #: the two photometric errors (monodepth2): a pixel occluded or out of view in one neighbour
+    #: is scored against the other. The motion of the pair (t-1, t) comes from the same motion
+    #: network in time order, inverted; only its camera motion warps frame t-1 (the object
+    #: motions of that pair are defined on frame t-1's pixels), so on moving objects the minimum
+    #: falls to the t+1 source where seq_masks moves them
+    min_reprojection: bool = False
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
     #: lower the loss by pushing hard pixels out of view (near road at the bottom of a forward-
@@ -192,6 +199,8 @@ class SfMNetConfig:
         negative = [f.name for f in dataclasses.fields(self.weights) if getattr(self.weights, f.name) < 0]
         if negative:
             raise ValueError(f"loss weights must be >= 0, got negative {negative}")
+        if self.variant is Variant.STEREO and self.min_reprojection:
+            raise ValueError("min_reprojection applies to the sequence variants (a stereo pair has one source)")
         if self.variant is Variant.STEREO and self.weights.photometric_stereo:
             raise ValueError("weights.photometric_stereo applies to the sequence variants (the stereo variant's "
                              "photometric term already warps the right frame)")

@@ -13,7 +13,10 @@ Every sample is a dict of tensors (fixed keys, so the default collate works):
 * only in sequence pairs built ``with_right=True`` (a stereo term in the loss):
   ``image_r`` (3, H, W) the right camera's frame t, ``right_from_left`` (4, 4) the known rig
   transform (metres), ``stereo_valid`` () 1.0 where frame t has a right partner (else
-  ``image_r`` repeats ``image_t`` and the transform is the identity).
+  ``image_r`` repeats ``image_t`` and the transform is the identity);
+* only in sequence pairs built ``with_prev=True`` (the ``min_reprojection`` option):
+  ``image_tm1`` (3, H, W) frame t-1, ``prev_valid`` () 1.0 where frame t has a recorded
+  predecessor (else ``image_tm1`` repeats ``image_t1`` and does not count).
 
 Frames are decoded once at construction and kept as uint8 at the training resolution.
 """
@@ -100,17 +103,23 @@ class _PairDataset(Dataset):
 
     def _add(self, img0: np.ndarray, img1: np.ndarray, intr_n: np.ndarray, motion: np.ndarray | None,
              depth: np.ndarray | None, flow: np.ndarray | None,
-             right: tuple[np.ndarray | None, np.ndarray | None] | None = None) -> None:
+             right: tuple[np.ndarray | None, np.ndarray | None] | None = None,
+             prev: tuple[np.ndarray | None] | None = None) -> None:
         """``right``: (right image of frame t or None, right_from_left or None) for pairs that
-        carry a stereo partner (every sample of a dataset has the same keys)."""
+        carry a stereo partner; ``prev``: (image of frame t-1 or None,) for pairs that carry
+        the previous frame (every sample of a dataset has the same keys)."""
         h, w = self.height, self.width
         extra = {}
+        if prev is not None:
+            img_p = prev[0]
+            extra |= {"image_tm1": resize_image(img_p if img_p is not None else img1, w, h),
+                      "prev_valid": np.float32(img_p is not None)}
         if right is not None:
             img_r, rig = right
             ok = img_r is not None and rig is not None
-            extra = {"image_r": resize_image(img_r if ok else img0, w, h),
-                     "right_from_left": (np.asarray(rig) if ok else np.eye(4)).astype(np.float32),
-                     "stereo_valid": np.float32(ok)}
+            extra |= {"image_r": resize_image(img_r if ok else img0, w, h),
+                      "right_from_left": (np.asarray(rig) if ok else np.eye(4)).astype(np.float32),
+                      "stereo_valid": np.float32(ok)}
         self.samples.append({
             "image_t": resize_image(img0, w, h),
             "image_t1": resize_image(img1, w, h),
@@ -132,6 +141,9 @@ class _PairDataset(Dataset):
             extra = {"image_r": torch.from_numpy(s["image_r"]).permute(2, 0, 1).float() / 255.0,
                      "right_from_left": torch.from_numpy(s["right_from_left"]),
                      "stereo_valid": torch.tensor(float(s["stereo_valid"]))}
+        if "image_tm1" in s:
+            extra |= {"image_tm1": torch.from_numpy(s["image_tm1"]).permute(2, 0, 1).float() / 255.0,
+                      "prev_valid": torch.tensor(float(s["prev_valid"]))}
         return {
             "image_t": torch.from_numpy(s["image_t"]).permute(2, 0, 1).float() / 255.0,
             "image_t1": torch.from_numpy(s["image_t1"]).permute(2, 0, 1).float() / 255.0,
@@ -149,13 +161,17 @@ class SequencePairs(_PairDataset):
 
     ``with_right``: each pair also carries the right camera's frame t and the rig transform
     (``image_r``, ``right_from_left``, ``stereo_valid``; see the module docstring).
+    ``with_prev``: each pair also carries frame t-1 where the recording has it (``image_tm1``,
+    ``prev_valid``).
     """
 
-    def __init__(self, sequences: SequenceABC[Sequence], height: int, width: int, with_right: bool = False):
+    def __init__(self, sequences: SequenceABC[Sequence], height: int, width: int, with_right: bool = False,
+                 with_prev: bool = False):
         super().__init__(height, width)
         for seq in sequences:
             intr_n = normalized_intrinsics(seq.intrinsics, width, height)
             pairs = consecutive_pairs(seq)
+            predecessor = {j: i for i, j in pairs}  # frame -> the frame recorded just before it
             rights = seq.right_frames if with_right and seq.baseline_m is not None else None
             if rights is not None and len(rights) != len(seq.frames):
                 raise ValueError(f"{seq.name}: {len(rights)} right frames for {len(seq.frames)} left frames")
@@ -167,7 +183,10 @@ class SequencePairs(_PairDataset):
                 right = None
                 if with_right:
                     right = (rights[i].image, seq.right_from_left) if rights is not None else (None, None)
-                self._add(f0.image, f1.image, intr_n, relative_pose(f0, f1), f0.depth, f0.flow, right)
+                prev = None
+                if with_prev:
+                    prev = (seq.frames[predecessor[i]].image if i in predecessor else None,)
+                self._add(f0.image, f1.image, intr_n, relative_pose(f0, f1), f0.depth, f0.flow, right, prev)
 
 
 class StereoPairs(_PairDataset):
@@ -206,7 +225,7 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
     * sequences: both frames mirrored; camera motion ``S M S`` with ``S = diag(-1, 1, 1, 1)``;
       principal point ``cx -> w - 1 - cx``; ground-truth depth mirrored, flow mirrored with u negated;
       a right image (``image_r``) mirrored too, its rig transform ``S M S`` (the mirrored
-      partner sits at -baseline along x);
+      partner sits at -baseline along x); a previous frame (``image_tm1``) mirrored too;
     * stereo: the mirrored right image becomes the target and the mirrored left the source, so
       the source still sits at +baseline along x (``right_from_left`` unchanged); the target has
       no ground-truth depth then (zeros).
@@ -231,6 +250,8 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
             if "image_r" in sample:
                 out["image_r"] = flip(sample["image_r"])
                 out["right_from_left"] = _MIRROR_X @ sample["right_from_left"] @ _MIRROR_X
+            if "image_tm1" in sample:
+                out["image_tm1"] = flip(sample["image_tm1"])
             flow = flip(sample["flow"]).clone()
             flow[0] = -flow[0]
             out["flow"] = flow
@@ -239,25 +260,31 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
     b, c, s = (lo + (hi - lo) * u[1:]).tolist()
     out["image_t"] = _jitter(out["image_t"], b, c, s)
     out["image_t1"] = _jitter(out["image_t1"], b, c, s)
-    if "image_r" in out:
-        out["image_r"] = _jitter(out["image_r"], b, c, s)
+    for key in ("image_r", "image_tm1"):
+        if key in out:
+            out[key] = _jitter(out[key], b, c, s)
     return out
 
 
 def make_dataset(variant: str, sequences: SequenceABC[Sequence], height: int, width: int,
-                 with_right: bool = False) -> _PairDataset:
+                 with_right: bool = False, with_prev: bool = False) -> _PairDataset:
     """Training pairs of ``variant``; ``with_right`` (sequence variants): pairs carry the right
-    frame for a stereo loss term, and at least one sequence must have one."""
+    frame for a stereo loss term, and at least one sequence must have one; ``with_prev``
+    (sequence variants): pairs carry frame t-1, and at least one pair must have it."""
     from ...errors import DatasetError
 
     if variant == "stereo":
         ds = StereoPairs(sequences, height, width)
     else:
-        ds = SequencePairs(sequences, height, width, with_right=with_right)
+        ds = SequencePairs(sequences, height, width, with_right=with_right, with_prev=with_prev)
     if len(ds) == 0:
         what = "stereo pairs (sequences with right_frames and baseline_m)" if variant == "stereo" else "consecutive frame pairs"
         raise DatasetError(f"no {what} in the {len(sequences)} training sequences given to SfM-Net ({variant})")
     if with_right and variant != "stereo" and not any(float(s["stereo_valid"]) for s in ds.samples):
         raise DatasetError(f"a stereo loss term needs right frames, but none of the {len(sequences)} training "
                            "sequences has right_frames and baseline_m (KITTI raw: image_03/data)")
+    if with_prev and variant != "stereo" and not any(float(s["prev_valid"]) for s in ds.samples):
+        raise DatasetError(f"min_reprojection needs frame t-1 of some training pair, but none of the {len(ds)} pairs "
+                           f"in the {len(sequences)} training sequences has a recorded predecessor (three consecutive "
+                           "frames)")
     return ds

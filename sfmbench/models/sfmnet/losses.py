@@ -186,7 +186,22 @@ def pair_geometry(depth: torch.Tensor, source: torch.Tensor, intr_n: torch.Tenso
     return ScaleResult(flow=flow, coords=coords, w_z=w_z, valid=valid, warped=warped)
 
 
-def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], motion, depths_t1=None
+def min_reprojection_error(errors: list[torch.Tensor], valids: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-pixel minimum of photometric errors over the sources where each is valid.
+
+    errors, valids: lists of (B, 1, h, w), one per source (valid in {0, 1}). Returns (the
+    minimum over the valid sources, 0 where none is; (B, 1, h, w) float 1 where some source
+    is valid). The gradient reaches the chosen source only (monodepth2's per-pixel minimum).
+    """
+    if not errors or len(errors) != len(valids):
+        raise ValueError(f"need one validity map per error map, got {len(errors)} and {len(valids)}")
+    inf = torch.full_like(errors[0], float("inf"))
+    best = torch.stack([torch.where(v > 0, e, inf) for e, v in zip(errors, valids)]).amin(dim=0)
+    any_valid = torch.stack([v > 0 for v in valids]).any(dim=0)
+    return torch.where(any_valid, best, torch.zeros_like(best)), any_valid.to(errors[0].dtype)
+
+
+def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], motion, depths_t1=None, motion_prev=None
                   ) -> tuple[torch.Tensor, dict[str, float], ScaleResult]:
     """Weighted total loss, its terms (floats, unweighted) and the full-resolution geometry.
 
@@ -200,6 +215,13 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     option included, no auto-masking), with the right frame warped by the known rig
     transform instead of frame t+1 by the predicted motion; pairs without a right partner
     (``stereo_valid`` 0) do not count.
+
+    ``min_reprojection`` (sequence variants; ``batch`` has image_tm1 (B, 3, H, W) and
+    prev_valid (B,), ``motion_prev`` is the motion output of the pair (t-1, t) in time order):
+    frame t-1 warped by the inverse of that pair's camera motion is a second source, and the
+    ``photometric`` term takes the per-pixel minimum of the two errors
+    (:func:`min_reprojection_error`); with ``auto_mask`` the identity error is the minimum over
+    both neighbours too.
     """
     w = cfg.weights
     img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]
@@ -210,6 +232,11 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     if with_right and "image_r" not in batch:
         raise ValueError("the photometric_stereo term needs image_r, right_from_left and stereo_valid in the batch "
                          "(a dataset built with with_right=True)")
+    with_prev = cfg.min_reprojection  # sequence variants only (the configuration checks)
+    if with_prev and ("image_tm1" not in batch or motion_prev is None):
+        raise ValueError("min_reprojection needs image_tm1 and prev_valid in the batch (a dataset built with "
+                         "with_prev=True) and the motion of the pair (t-1, t)")
+    tm1_from_t = G.invert_motion(motion_prev.cam1_from_cam0(cfg.pivot_mode)) if with_prev else None
     terms: dict[str, torch.Tensor] = {}
     photo, photo_r, smooth_e, smooth_e2, smooth_2 = [], [], [], [], []
     full = None
@@ -224,10 +251,19 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         geo = pair_geometry(d, t1_s, intr_s, cfg, motion, known)
         err = photometric_error(t_s, geo.warped, cfg.ssim, cfg.ssim_alpha)
         mask = geo.valid
+        if with_prev:
+            tm1_s = F.avg_pool2d(batch["image_tm1"], f) if f > 1 else batch["image_tm1"]
+            prev_ok = batch["prev_valid"].view(-1, 1, 1, 1).to(err.dtype)
+            geo_p = pair_geometry(d, tm1_s, intr_s, cfg, known_cam1_from_cam0=tm1_from_t)
+            err_p = photometric_error(t_s, geo_p.warped, cfg.ssim, cfg.ssim_alpha)
+            err, mask = min_reprojection_error([err, err_p], [mask, geo_p.valid * prev_ok])
         if cfg.auto_mask:
             with torch.no_grad():
-                ident = photometric_error(t_s, t1_s, cfg.ssim, cfg.ssim_alpha) + AUTO_MASK_TIE_BREAK
-                mask = mask * (err.detach() < ident).to(mask.dtype)
+                ident = photometric_error(t_s, t1_s, cfg.ssim, cfg.ssim_alpha)
+                if with_prev:
+                    ident_p = photometric_error(t_s, tm1_s, cfg.ssim, cfg.ssim_alpha)
+                    ident = torch.where(prev_ok > 0, torch.minimum(ident, ident_p), ident)
+                mask = mask * (err.detach() < ident + AUTO_MASK_TIE_BREAK).to(mask.dtype)
         photo.append(masked_mean(err, mask))
         if with_right:
             r_s = F.avg_pool2d(batch["image_r"], f) if f > 1 else batch["image_r"]

@@ -276,13 +276,21 @@ class SfMNet(nn.Module):
         self.motion = MotionNet(cfg) if cfg.variant.value != "stereo" else None
 
     def forward(self, image_t: torch.Tensor, image_t1: torch.Tensor | None, intr_n: torch.Tensor, step: int = 0,
-                depth_of_t1: bool = False):
-        """Returns (depths of t per scale, motion output or None, depths of t+1 per scale or None)."""
+                depth_of_t1: bool = False, image_tm1: torch.Tensor | None = None):
+        """Returns (depths of t per scale, motion output or None, depths of t+1 per scale or None,
+        motion output of the pair (t-1, t) in time order or None).
+
+        ``image_tm1`` (B, 3, H, W): frame t-1, for the ``min_reprojection`` option (sequence
+        variants); its pair goes through the same motion network here so that
+        DistributedDataParallel sees every use of the weights.
+        """
         depths = self.structure(image_t)
-        motion = None
+        motion = motion_prev = None
         depths_t1 = None
         if self.motion is not None and image_t1 is not None:
             motion = self.motion(torch.cat([image_t, image_t1], dim=1), intr_n, step)
+        if self.motion is not None and image_tm1 is not None:
+            motion_prev = self.motion(torch.cat([image_tm1, image_t], dim=1), intr_n, step)
         if depth_of_t1 and image_t1 is not None:
             depths_t1 = self.structure(image_t1)
-        return depths, motion, depths_t1
+        return depths, motion, depths_t1, motion_prev

@@ -214,7 +214,7 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
         torch.manual_seed(seed)
         torch.use_deterministic_algorithms(True, warn_only=True)
         dataset = make_dataset(config.variant.value, train_sequences, config.height, config.width,
-                               with_right=config.weights.photometric_stereo > 0)
+                               with_right=config.weights.photometric_stereo > 0, with_prev=config.min_reprojection)
         batches = StepBatches(len(dataset), config.batch_size, seed, rank, world)
         model = SfMNet(config).to(device)
         init_sha = ""
@@ -255,8 +255,9 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
                 gen = torch.Generator().manual_seed(_AUG_SEED_STRIDE * (seed * _AUG_SEED_STRIDE + step) + rank)
                 samples = [augment_pair(s, config.variant is Variant.STEREO, gen) for s in samples]
             batch = collate(samples, device)
-            depths, motion, depths_t1 = net(batch["image_t"], batch["image_t1"], batch["intr_n"], step, want_t1_depth)
-            loss, terms, _ = sfmnet_losses(config, batch, depths, motion, depths_t1)
+            depths, motion, depths_t1, motion_prev = net(batch["image_t"], batch["image_t1"], batch["intr_n"], step,
+                                                         want_t1_depth, batch.get("image_tm1"))
+            loss, terms, _ = sfmnet_losses(config, batch, depths, motion, depths_t1, motion_prev)
             if not math.isfinite(float(loss.detach())):
                 raise FloatingPointError(f"SfM-Net loss became {float(loss)} at step {step} ({terms})")
             for group in optimizer.param_groups:
