@@ -77,7 +77,9 @@ def _default_steps(steps: int):
 
 
 def _steps_note(steps: int) -> str:
-    return f"default profile: {steps} training steps"
+    # the CPU preset of the default profile averages each depth map with the mirrored image's
+    # (SfMNetConfig.test_flip_average), which the row must say
+    return f"default profile: {steps} training steps, depth flip-averaged at test time"
 
 
 KITTI_DEPTH = Suite(

@@ -191,6 +191,25 @@ def test_structure_coords_feed_the_row_as_a_fourth_channel():
     assert StructureNet(make_config("cpu_small", "seq_nomasks", height=H, width=W)).trunk.enc_same[0][0].in_channels == 3
 
 
+def test_test_flip_average_is_the_mean_disparity_of_the_image_and_its_mirror():
+    torch.manual_seed(0)
+    on = make_config("cpu_small", "stereo", height=H, width=W)
+    assert on.test_flip_average and not make_config("paper", "stereo").test_flip_average
+    net = StructureNet(on).eval()
+    with torch.no_grad():
+        for p in net.heads.parameters():
+            p.normal_(0.0, 0.5)  # maps that vary across pixels, so the mirror matters
+        image = torch.rand(2, 3, H, W)
+        plain = net(image)[0]
+        mirrored = torch.flip(net(torch.flip(image, dims=[-1]))[0], dims=[-1])
+        got = net.test_depth(image)
+        net.flip_average = False
+        off = net.test_depth(image)
+    assert float((plain - mirrored).abs().max()) > 1e-3
+    torch.testing.assert_close(1.0 / got, 0.5 * (1.0 / plain + 1.0 / mirrored))
+    torch.testing.assert_close(off, plain)
+
+
 @pytest.mark.parametrize("logit", [-2.0, 0.0])
 def test_masks_start_at_the_configured_logit(logit):
     torch.manual_seed(0)

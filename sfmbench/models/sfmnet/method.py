@@ -27,7 +27,9 @@ Stereo pairs in the loss (monodepth2's "MS" setting): ``overrides={"weights":
 camera's frame t warped with the known baseline; the supervision is then ``stereo``.
 
 Outputs per frame i (``predict``): depth of frame i at the frame's own resolution (bilinear
-upsampling of the network's full-resolution output); for the pair (i, i+1), sequence variants
+upsampling of the network's full-resolution output, averaged in disparity with the mirrored
+image's when the configuration's ``test_flip_average`` is on, as in the CPU preset; the flow
+uses that depth too); for the pair (i, i+1), sequence variants
 add ``cam1_from_cam0`` (4x4, metres in the network's scale), masks (K x H x W, seq_masks) and
 flow (H x W x 2 pixels of the input resolution). The stereo variant predicts depth only.
 
@@ -172,13 +174,13 @@ class _SfMNetMethod(Method):
             nxt = frames[i + 1] if i + 1 < n else None
             h, w = cur.height, cur.width
             img_t = self._tensor(cur.image)
-            depths = model.structure(img_t)
-            depth = F.interpolate(depths[0], size=(h, w), mode="bilinear", align_corners=False)[0, 0]
+            depth_t = model.structure.test_depth(img_t)  # flip-averaged with test_flip_average
+            depth = F.interpolate(depth_t, size=(h, w), mode="bilinear", align_corners=False)[0, 0]
             kwargs: dict[str, Any] = {"depth": depth.cpu().numpy().astype(np.float32)}
             if nxt is not None and model.motion is not None:
                 img_t1 = self._tensor(nxt.image)
                 motion = model.motion(torch.cat([img_t, img_t1], 1), intr_n, step=10**9)
-                geo = pair_geometry(depths[0], img_t1, intr_n, cfg, motion)
+                geo = pair_geometry(depth_t, img_t1, intr_n, cfg, motion)
                 flow = F.interpolate(geo.flow, size=(h, w), mode="bilinear", align_corners=False)[0]
                 flow[0] *= w / cfg.width
                 flow[1] *= h / cfg.height

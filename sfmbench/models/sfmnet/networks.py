@@ -122,6 +122,7 @@ class StructureNet(nn.Module):
         self.heads = nn.ModuleList(DepthOutput(cfg.structure_widths[s], cfg) for s in range(cfg.scales))
         self.normalize = cfg.normalize_disparity
         self.init_depth = cfg.init_depth_m
+        self.flip_average = cfg.test_flip_average
 
     def forward(self, image: torch.Tensor) -> list[torch.Tensor]:
         x = image - 0.5
@@ -135,6 +136,16 @@ class StructureNet(nn.Module):
             # mean disparity of every map fixed at 1 / init_depth_m (see SfMNetConfig)
             depths = [d * (1.0 / d).mean(dim=(2, 3), keepdim=True) * self.init_depth for d in depths]
         return depths
+
+    def test_depth(self, image: torch.Tensor) -> torch.Tensor:
+        """Depth (B, 1, H, W) metres of the finest scale for evaluation: with
+        ``test_flip_average`` the harmonic mean of the depth of the image and the mirrored depth
+        of the mirrored image (the mean of the two disparities), else the plain prediction."""
+        depth = self(image)[0]
+        if not self.flip_average:
+            return depth
+        mirrored = torch.flip(self(torch.flip(image, dims=[-1]))[0], dims=[-1])
+        return 2.0 / (1.0 / depth + 1.0 / mirrored)
 
 
 class PoseEncoder(nn.Module):
