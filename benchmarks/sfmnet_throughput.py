@@ -47,6 +47,8 @@ def measure(preset: str, variant: str, batch: int, threads: int, steps: int, war
          "flow": torch.zeros(batch, 2, h, w)}
     if stereo_loss:
         b |= {"image_r": torch.rand(batch, 3, h, w), "right_from_left": right, "stereo_valid": torch.ones(batch)}
+    if cfg.min_reprojection:  # frame t-1 as a second source: one more motion-net pass and warp
+        b |= {"image_tm1": torch.rand(batch, 3, h, w), "prev_valid": torch.ones(batch)}
     b = {k: v.to(device) for k, v in b.items()}
     if device.startswith("cuda"):
         torch.cuda.reset_peak_memory_stats()

@@ -65,7 +65,11 @@ def run(args: argparse.Namespace) -> int:
     split = args.split
     if split is None and (root / "splits" / f"{DEFAULT_SPLIT}.txt").is_file():
         split = DEFAULT_SPLIT
-    options = {"with_next": True} if args.dataset == "kitti_raw" and split is not None and args.variant != "stereo" else {}
+    options = {}
+    if args.dataset == "kitti_raw" and split is not None and args.variant != "stereo":
+        # a split may list isolated frames: load their successors (pairs), and their
+        # predecessors when the configuration warps frame t-1 too (min_reprojection)
+        options = {"with_next": True, "with_prev": cfg.min_reprojection}
     sequences = load_dataset(args.dataset, root, split=split, **options)
     path = train(cfg, sequences, args.out, seed=args.seed, device=args.device, steps=args.steps,
                  resume=args.resume, progress=not args.no_progress, log=print, init_structure_from=args.init_structure)

@@ -32,7 +32,9 @@ Split files select frames, one per line, in any of these forms:
 ``<date>/<drive_folder> <frame_index> [l|r]`` (Eigen / monodepth), ``<drive_folder>
 <frame_index>``, or a pair list of image paths ``.../<drive_folder>/image_02/data/<frame>.png
 ...`` (PackNet's ``kitti_tiny.txt``). The side letter is kept in ``meta`` but frames always
-come from camera 2. ``with_next=True`` adds frame + 1 where it exists.
+come from camera 2. ``with_next=True`` adds frame + 1 where it exists, ``with_prev=True`` frame
+- 1 (training pairs with a previous frame, SfM-Net's ``min_reprojection``); ``meta`` keeps the
+split's own frames in ``split_frame_indices``.
 """
 from __future__ import annotations
 
@@ -405,7 +407,8 @@ def _same_source(requested: str, left_kind: str) -> str:
 
 
 def load(root: str | Path, split: str | Path | None = None, *, depth_source: str = "auto",
-         with_next: bool = False, with_right: bool = True, poses: str = "auto") -> list[Sequence]:
+         with_next: bool = False, with_right: bool = True, poses: str = "auto",
+         with_prev: bool = False) -> list[Sequence]:
     """Load every drive under ``root`` (or the frames a split file selects), one Sequence per drive."""
     root = Path(root)
     if depth_source not in DEPTH_SOURCES:
@@ -434,8 +437,9 @@ def load(root: str | Path, split: str | Path | None = None, *, depth_source: str
             continue
         split_indices = sorted(set(selection[name])) if selection is not None else None
         indices = split_indices
-        if indices is not None and with_next:
+        if indices is not None and (with_next or with_prev):
             available = frame_files(drive.folder / f"image_{LEFT}" / "data")
-            indices = sorted(set(indices) | {i + 1 for i in indices if i + 1 in available})
+            extra = {i + 1 for i in indices if with_next} | {i - 1 for i in indices if with_prev}
+            indices = sorted(set(indices) | {i for i in extra if i in available})
         out.append(_load_drive(drive, indices, sides.get(name, {}), split_indices, depth_source, with_right, poses))
     return out

@@ -64,6 +64,9 @@ def test_real_sample_pair_list_split(kitti_raw_tiny):
     seq = load_dataset("kitti_raw", kitti_raw_tiny, split=split, with_next=True)[0]
     assert seq.meta["frame_indices"] == [1, 2, 3, 4, 5, 6]
     assert seq.meta["split_frame_indices"] == [1, 2, 3, 4, 5]
+    seq = load_dataset("kitti_raw", kitti_raw_tiny, split=split, with_next=True, with_prev=True)[0]
+    assert seq.meta["frame_indices"] == [0, 1, 2, 3, 4, 5, 6]
+    assert seq.meta["split_frame_indices"] == [1, 2, 3, 4, 5]
 
 
 def test_real_sample_check_passes(kitti_raw_tiny):

@@ -26,6 +26,13 @@ Choices where the paper leaves one open (all named options in :class:`.config.Sf
 * Photometric loss: 0.85 DSSIM + 0.15 L1 at 4 scales on average-pooled images (CPU preset); L1
   at full resolution (paper preset). Smoothness: edge-aware first order on mean-normalised
   disparity (CPU) or second-order depth (paper). Auto-masking: off by default (option).
+* Sequence variants in the CPU preset: frame t-1 as a second source with monodepth2's
+  per-pixel minimum (``min_reprojection``); the pair (t-1, t) goes through the motion net in
+  time order and its inverted camera motion warps t-1. Without it the fully self-supervised
+  pose net tilted its heading upwards and the depth of the road and the far street came out
+  distorted (benchmarks/sfmnet_learning.py reports heading and rotation errors).
+* Test time in the CPU preset: depth averaged in disparity with the mirrored image's
+  (``test_flip_average``, Godard et al.'s post-processing without the border ramp).
 * Motion network without batch norm, leaky ReLU, He init in the CPU preset; camera motion =
   prior + scale x network output (rotation x0.1, translation x0.05); the sequence variants'
   default prior is 0.6 m forward a frame (cam1_from_cam0 translation (0, 0, -0.6)), a named

@@ -272,6 +272,11 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self", 
         # 0.01 x output reaches only slowly. -1 (sigmoid 0.27) and 0.05 kept the masks alive.
         **({"mask_init_logit": CPU_MASK_INIT_LOGIT, "object_translation_scale": CPU_TRANSLATION_SCALE}
            if variant is Variant.SEQ_MASKS else {}),
+        # frame t-1 as a second source (per-pixel minimum): fully self-supervised seq_nomasks
+        # 0.506 -> 0.438 (seed 0) and 0.524 -> 0.424 (seed 1, flip-averaged) after 1500 steps,
+        # the heading tilt gone (mean vertical unit translation +0.04 -> -0.01); with the stereo
+        # term 0.251 -> 0.209 (seed 2)
+        min_reprojection=variant is not Variant.STEREO,
     )
     return replace(cfg, **overrides) if overrides else cfg
 

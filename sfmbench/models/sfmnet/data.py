@@ -286,5 +286,5 @@ def make_dataset(variant: str, sequences: SequenceABC[Sequence], height: int, wi
     if with_prev and variant != "stereo" and not any(float(s["prev_valid"]) for s in ds.samples):
         raise DatasetError(f"min_reprojection needs frame t-1 of some training pair, but none of the {len(ds)} pairs "
                            f"in the {len(sequences)} training sequences has a recorded predecessor (three consecutive "
-                           "frames)")
+                           "frames); load frame t-1 too (kitti_raw: with_prev=True) or set min_reprojection=False")
     return ds
