@@ -175,7 +175,7 @@ def test_stereo_term_of_sequence_pairs_reaches_the_floor_with_true_depth(street)
     np.testing.assert_allclose(ds[0]["right_from_left"].numpy(), street.right_from_left, atol=1e-7)
     assert "image_r" not in SequencePairs([street], H, W)[0]  # the plain dataset is unchanged
     cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, multi_scale=False, ssim=False,
-                      weights={"photometric_stereo": 1.0, "smooth_disp_edge": 0.0})
+                      min_reprojection=False, weights={"photometric_stereo": 1.0, "smooth_disp_edge": 0.0})
     flipped = next(seed for seed in range(100) if float(torch.rand(4, generator=torch.Generator().manual_seed(seed))[0]) < 0.5)
     for sample in (ds[0], augment_pair(ds[0], False, torch.Generator().manual_seed(flipped))):
         batch = {k: v.unsqueeze(0).double() for k, v in sample.items()}
@@ -217,7 +217,7 @@ def test_stereo_term_needs_right_frames(street):
 def test_mask_sparsity_is_the_mean_mask(street):
     from sfmbench.models.sfmnet.config import make_config
 
-    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, multi_scale=False,
+    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, multi_scale=False, min_reprojection=False,
                       weights={"mask_sparsity": 0.5, "smooth_mask": 0.0, "smooth_disp_edge": 0.0})
     batch = {k: v.unsqueeze(0).double() for k, v in SequencePairs([street], H, W)[0].items()}
     motion = _zero_motion(batch)
@@ -232,7 +232,8 @@ def test_mask_sparsity_is_the_mean_mask(street):
     total.backward()
     # zero object motions: masks change no pixel, so the gradient is the sparsity term's alone
     np.testing.assert_allclose(masks.grad.numpy(), 0.5 / masks.numel(), rtol=1e-9)
-    nomasks = make_config("cpu_small", "seq_nomasks", height=H, width=W, multi_scale=False, weights={"mask_sparsity": 0.5})
+    nomasks = make_config("cpu_small", "seq_nomasks", height=H, width=W, multi_scale=False, min_reprojection=False,
+                          weights={"mask_sparsity": 0.5})
     assert "mask_sparsity" not in L.sfmnet_losses(nomasks, batch, [batch["depth_t"]], _zero_motion(batch))[1]
 
 
@@ -288,6 +289,7 @@ def test_min_reprojection_with_true_geometry_reaches_the_floor_and_needs_the_pre
     np.testing.assert_array_equal(ds.samples[1]["image_tm1"], ds.samples[0]["image_t"])
     prev_motion = torch.from_numpy(relative_pose(street.frames[0], street.frames[1]))[None]  # cam1_from_cam0 of (0, 1)
     plain = make_config("cpu_small", "seq_nomasks", height=H, width=W, multi_scale=False, augment=False, ssim=False,
+                        min_reprojection=False,
                         weights={"smooth_disp_edge": 0.0})
     both = make_config("cpu_small", "seq_nomasks", height=H, width=W, multi_scale=False, augment=False, ssim=False,
                        weights={"smooth_disp_edge": 0.0}, min_reprojection=True)
