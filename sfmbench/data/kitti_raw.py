@@ -32,9 +32,9 @@ Split files select frames, one per line, in any of these forms:
 ``<date>/<drive_folder> <frame_index> [l|r]`` (Eigen / monodepth), ``<drive_folder>
 <frame_index>``, or a pair list of image paths ``.../<drive_folder>/image_02/data/<frame>.png
 ...`` (PackNet's ``kitti_tiny.txt``). The side letter is kept in ``meta`` but frames always
-come from camera 2. ``with_next=True`` adds frame + 1 where it exists, ``with_prev=True`` frame
-- 1 (training pairs with a previous frame, SfM-Net's ``min_reprojection``); ``meta`` keeps the
-split's own frames in ``split_frame_indices``.
+come from camera 2. ``with_next=True`` adds the frame after each selected one where it exists,
+``with_prev=True`` the frame before it (training pairs with a previous frame, SfM-Net's
+``min_reprojection``); ``meta`` keeps the split's own frames in ``split_frame_indices``.
 """
 from __future__ import annotations
 
