@@ -112,13 +112,16 @@ def score(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarr
             "n_images": len(si), "n_moving_pixels": n_mov}
 
 
-def _gt_pair_motions(test) -> np.ndarray:
-    """(N, 4, 4) ground-truth cam1_from_cam0 of the consecutive test pairs with poses."""
+def _test_pairs(test):
+    """(sequence index, frame index i, ground-truth cam1_from_cam0 of (i, i+1)) for every
+    consecutive test pair whose frames have poses."""
     from sfmbench.models.sfmnet.data import consecutive_pairs, relative_pose
 
-    out = [relative_pose(seq.frames[i], seq.frames[j]) for seq in test for i, j in consecutive_pairs(seq)]
-    out = [m for m in out if m is not None]
-    return np.stack(out) if out else np.zeros((0, 4, 4))
+    for k, seq in enumerate(test):
+        for i, j in consecutive_pairs(seq):
+            motion = relative_pose(seq.frames[i], seq.frames[j])
+            if motion is not None:
+                yield k, i, motion
 
 
 def pose_floors(test) -> dict[str, float]:
@@ -126,7 +129,7 @@ def pose_floors(test) -> dict[str, float]:
     constant straight-ahead heading (translation along -z, the street prior's direction)."""
     from sfmbench.metrics.pose import rotation_angle_deg, translation_direction_error_deg
 
-    gt = _gt_pair_motions(test)
+    gt = np.array([m for _, _, m in _test_pairs(test)])
     if not len(gt):
         return {}
     ahead = np.tile([0.0, 0.0, -1.0], (len(gt), 1))
@@ -138,15 +141,10 @@ def pose_diagnosis(test, per_seq_preds) -> dict[str, float]:
     """Camera-motion errors of the consecutive test pairs (see the module docstring); empty
     when the method predicts no camera motion or the frames have no ground-truth poses."""
     from sfmbench.metrics.pose import rotation_angle_deg, translation_direction_error_deg
-    from sfmbench.models.sfmnet.data import consecutive_pairs, relative_pose
 
-    gt, est = [], []
-    for seq, preds in zip(test, per_seq_preds):
-        for i, j in consecutive_pairs(seq):
-            motion = relative_pose(seq.frames[i], seq.frames[j])
-            if motion is not None and preds[i].cam1_from_cam0 is not None:
-                gt.append(motion)
-                est.append(preds[i].cam1_from_cam0)
+    found = [(m, per_seq_preds[k][i].cam1_from_cam0) for k, i, m in _test_pairs(test)
+             if per_seq_preds[k][i].cam1_from_cam0 is not None]
+    gt, est = [g for g, _ in found], [e for _, e in found]
     if not gt:
         return {}
     gt, est = np.stack(gt), np.stack(est)
