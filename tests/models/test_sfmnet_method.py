@@ -121,3 +121,22 @@ def test_stereo_warm_start_is_named_and_reuses_the_stereo_fit(street, tmp_path):
         create_model("sfmnet_stereo", warm_start="stereo")
     with pytest.raises(PluginError, match="warm_start"):
         create_model("sfmnet_seq_nomasks", warm_start="imagenet")
+
+
+def test_depth_rows_say_flip_averaged_exactly_when_their_model_averages():
+    """The suites' notes are hand-written: they must follow the preset (test_flip_average)."""
+    from sfmbench.suites.presets import SUITES
+    from sfmbench.suites.spec import Task
+
+    checked = 0
+    for suite in SUITES.values():
+        if suite.task is not Task.DEPTH:
+            continue
+        for spec in suite.methods:
+            if not spec.model.startswith("sfmnet_"):
+                continue
+            config = {**dict(spec.config), **dict(spec.profile_config.get("default", {})), "profile": "default"}
+            method = create_model(spec.model, **config)
+            assert ("flip-averaged" in spec.note) == method.net_config.test_flip_average, (suite.name, spec.variant)
+            checked += 1
+    assert checked >= 5

@@ -228,3 +228,14 @@ def test_configuration_refuses_negative_weights_and_a_stereo_term_on_the_stereo_
     with pytest.raises(ValueError, match="photometric_stereo"):
         make_config("cpu_small", "stereo", weights={"photometric_stereo": 1.0})
     assert make_config("cpu_small", "seq_nomasks", weights={"photometric_stereo": 1.0}).weights.photometric_stereo == 1.0
+    with pytest.raises(ValueError, match="min_reprojection"):
+        make_config("cpu_small", "stereo", min_reprojection=True)
+
+
+def test_which_presets_warp_frame_t_minus_1_and_flip_average():
+    for variant in ("seq_masks", "seq_nomasks"):
+        assert make_config("cpu_small", variant).min_reprojection
+        assert not make_config("paper", variant).min_reprojection
+    assert not make_config("cpu_small", "stereo").min_reprojection
+    assert all(make_config("cpu_small", v).test_flip_average for v in ("stereo", "seq_masks", "seq_nomasks"))
+    assert not any(make_config("paper", v).test_flip_average for v in ("stereo", "seq_masks", "seq_nomasks"))

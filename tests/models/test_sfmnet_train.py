@@ -73,14 +73,14 @@ def test_depth_supervision_beats_constant_depth(street, tmp_path):
     assert abs_rel < SUPERVISED_VS_CONSTANT * const_abs_rel, (abs_rel, const_abs_rel)
 
 
-@pytest.mark.parametrize("variant, options", [("seq_masks", {}), ("stereo", {}),
-                                              ("seq_masks", {"min_reprojection": True})])
-def test_deterministic_for_a_seed(street, tmp_path, variant, options):
-    a = read_checkpoint(train(_cfg(variant, **options), street, tmp_path / "a", seed=3, steps=3, progress=False))
-    b = read_checkpoint(train(_cfg(variant, **options), street, tmp_path / "b", seed=3, steps=3, progress=False))
-    c = read_checkpoint(train(_cfg(variant, **options), street, tmp_path / "c", seed=4, steps=3, progress=False))
-    if options.get("min_reprojection"):
-        assert "photometric" in a["history"] and all(np.isfinite(a["history"]["total"]))
+@pytest.mark.parametrize("variant, min_reprojection", [("seq_masks", False), ("stereo", False),
+                                                       ("seq_masks", True)])
+def test_deterministic_for_a_seed(street, tmp_path, variant, min_reprojection):
+    cfg = _cfg(variant, min_reprojection=min_reprojection)
+    a = read_checkpoint(train(cfg, street, tmp_path / "a", seed=3, steps=3, progress=False))
+    b = read_checkpoint(train(cfg, street, tmp_path / "b", seed=3, steps=3, progress=False))
+    c = read_checkpoint(train(cfg, street, tmp_path / "c", seed=4, steps=3, progress=False))
+    assert "photometric" in a["history"] and all(np.isfinite(a["history"]["total"]))
     for k in a["model"]:
         assert torch.equal(a["model"][k], b["model"][k]), k
     assert any(not torch.equal(a["model"][k], c["model"][k]) for k in a["model"] if a["model"][k].is_floating_point())

@@ -103,7 +103,7 @@ class SfMNetConfig:
     #: mirror-symmetric. Off in the presets: on the built-in streets (1500 steps, SI log RMSE) it
     #: helped fully self-supervised seq_nomasks in every seed (0.469 / 0.476 / 0.524 against
     #: 0.506 / 0.522 / 0.543) but the heading tilt stayed, and it hurt seq_masks (0.604 against
-    #: 0.560) and stereo (0.234 against 0.222) on seed 0
+    #: 0.560) and stereo (0.234 against 0.222-0.227) on seed 0 (plain prediction, one source)
     structure_coords: bool = False
     #: batch norm in the motion network (the paper: yes; the working CPU recipe: no)
     motion_batchnorm: bool = False
@@ -144,15 +144,17 @@ class SfMNetConfig:
     #: the two photometric errors (monodepth2): a pixel occluded or out of view in one neighbour
     #: is scored against the other. The motion of the pair (t-1, t) comes from the same motion
     #: network in time order, inverted; only its camera motion warps frame t-1 (the object
-    #: motions of that pair are defined on frame t-1's pixels), so on moving objects the minimum
-    #: falls to the t+1 source where seq_masks moves them
+    #: motions of that pair are defined on frame t-1's pixels), so seq_masks can move objects
+    #: in the t+1 source only. Measured on the built-in streets: with it the masks collapse (at
+    #: most 2 % of the test pixels above 0.5 after 1500 steps, every seed)
     min_reprojection: bool = False
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
     #: lower the loss by pushing hard pixels out of view (near road at the bottom of a forward-
     #: moving camera's frame, by predicting it too near). Keeping them did not help on the
-    #: built-in streets (1500 steps, SI log RMSE): stereo 0.215 / 0.274 / 0.226 over seeds 0-2
-    #: against 0.222 / 0.246 / 0.229, fully self-supervised seq_nomasks 0.550 against 0.506
+    #: built-in streets (1500 steps, SI log RMSE, plain prediction): stereo 0.215 / 0.274 / 0.226
+    #: over seeds 0-2 against 0.222 / 0.246 / 0.229 (seed 0's kept checkpoint scores 0.227),
+    #: fully self-supervised seq_nomasks 0.550 against 0.506
     mask_out_of_view: bool = True
     #: random horizontal flips + colour jitter of training pairs (data.augment_pair)
     augment: bool = True

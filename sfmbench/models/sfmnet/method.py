@@ -170,15 +170,17 @@ class _SfMNetMethod(Method):
         frames = sequence.frames
         n = len(frames)
         cur = frames[0] if n else None
+        img_next = None  # frame i's network input when the pair (i-1, i) already decoded it
         for i in range(n):
             nxt = frames[i + 1] if i + 1 < n else None
             h, w = cur.height, cur.width
-            img_t = self._tensor(cur.image)
+            img_t = img_next if img_next is not None else self._tensor(cur.image)
+            img_next = None
             depth_t = model.structure.test_depth(img_t)  # flip-averaged with test_flip_average
             depth = F.interpolate(depth_t, size=(h, w), mode="bilinear", align_corners=False)[0, 0]
             kwargs: dict[str, Any] = {"depth": depth.cpu().numpy().astype(np.float32)}
             if nxt is not None and model.motion is not None:
-                img_t1 = self._tensor(nxt.image)
+                img_t1 = img_next = self._tensor(nxt.image)
                 motion = model.motion(torch.cat([img_t, img_t1], 1), intr_n, step=10**9)
                 geo = pair_geometry(depth_t, img_t1, intr_n, cfg, motion)
                 flow = F.interpolate(geo.flow, size=(h, w), mode="bilinear", align_corners=False)[0]
