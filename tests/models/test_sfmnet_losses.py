@@ -322,3 +322,64 @@ def test_min_reprojection_needs_three_consecutive_frames_and_a_sequence_variant(
         make_dataset("seq_nomasks", [two], H, W, with_prev=True)
     with pytest.raises(ValueError, match="min_reprojection"):
         make_config("cpu_small", "stereo", min_reprojection=True)
+
+
+def test_reversed_previous_pair_warps_frame_tm1_with_its_own_motion_and_masks(street):
+    """prev_pair_reversed: the motion of (t, t-1) warps frame t-1 as it is, object motions
+    included; with no masks it is the inverse of the time-order pair's camera motion, so both
+    ways give the same loss."""
+    from sfmbench.models.sfmnet import geometry as G
+    from sfmbench.models.sfmnet.config import make_config
+    from sfmbench.models.sfmnet.data import relative_pose
+
+    batch = _batch(SequencePairs([street], H, W, with_prev=True), 1)
+    common = dict(height=H, width=W, multi_scale=False, augment=False, ssim=False, min_reprojection=True)
+    time_order = make_config("cpu_small", "seq_nomasks", weights={"smooth_disp_edge": 0.0}, **common)
+    reversed_ = make_config("cpu_small", "seq_nomasks", weights={"smooth_disp_edge": 0.0}, prev_pair_reversed=True, **common)
+    depth = [batch["depth_t"]]
+    cam = _camera_motion(batch["cam1_from_cam0"])
+    prev = torch.from_numpy(relative_pose(street.frames[0], street.frames[1]))[None]  # cam1_from_cam0 of (0, 1)
+    a = L.sfmnet_losses(time_order, batch, depth, cam, motion_prev=_camera_motion(prev))[1]["photometric"]
+    b = L.sfmnet_losses(reversed_, batch, depth, cam, motion_prev=_camera_motion(G.invert_motion(prev)))[1]["photometric"]
+    assert a == pytest.approx(b, rel=1e-9, abs=1e-12)
+    # seq_masks: an object motion under a full mask moves the t-1 warp only when the pair runs reversed
+    masked = dict(common, weights={"smooth_disp_edge": 0.0, "smooth_mask": 1.0})
+    cfg_t = make_config("cpu_small", "seq_masks", num_masks=1, **masked)
+    cfg_r = make_config("cpu_small", "seq_masks", num_masks=1, prev_pair_reversed=True, **masked)
+
+    def with_object(motion, shift_m, mask_value):
+        one = torch.ones(1, 1, dtype=torch.float64)
+        return type(motion)(**{**motion.__dict__, "masks": torch.full((1, 1, H, W), mask_value, dtype=torch.float64),
+                               "obj_rot": torch.eye(3, dtype=torch.float64)[None, None], "obj_pivot": torch.zeros(1, 1, 3, dtype=torch.float64),
+                               "obj_sines": torch.zeros(1, 1, 3, dtype=torch.float64),
+                               "obj_trans": torch.tensor([[[shift_m, 0.0, 0.0]]], dtype=torch.float64) * one[..., None]})
+    cam_m = with_object(cam, 0.0, 0.0)
+    still_prev_t = with_object(_camera_motion(prev), 0.0, 0.0)
+    moved_prev_t = with_object(_camera_motion(prev), 0.5, 1.0)
+    still_prev_r = with_object(_camera_motion(G.invert_motion(prev)), 0.0, 0.0)
+    moved_prev_r = with_object(_camera_motion(G.invert_motion(prev)), 0.5, 1.0)
+    photo = lambda cfg, mp: L.sfmnet_losses(cfg, batch, depth, cam_m, motion_prev=mp)[1]  # noqa: E731
+    assert photo(cfg_t, still_prev_t)["photometric"] == photo(cfg_t, moved_prev_t)["photometric"]
+    assert photo(cfg_r, moved_prev_r)["photometric"] > photo(cfg_r, still_prev_r)["photometric"] + 1e-4
+    # both pairs' masks (on frame t) join the mask terms when reversed: a uniform mask has zero
+    # smoothness, so the mean is that of the forward pair's masks alone (zero here)
+    assert photo(cfg_r, moved_prev_r)["smooth_mask"] == 0.0
+    with pytest.raises(ValueError, match="prev_pair_reversed"):
+        make_config("cpu_small", "seq_masks", min_reprojection=False, prev_pair_reversed=True)
+
+
+def test_sfmnet_runs_the_previous_pair_in_the_order_asked():
+    from sfmbench.models.sfmnet import geometry as G
+    from sfmbench.models.sfmnet.config import make_config
+    from sfmbench.models.sfmnet.networks import SfMNet
+
+    torch.manual_seed(0)
+    images = [torch.rand(2, 3, H, W) for _ in range(3)]  # t-1, t, t+1
+    intr = G.normalized_intrinsics_tensor(None, 2)
+    for reversed_, pair in ((False, (0, 1)), (True, (1, 0))):
+        net = SfMNet(make_config("cpu_small", "seq_masks", height=H, width=W, prev_pair_reversed=reversed_)).eval()
+        with torch.no_grad():
+            prev = net(images[1], images[2], intr, 0, False, images[0])[3]
+            direct = net.motion(torch.cat([images[pair[0]], images[pair[1]]], dim=1), intr, 0)
+        torch.testing.assert_close(prev.masks, direct.masks)
+        torch.testing.assert_close(prev.cam_rot, direct.cam_rot)

@@ -126,11 +126,12 @@ def test_motion_features_depend_on_the_input_at_initialisation():
     assert float(feats.std(0).mean()) > 1e-4
 
 
-def test_conv_encoder_pose_net_is_the_cpu_default_and_starts_at_the_prior():
+def test_conv_encoder_pose_net_starts_at_the_prior():
     torch.manual_seed(0)
-    cfg = make_config("cpu_small", "seq_masks", height=H, width=W)
-    assert cfg.pose_net == "conv_encoder"
-    assert make_config("paper", "seq_masks").pose_net == "unet_fc"  # the paper's FC head
+    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, pose_net="conv_encoder")
+    # the CPU preset's sequence variants take the correlation encoder, the paper's its FC head
+    assert make_config("cpu_small", "seq_masks").pose_net == make_config("cpu_small", "seq_nomasks").pose_net == "corr_encoder"
+    assert make_config("paper", "seq_masks").pose_net == "unet_fc"
     net = MotionNet(cfg)
     assert net.fc is None and net.pose_encoder is not None
     pair = torch.rand(4, 6, H, W)
@@ -147,9 +148,10 @@ def test_conv_encoder_pose_net_is_the_cpu_default_and_starts_at_the_prior():
         make_config("cpu_small", "seq_masks", pose_net="resnet")
 
 
-def test_seq_nomasks_with_the_conv_pose_encoder_builds_no_unused_trunk():
+@pytest.mark.parametrize("pose_net", ["conv_encoder", "corr_encoder"])
+def test_seq_nomasks_with_an_own_pose_encoder_builds_no_unused_trunk(pose_net):
     """Nothing reads the motion U-Net without masks, camera pivot or FC pose head: not built."""
-    nomasks = MotionNet(make_config("cpu_small", "seq_nomasks", height=H, width=W))
+    nomasks = MotionNet(make_config("cpu_small", "seq_nomasks", height=H, width=W, pose_net=pose_net))
     assert nomasks.trunk is None and nomasks.pivot_heat is None and nomasks.mask_head is None
     with torch.no_grad():
         out = nomasks(torch.rand(2, 6, H, W), G.normalized_intrinsics_tensor(None, 2), step=0)
@@ -239,3 +241,72 @@ def test_which_presets_warp_frame_t_minus_1_and_flip_average():
     assert not make_config("cpu_small", "stereo").min_reprojection
     assert all(make_config("cpu_small", v).test_flip_average for v in ("stereo", "seq_masks", "seq_nomasks"))
     assert not any(make_config("paper", v).test_flip_average for v in ("stereo", "seq_masks", "seq_nomasks"))
+
+
+# --- correlation pose encoder -----------------------------------------------------------------
+
+def test_correlation_of_a_shifted_map_peaks_at_its_shift():
+    """f1(y + dy, x + dx) = f0(y, x) with unit-norm features: the (dy, dx) channel is 1 where the
+    shifted pixel exists, and every other displacement scores less."""
+    from sfmbench.models.sfmnet.networks import correlation
+
+    torch.manual_seed(0)
+    f0 = torch.nn.functional.normalize(torch.randn(2, 8, 12, 16, dtype=torch.float64), dim=1)
+    dy, dx, d = 1, -2, 3
+    f1 = torch.zeros_like(f0)
+    f1[..., dy:, :dx] = f0[..., :-dy, -dx:]  # f1[y + 1, x - 2] = f0[y, x]
+    c = correlation(f0, f1, d)
+    assert c.shape == (2, (2 * d + 1) ** 2, 12, 16)
+    k = (dy + d) * (2 * d + 1) + (dx + d)
+    interior = (slice(None), slice(0, 12 - dy), slice(-dx, 16))  # pixels whose shifted partner exists
+    torch.testing.assert_close(c[:, k][interior], torch.ones(2, 12 - dy, 16 + dx, dtype=torch.float64))
+    assert bool((c.argmax(dim=1)[interior] == k).all())
+
+
+def test_correlation_by_hand_and_its_edges():
+    from sfmbench.models.sfmnet.networks import correlation
+
+    f0 = torch.tensor([[[[1.0, 2.0, 3.0]]], [[[0.0, 1.0, 0.0]]]])  # (2, 1, 1, 3)
+    f1 = torch.tensor([[[[4.0, 5.0, 6.0]]], [[[1.0, 1.0, 1.0]]]])
+    c = correlation(f0, f1, 1)  # 9 channels; rows dy = +-1 fall outside a one-row map: 0
+    assert c.shape == (2, 9, 1, 3)
+    torch.testing.assert_close(c[0, 4, 0], torch.tensor([4.0, 10.0, 18.0]))  # (0, 0): f0 * f1
+    torch.testing.assert_close(c[0, 5, 0], torch.tensor([5.0, 12.0, 0.0]))   # (0, +1): f0(x) f1(x + 1)
+    torch.testing.assert_close(c[0, 3, 0], torch.tensor([0.0, 8.0, 15.0]))   # (0, -1): f0(x) f1(x - 1)
+    assert float(c[:, [0, 1, 2, 6, 7, 8]].abs().max()) == 0.0
+    torch.testing.assert_close(correlation(f0, f1, 0), (f0 * f1).sum(1, keepdim=True))
+    with pytest.raises(ValueError, match="one shape"):
+        correlation(f0, f1[..., :2], 1)
+    with pytest.raises(ValueError, match="max_disp"):
+        correlation(f0, f1, -1)
+
+
+def test_correlation_gradcheck():
+    from sfmbench.models.sfmnet.networks import correlation
+
+    torch.manual_seed(0)
+    f0 = torch.randn(1, 2, 3, 4, dtype=torch.float64, requires_grad=True)
+    f1 = torch.randn(1, 2, 3, 4, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda a, b: correlation(a, b, 1), (f0, f1))
+
+
+def test_corr_pose_encoder_shapes_and_start_at_the_prior():
+    torch.manual_seed(0)
+    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, pose_net="corr_encoder")
+    net = MotionNet(cfg)
+    assert net.trunk is None and net.fc is None
+    pair = torch.rand(3, 6, H, W)
+    with torch.no_grad():
+        feats = net.pose_encoder(pair - 0.5)
+        out = net(pair, G.normalized_intrinsics_tensor(None, 3), step=0)
+    # two stride-2 convs to 8x24, then four more: 1x2 (padding keeps at least one cell)
+    assert feats.shape == (3, cfg.corr_pose_widths[-1], 1, 2)
+    assert float(feats.std(0).mean()) > 1e-4  # the features depend on the pair
+    torch.testing.assert_close(out.cam_rot, torch.eye(3).expand(3, 3, 3))
+    torch.testing.assert_close(out.cam_trans, torch.tensor(cfg.translation_prior_m).expand(3, 3))
+    with pytest.raises(ValueError, match=r"\(B, 6, H, W\)"):
+        net.pose_encoder(torch.rand(1, 3, H, W))
+    with pytest.raises(ValueError, match="corr_max_disp"):
+        make_config("cpu_small", "seq_nomasks", corr_max_disp=-1)
+    # the configuration round-trips through JSON-ready dicts (tuples included)
+    assert config_from_dict(config_to_dict(cfg)) == cfg

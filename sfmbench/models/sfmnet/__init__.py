@@ -37,11 +37,13 @@ Choices where the paper leaves one open (all named options in :class:`.config.Sf
   prior + scale x network output (rotation x0.1, translation x0.05); the sequence variants'
   default prior is 0.6 m forward a frame (cam1_from_cam0 translation (0, 0, -0.6)), a named
   motion prior; ``translation_prior_m = (0, 0, 0)`` is the fully self-supervised setting.
-* Pose: in the CPU preset from a separate conv encoder over the pair (``pose_net=
-  "conv_encoder"``, SfMLearner's shape); the paper's FC layers over the motion U-Net's
-  coarsest features (``"unet_fc"``, paper preset) predicted the same yaw for every pair even
-  under ego-motion supervision. With it the sequence variants learn depth, below the
-  constant-depth floor but above the layout prior (benchmarks/sfmnet_learning.py).
+* Pose: in the CPU preset from its own encoder over a local correlation volume of the two
+  frames' features (``pose_net="corr_encoder"``, FlowNetC's correlation before SfMLearner-style
+  stride-2 convs). The paper's FC layers over the motion U-Net's coarsest features
+  (``"unet_fc"``, paper preset) predicted the same yaw for every pair even under ego-motion
+  supervision; a plain conv encoder over the stacked pair (``"conv_encoder"``, SfMLearner's
+  shape) memorised the 40 built-in training drives and barely beat the identity rotation on
+  the test drives, even with ground-truth depth or poses (benchmarks/sfmnet_pose_learning.py).
 * Learning rate x0.1 for the last 30 % of the steps in the CPU preset (``lr_decay_at``).
 * Mask logits start at ``mask_init_logit`` (-2 in the dataclass, -1 in the CPU preset's
   ``seq_masks``, with object translations at 0.05 x output) and are multiplied by

@@ -5,7 +5,7 @@ A configuration is fully described by :class:`SfMNetConfig` (JSON-serialisable t
 
 * ``cpu_small`` - the network that learns on 2 CPU cores in a few minutes: 64x208 input,
   widths 8..128 (structure) and 8..128 (motion), sigmoid-disparity head, the sequence
-  variants' pose from a separate conv encoder (``pose_net="conv_encoder"``), and the options
+  variants' pose from a correlation-volume encoder (``pose_net="corr_encoder"``), and the options
   the field added since the paper switched on (see :class:`SfMNetConfig` for each).
 * ``paper`` - the paper-faithful configuration: 128x384, widths 32..1024, ReLU depth head with
   bias 1 clipped at 100, plain L1 photometric loss at full resolution, second-order depth
@@ -42,7 +42,7 @@ MODES = ("self", "depth", "egomotion")
 #: (``train(init_structure_from=...)``) needs them equal in both configurations.
 STRUCTURE_SHAPE_FIELDS = ("height", "width", "structure_widths", "depth_head", "num_scales", "multi_scale",
                           "min_depth_m", "max_depth_m", "structure_coords")
-POSE_NETS = ("unet_fc", "conv_encoder")
+POSE_NETS = ("unet_fc", "conv_encoder", "corr_encoder")
 
 
 @dataclass(frozen=True)
@@ -113,10 +113,26 @@ class SfMNetConfig:
     motion_activation: str = "leaky_relu"
     #: where the rigid motions come from: "unet_fc" (the paper: two FC layers over the motion
     #: U-Net's coarsest features, here average-pooled) or "conv_encoder" (a separate plain conv
-    #: encoder over the pair, a 1x1 conv head and a spatial mean, as in SfMLearner/monodepth2)
+    #: encoder over the pair, a 1x1 conv head and a spatial mean, as in SfMLearner/monodepth2),
+    #: or "corr_encoder" (:class:`~.networks.CorrPoseEncoder`: a shared feature net on each
+    #: frame, their local correlation volume, then stride-2 convs, a 1x1 conv head and a spatial
+    #: mean). Why the last: on the 40 built-in training drives the stacked-frame "conv_encoder"
+    #: memorised the training pairs instead of learning motion. Trained alone for 1500 steps on
+    #: the photometric loss with ground-truth depth, its yaw fitted the training pairs (slope of
+    #: predicted on true yaw 0.51) but not the test drives (0.12, rotation error 0.97 deg against
+    #: 0.90 for the identity); even supervised with the true poses: 0.95 on training, 0.21 on test.
+    #: The correlation encoder under the same photometric run: test yaw slope 0.98, rotation error
+    #: 0.34 deg (benchmarks/sfmnet_pose_learning.py)
     pose_net: str = "unet_fc"
     #: channel widths of the "conv_encoder" pose network (each layer a stride-2 conv)
     pose_widths: tuple[int, ...] = (16, 32, 64, 128, 256, 256)
+    #: "corr_encoder": stride-2 convs of the feature net before the correlation (2: at 1/4 of the
+    #: input resolution), feature channels, the largest displacement in feature pixels (3: +-12
+    #: input pixels at 1/4), and the widths of the stride-2 convs over the volume
+    corr_downsample: int = 2
+    corr_feature_width: int = 32
+    corr_max_disp: int = 3
+    corr_pose_widths: tuple[int, ...] = (64, 128, 256, 256)
     pivot_mode: PivotMode = PivotMode.ABOUT_PIVOT
     #: predict a pivot for the camera motion too (the paper does; it only re-parameterises t)
     camera_pivot: bool = False
@@ -148,6 +164,16 @@ class SfMNetConfig:
     #: in the t+1 source only. Measured on the built-in streets: with it the masks collapse (at
     #: most 2 % of the test pixels above 0.5 after 1500 steps, every seed)
     min_reprojection: bool = False
+    #: ``min_reprojection``'s t-1 source: False - the motion net runs on (t-1, t) in time order
+    #: and the inverse of its camera motion warps frame t-1 (no object motions: its masks sit
+    #: on frame t-1's pixels); True - it runs on (t, t-1), so its masks sit on frame t's pixels
+    #: like those of (t, t+1), and all its motions, camera and objects, warp frame t-1 (each
+    #: neighbour then has its own masks on frame t). Off in the presets: fully self-supervised
+    #: seq_masks on the built-in streets (1500 steps, seed 0) kept its masks alive with it (17 %
+    #: of the test pixels above 0.5, against 0 %), but they covered the static scene (17 %)
+    #: more than the moving objects (9 %), took over the camera motion (heading 33 deg off) and
+    #: the depth got worse (SI log RMSE 0.585 against 0.408)
+    prev_pair_reversed: bool = False
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
     #: lower the loss by pushing hard pixels out of view (near road at the bottom of a forward-
@@ -198,8 +224,10 @@ class SfMNetConfig:
             raise ValueError(f"num_scales must be in 1..{levels}")
         if self.pose_net not in POSE_NETS:
             raise ValueError(f"pose_net must be one of {POSE_NETS}, got {self.pose_net!r}")
-        if not self.pose_widths:
-            raise ValueError("pose_widths must name at least one layer")
+        if not self.pose_widths or not self.corr_pose_widths:
+            raise ValueError("pose_widths and corr_pose_widths must name at least one layer")
+        if self.corr_downsample < 0 or self.corr_max_disp < 0 or self.corr_feature_width < 1:
+            raise ValueError("need corr_downsample >= 0, corr_max_disp >= 0 and corr_feature_width >= 1")
         if not 0.0 <= self.lr_decay_at < 1.0 or not 0.0 < self.lr_decay_factor <= 1.0:
             raise ValueError("need 0 <= lr_decay_at < 1 and 0 < lr_decay_factor <= 1")
         if not 0 < self.min_depth_m < self.init_depth_m < self.max_depth_m:
@@ -209,6 +237,9 @@ class SfMNetConfig:
             raise ValueError(f"loss weights must be >= 0, got negative {negative}")
         if self.variant is Variant.STEREO and self.min_reprojection:
             raise ValueError("min_reprojection applies to the sequence variants (a stereo pair has one source)")
+        if self.prev_pair_reversed and not self.min_reprojection:
+            raise ValueError("prev_pair_reversed chooses the motion of min_reprojection's t-1 source; "
+                             "set min_reprojection=True too")
         if self.variant is Variant.STEREO and self.weights.photometric_stereo:
             raise ValueError("weights.photometric_stereo applies to the sequence variants (the stereo variant's "
                              "photometric term already warps the right frame)")
@@ -262,12 +293,15 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self", 
         # 1500 steps (same pose for every pair, 2-degree turns missed); rotation cannot collapse
         # with depth, so it gets 0.1, translation a gentler 0.05 around the prior
         # (stereo has no motion network: its fields keep the dataclass defaults)
-        # pose from its own conv encoder: with the FC head over the motion U-Net's pooled
-        # features the predicted yaw stayed constant across pairs even under ego-motion
-        # supervision; the separate encoder tracks the turns (see benchmarks/sfmnet_learning.py)
+        # pose from its own encoder over a correlation volume: with the FC head over the motion
+        # U-Net's pooled features the predicted yaw stayed constant across pairs even under
+        # ego-motion supervision; a plain conv encoder over the stacked pair memorised the
+        # training drives (see the pose_net field); with the correlation encoder the test
+        # rotation error fell from 0.80-0.95 to 0.31-0.37 deg (1500 steps, seed 0, all four
+        # sequence runs of benchmarks/sfmnet_learning.py)
         **({} if variant is Variant.STEREO else {"rotation_scale": CPU_ROTATION_SCALE,
                                                  "translation_scale": CPU_TRANSLATION_SCALE,
-                                                 "pose_net": "conv_encoder"}),
+                                                 "pose_net": "corr_encoder"}),
         # masks: with the dataclass's -2 start and 0.01 x output for object translations, every
         # mask collapsed (2e-5 of the test pixels masked after 1500 steps with stereo pairs in
         # the loss); the street's vehicles move ~1 m per frame relative to the camera, which
@@ -334,7 +368,7 @@ def config_from_dict(d: dict[str, Any]) -> SfMNetConfig:
         raise ValueError(f"unknown SfMNetConfig fields {sorted(unknown)}")
     if "weights" in d:
         d["weights"] = LossWeights(**d["weights"])
-    for key in ("structure_widths", "motion_widths", "translation_prior_m", "pose_widths"):
+    for key in ("structure_widths", "motion_widths", "translation_prior_m", "pose_widths", "corr_pose_widths"):
         if key in d:
             d[key] = tuple(d[key])
     return SfMNetConfig(**d)

@@ -217,11 +217,12 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     (``stereo_valid`` 0) do not count.
 
     ``min_reprojection`` (sequence variants; ``batch`` has image_tm1 (B, 3, H, W) and
-    prev_valid (B,), ``motion_prev`` is the motion output of the pair (t-1, t) in time order):
-    frame t-1 warped by the inverse of that pair's camera motion is a second source, and the
-    ``photometric`` term takes the per-pixel minimum of the two errors
-    (:func:`min_reprojection_error`); with ``auto_mask`` the identity error is the minimum over
-    both neighbours too.
+    prev_valid (B,), ``motion_prev`` is the motion output of the pair (t-1, t) in time order,
+    whose inverted camera motion warps frame t-1, or with ``prev_pair_reversed`` of (t, t-1),
+    whose camera and object motions warp it, its masks joining the mask terms):
+    frame t-1 warped that way is a second source, and the ``photometric`` term takes the
+    per-pixel minimum of the two errors (:func:`min_reprojection_error`); with ``auto_mask``
+    the identity error is the minimum over both neighbours too.
     """
     w = cfg.weights
     img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]
@@ -236,7 +237,8 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     if with_prev and ("image_tm1" not in batch or motion_prev is None):
         raise ValueError("min_reprojection needs image_tm1 and prev_valid in the batch (a dataset built with "
                          "with_prev=True) and the motion of the pair (t-1, t)")
-    tm1_from_t = G.invert_motion(motion_prev.cam1_from_cam0(cfg.pivot_mode)) if with_prev else None
+    reversed_prev = with_prev and cfg.prev_pair_reversed
+    tm1_from_t = G.invert_motion(motion_prev.cam1_from_cam0(cfg.pivot_mode)) if with_prev and not reversed_prev else None
     terms: dict[str, torch.Tensor] = {}
     photo, photo_r, smooth_e, smooth_e2, smooth_2 = [], [], [], [], []
     full = None
@@ -254,7 +256,8 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         if with_prev:
             tm1_s = F.avg_pool2d(batch["image_tm1"], f) if f > 1 else batch["image_tm1"]
             prev_ok = batch["prev_valid"].view(-1, 1, 1, 1).to(err.dtype)
-            geo_p = pair_geometry(d, tm1_s, intr_s, cfg, known_cam1_from_cam0=tm1_from_t)
+            geo_p = (pair_geometry(d, tm1_s, intr_s, cfg, motion_prev) if reversed_prev
+                     else pair_geometry(d, tm1_s, intr_s, cfg, known_cam1_from_cam0=tm1_from_t))
             err_p = photometric_error(t_s, geo_p.warped, cfg.ssim, cfg.ssim_alpha)
             err, mask = min_reprojection_error([err, err_p], [mask, geo_p.valid * prev_ok])
         if cfg.auto_mask:
@@ -289,10 +292,12 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         terms["smooth_depth2"] = torch.stack(smooth_2).mean()
     if w.smooth_flow:
         terms["smooth_flow"] = smoothness_first_order(full.flow)
-    if w.smooth_mask and motion is not None and motion.masks.shape[1]:
-        terms["smooth_mask"] = smoothness_first_order(motion.masks)
-    if w.mask_sparsity and motion is not None and motion.masks.shape[1]:
-        terms["mask_sparsity"] = motion.masks.mean()
+    # the masks on frame t: those of (t, t+1), and of (t, t-1) when that pair runs reversed
+    masks_t = [m.masks for m in (motion, motion_prev if reversed_prev else None) if m is not None and m.masks.shape[1]]
+    if w.smooth_mask and masks_t:
+        terms["smooth_mask"] = torch.stack([smoothness_first_order(m) for m in masks_t]).mean()
+    if w.mask_sparsity and masks_t:
+        terms["mask_sparsity"] = torch.stack([m.mean() for m in masks_t]).mean()
     if w.fb_consistency and depths_t1 is not None:
         terms["fb_consistency"] = fb_depth_consistency(depths[0], full.w_z, depths_t1[0], full.coords, full.valid)
     if w.depth_sup and batch.get("depth_t") is not None:

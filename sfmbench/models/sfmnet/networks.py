@@ -15,7 +15,10 @@ from the coarsest features, average-pooled (the flattened bottleneck would hold 
 parameters), two fully connected layers, then for the camera and each object: 3 Euler sines
 (scaled, clamped to [-1, 1]), a translation (prior + scale x output) and a pivot: a softmax heat
 map over the full-resolution image whose expected pixel is back-projected at an FC-predicted
-depth (softplus).
+depth (softplus). Instead of the FC layers the rigid motions can come from an encoder of their
+own (``pose_net``): a plain conv encoder over the stacked pair (:class:`PoseEncoder`), or one
+over the correlation volume of the two frames' features (:class:`CorrPoseEncoder`, the CPU
+preset's).
 """
 from __future__ import annotations
 
@@ -166,6 +169,61 @@ class PoseEncoder(nn.Module):
         return self.net(x)
 
 
+def correlation(f0: torch.Tensor, f1: torch.Tensor, max_disp: int) -> torch.Tensor:
+    """Local correlation volume (FlowNetC's, without patches): for every displacement (dy, dx)
+    in [-max_disp, max_disp]^2 (feature pixels), the channel sum of f0(y, x) * f1(y + dy, x + dx);
+    f1 is zero outside its borders.
+
+    f0, f1: (B, C, h, w), same shape. Returns (B, (2 max_disp + 1)^2, h, w); channel
+    ``(dy + d) * (2 d + 1) + (dx + d)`` holds displacement (dy, dx). With per-pixel unit-norm
+    features each value is a cosine similarity in [-1, 1].
+    """
+    if f0.dim() != 4 or f0.shape != f1.shape:
+        raise ValueError(f"correlation needs two (B, C, h, w) maps of one shape, got {tuple(f0.shape)} and {tuple(f1.shape)}")
+    if max_disp < 0:
+        raise ValueError(f"max_disp must be >= 0, got {max_disp}")
+    h, w = f0.shape[-2:]
+    d = max_disp
+    padded = F.pad(f1, (d, d, d, d))
+    return torch.cat([(f0 * padded[..., dy:dy + h, dx:dx + w]).sum(dim=1, keepdim=True)
+                      for dy in range(2 * d + 1) for dx in range(2 * d + 1)], dim=1)
+
+
+class CorrPoseEncoder(nn.Module):
+    """Pose encoder over a correlation volume: (B, 6, H, W) = cat(I_t, I_t+1) ->
+    (B, widths[-1], H / 2^(down + L), W / 2^(down + L)), L = len(widths).
+
+    Both frames go through one shared feature net (``down`` stride-2 3x3 convs, then a 3x3
+    conv to ``feature_width`` channels), unit-normalised per pixel; their correlation over
+    displacements up to ``max_disp`` feature pixels (:func:`correlation`) and frame t's
+    features are concatenated, then stride-2 3x3 convs of ``widths``. No norm. The volume
+    measures the apparent motion directly instead of leaving the network to learn it from
+    stacked frames: see the ``pose_net`` field of :class:`~.config.SfMNetConfig` for why.
+    """
+
+    def __init__(self, widths: tuple[int, ...], feature_width: int, max_disp: int, down: int, act: str):
+        super().__init__()
+        layers: list[nn.Module] = []
+        cin = 3
+        for i in range(down):
+            layers += [nn.Conv2d(cin, 16 * 2 ** i, 3, stride=2, padding=1), _activation(act)]
+            cin = 16 * 2 ** i
+        layers.append(nn.Conv2d(cin, feature_width, 3, padding=1))
+        self.features = nn.Sequential(*layers)
+        self.max_disp = max_disp
+        layers, cin = [], (2 * max_disp + 1) ** 2 + feature_width
+        for cout in widths:
+            layers += [nn.Conv2d(cin, cout, 3, stride=2, padding=1), _activation(act)]
+            cin = cout
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dim() != 4 or x.shape[1] != 6:
+            raise ValueError(f"pair must be (B, 6, H, W), got {tuple(x.shape)}")
+        f0, f1 = F.normalize(self.features(torch.cat([x[:, :3], x[:, 3:]], dim=0)), dim=1).chunk(2, dim=0)
+        return self.net(torch.cat([correlation(f0, f1, self.max_disp), f0], dim=1))
+
+
 @dataclass
 class MotionOutput:
     """Motion-net outputs for a pair. Shapes: masks (B, K, H, W) in [0, 1]; cam_rot (B, 3, 3);
@@ -195,7 +253,7 @@ class MotionNet(nn.Module):
         self.cfg = cfg
         self.k = cfg.k
         widths = cfg.motion_widths
-        conv_pose = cfg.pose_net == "conv_encoder"
+        conv_pose = cfg.pose_net in ("conv_encoder", "corr_encoder")
         # The U-Net trunk feeds the masks, the pivot heat maps and the "unet_fc" pose head; with
         # the conv pose encoder, no masks and no camera pivot (seq_nomasks in the CPU preset)
         # nothing reads it, so it is not built (and costs no time).
@@ -206,8 +264,14 @@ class MotionNet(nn.Module):
         # per motion: 3 sines, 3 translation, 1 pivot depth
         self.fc = self.pose_encoder = None
         if conv_pose:
-            self.pose_encoder = PoseEncoder(6, cfg.pose_widths, cfg.motion_activation)
-            self.motion_head = nn.Conv2d(cfg.pose_widths[-1], n_motions * 7, 1)
+            if cfg.pose_net == "corr_encoder":
+                self.pose_encoder = CorrPoseEncoder(cfg.corr_pose_widths, cfg.corr_feature_width, cfg.corr_max_disp,
+                                                    cfg.corr_downsample, cfg.motion_activation)
+                pose_out = cfg.corr_pose_widths[-1]
+            else:
+                self.pose_encoder = PoseEncoder(6, cfg.pose_widths, cfg.motion_activation)
+                pose_out = cfg.pose_widths[-1]
+            self.motion_head = nn.Conv2d(pose_out, n_motions * 7, 1)
         else:
             self.fc = nn.Sequential(nn.Linear(widths[-1], cfg.fc_width), _activation(cfg.motion_activation),
                                     nn.Linear(cfg.fc_width, cfg.fc_width), _activation(cfg.motion_activation))
@@ -289,7 +353,8 @@ class SfMNet(nn.Module):
     def forward(self, image_t: torch.Tensor, image_t1: torch.Tensor | None, intr_n: torch.Tensor, step: int = 0,
                 depth_of_t1: bool = False, image_tm1: torch.Tensor | None = None):
         """Returns (depths of t per scale, motion output or None, depths of t+1 per scale or None,
-        motion output of the pair (t-1, t) in time order or None).
+        motion output of the previous pair or None: of (t-1, t) in time order, or of (t, t-1)
+        with ``prev_pair_reversed``).
 
         ``image_tm1`` (B, 3, H, W): frame t-1, for the ``min_reprojection`` option (sequence
         variants); its pair goes through the same motion network here so that
@@ -301,7 +366,8 @@ class SfMNet(nn.Module):
         if self.motion is not None and image_t1 is not None:
             motion = self.motion(torch.cat([image_t, image_t1], dim=1), intr_n, step)
         if self.motion is not None and image_tm1 is not None:
-            motion_prev = self.motion(torch.cat([image_tm1, image_t], dim=1), intr_n, step)
+            pair = [image_t, image_tm1] if self.cfg.prev_pair_reversed else [image_tm1, image_t]
+            motion_prev = self.motion(torch.cat(pair, dim=1), intr_n, step)
         if depth_of_t1 and image_t1 is not None:
             depths_t1 = self.structure(image_t1)
         return depths, motion, depths_t1, motion_prev
