@@ -42,8 +42,8 @@ Choices where the paper leaves one open (all named options in :class:`.config.Sf
   stride-2 convs). The paper's FC layers over the motion U-Net's coarsest features
   (``"unet_fc"``, paper preset) predicted the same yaw for every pair even under ego-motion
   supervision; a plain conv encoder over the stacked pair (``"conv_encoder"``, SfMLearner's
-  shape) memorised the 40 built-in training drives and barely beat the identity rotation on
-  the test drives, even with ground-truth depth or poses (benchmarks/sfmnet_pose_learning.py).
+  shape) learned the 40 built-in training drives and barely beat the identity rotation on the
+  test drives, even with ground-truth depth (benchmarks/sfmnet_pose_learning.py).
 * Learning rate x0.1 for the last 30 % of the steps in the CPU preset (``lr_decay_at``).
 * Mask logits start at ``mask_init_logit`` (-2 in the dataclass, -1 in the CPU preset's
   ``seq_masks``, with object translations at 0.05 x output) and are multiplied by

@@ -117,12 +117,11 @@ class SfMNetConfig:
     #: or "corr_encoder" (:class:`~.networks.CorrPoseEncoder`: a shared feature net on each
     #: frame, their local correlation volume, then stride-2 convs, a 1x1 conv head and a spatial
     #: mean). Why the last: on the 40 built-in training drives the stacked-frame "conv_encoder"
-    #: memorised the training pairs instead of learning motion. Trained alone for 1500 steps on
-    #: the photometric loss with ground-truth depth, its yaw fitted the training pairs (slope of
-    #: predicted on true yaw 0.51) but not the test drives (0.12, rotation error 0.97 deg against
-    #: 0.90 for the identity); even supervised with the true poses: 0.95 on training, 0.21 on test.
-    #: The correlation encoder under the same photometric run: test yaw slope 0.98, rotation error
-    #: 0.34 deg (benchmarks/sfmnet_pose_learning.py)
+    #: learned the training pairs rather than motion. Trained alone for 1500 steps on the
+    #: photometric loss with ground-truth depth (benchmarks/sfmnet_pose_learning.py), its yaw
+    #: followed the truth on the training pairs (slope of predicted on true yaw 0.64) but not on
+    #: the test drives (0.20; rotation error 0.89 deg, the identity's 1.00); the correlation
+    #: encoder in the same run: test slope 0.72 (0.92 at step 750), rotation error 0.55 deg (0.48)
     pose_net: str = "unet_fc"
     #: channel widths of the "conv_encoder" pose network (each layer a stride-2 conv)
     pose_widths: tuple[int, ...] = (16, 32, 64, 128, 256, 256)
