@@ -126,26 +126,41 @@ def test_motion_features_depend_on_the_input_at_initialisation():
     assert float(feats.std(0).mean()) > 1e-4
 
 
-def test_conv_encoder_pose_net_starts_at_the_prior():
+@pytest.mark.parametrize("pose_net", ["conv_encoder", "corr_encoder"])
+def test_own_pose_encoders_depend_on_the_pair_and_start_at_the_prior(pose_net):
     torch.manual_seed(0)
-    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, pose_net="conv_encoder")
-    # the CPU preset's sequence variants take the correlation encoder, the paper's its FC head
-    assert make_config("cpu_small", "seq_masks").pose_net == make_config("cpu_small", "seq_nomasks").pose_net == "corr_encoder"
-    assert make_config("paper", "seq_masks").pose_net == "unet_fc"
+    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, pose_net=pose_net)
     net = MotionNet(cfg)
     assert net.fc is None and net.pose_encoder is not None
     pair = torch.rand(4, 6, H, W)
     with torch.no_grad():
         feats = net.pose_encoder(pair - 0.5)
         out = net(pair, G.normalized_intrinsics_tensor(None, 4), step=0)
-    # six stride-2 layers: 32x96 -> 1x2 (padding keeps at least one cell)
-    assert feats.shape == (4, cfg.pose_widths[-1], 1, 2)
+    # conv: six stride-2 layers, 32x96 -> 1x2; corr: two to 8x24 before the volume, four after:
+    # 1x2 (padding keeps at least one cell)
+    width = cfg.pose_widths[-1] if pose_net == "conv_encoder" else cfg.corr_pose_widths[-1]
+    assert feats.shape == (4, width, 1, 2)
     assert float(feats.std(0).mean()) > 1e-4  # the features depend on the pair
     torch.testing.assert_close(out.cam_rot, torch.eye(3).expand(4, 3, 3))
     torch.testing.assert_close(out.cam_trans, torch.tensor(cfg.translation_prior_m).expand(4, 3))
     assert out.obj_rot.shape == (4, cfg.num_masks, 3, 3)
+    with pytest.raises(ValueError, match=r"\(B, 6, H, W\)"):
+        net(torch.rand(1, 3, H, W), G.normalized_intrinsics_tensor(None, 1))
+    if pose_net == "corr_encoder":  # the encoder checks its own input too
+        with pytest.raises(ValueError, match=r"\(B, 6, H, W\)"):
+            net.pose_encoder(torch.rand(1, 3, H, W))
+
+
+def test_pose_net_of_the_presets_and_its_errors():
+    # the CPU preset's sequence variants take the correlation encoder, the paper's its FC head
+    assert make_config("cpu_small", "seq_masks").pose_net == make_config("cpu_small", "seq_nomasks").pose_net == "corr_encoder"
+    assert make_config("paper", "seq_masks").pose_net == "unet_fc"
     with pytest.raises(ValueError, match="pose_net"):
         make_config("cpu_small", "seq_masks", pose_net="resnet")
+    with pytest.raises(ValueError, match="corr_max_disp"):
+        make_config("cpu_small", "seq_nomasks", corr_max_disp=-1)
+    cfg = make_config("cpu_small", "seq_nomasks", corr_pose_widths=(32, 64))
+    assert config_from_dict(config_to_dict(cfg)) == cfg  # tuples survive the JSON-ready dict
 
 
 @pytest.mark.parametrize("pose_net", ["conv_encoder", "corr_encoder"])
@@ -288,25 +303,3 @@ def test_correlation_gradcheck():
     f0 = torch.randn(1, 2, 3, 4, dtype=torch.float64, requires_grad=True)
     f1 = torch.randn(1, 2, 3, 4, dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(lambda a, b: correlation(a, b, 1), (f0, f1))
-
-
-def test_corr_pose_encoder_shapes_and_start_at_the_prior():
-    torch.manual_seed(0)
-    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, pose_net="corr_encoder")
-    net = MotionNet(cfg)
-    assert net.trunk is None and net.fc is None
-    pair = torch.rand(3, 6, H, W)
-    with torch.no_grad():
-        feats = net.pose_encoder(pair - 0.5)
-        out = net(pair, G.normalized_intrinsics_tensor(None, 3), step=0)
-    # two stride-2 convs to 8x24, then four more: 1x2 (padding keeps at least one cell)
-    assert feats.shape == (3, cfg.corr_pose_widths[-1], 1, 2)
-    assert float(feats.std(0).mean()) > 1e-4  # the features depend on the pair
-    torch.testing.assert_close(out.cam_rot, torch.eye(3).expand(3, 3, 3))
-    torch.testing.assert_close(out.cam_trans, torch.tensor(cfg.translation_prior_m).expand(3, 3))
-    with pytest.raises(ValueError, match=r"\(B, 6, H, W\)"):
-        net.pose_encoder(torch.rand(1, 3, H, W))
-    with pytest.raises(ValueError, match="corr_max_disp"):
-        make_config("cpu_small", "seq_nomasks", corr_max_disp=-1)
-    # the configuration round-trips through JSON-ready dicts (tuples included)
-    assert config_from_dict(config_to_dict(cfg)) == cfg
