@@ -348,11 +348,11 @@ def test_reversed_previous_pair_warps_frame_tm1_with_its_own_motion_and_masks(st
     cfg_r = make_config("cpu_small", "seq_masks", num_masks=1, prev_pair_reversed=True, **masked)
 
     def with_object(motion, shift_m, mask_value):
-        one = torch.ones(1, 1, dtype=torch.float64)
+        """The motion plus one object: a uniform mask of mask_value, translated shift_m along x."""
+        zeros = torch.zeros(1, 1, 3, dtype=torch.float64)
         return type(motion)(**{**motion.__dict__, "masks": torch.full((1, 1, H, W), mask_value, dtype=torch.float64),
-                               "obj_rot": torch.eye(3, dtype=torch.float64)[None, None], "obj_pivot": torch.zeros(1, 1, 3, dtype=torch.float64),
-                               "obj_sines": torch.zeros(1, 1, 3, dtype=torch.float64),
-                               "obj_trans": torch.tensor([[[shift_m, 0.0, 0.0]]], dtype=torch.float64) * one[..., None]})
+                               "obj_rot": torch.eye(3, dtype=torch.float64)[None, None], "obj_pivot": zeros,
+                               "obj_sines": zeros, "obj_trans": torch.tensor([[[shift_m, 0.0, 0.0]]], dtype=torch.float64)})
     cam_m = with_object(cam, 0.0, 0.0)
     still_prev_t = with_object(_camera_motion(prev), 0.0, 0.0)
     moved_prev_t = with_object(_camera_motion(prev), 0.5, 1.0)
