@@ -347,23 +347,28 @@ def test_reversed_previous_pair_warps_frame_tm1_with_its_own_motion_and_masks(st
     cfg_t = make_config("cpu_small", "seq_masks", num_masks=1, **masked)
     cfg_r = make_config("cpu_small", "seq_masks", num_masks=1, prev_pair_reversed=True, **masked)
 
-    def with_object(motion, shift_m, mask_value):
-        """The motion plus one object: a uniform mask of mask_value, translated shift_m along x."""
+    def with_object(motion, shift_m, mask):
+        """The motion plus one object under ``mask`` (1, 1, H, W), translated shift_m along x."""
         zeros = torch.zeros(1, 1, 3, dtype=torch.float64)
-        return type(motion)(**{**motion.__dict__, "masks": torch.full((1, 1, H, W), mask_value, dtype=torch.float64),
-                               "obj_rot": torch.eye(3, dtype=torch.float64)[None, None], "obj_pivot": zeros,
-                               "obj_sines": zeros, "obj_trans": torch.tensor([[[shift_m, 0.0, 0.0]]], dtype=torch.float64)})
-    cam_m = with_object(cam, 0.0, 0.0)
-    still_prev_t = with_object(_camera_motion(prev), 0.0, 0.0)
-    moved_prev_t = with_object(_camera_motion(prev), 0.5, 1.0)
-    still_prev_r = with_object(_camera_motion(G.invert_motion(prev)), 0.0, 0.0)
-    moved_prev_r = with_object(_camera_motion(G.invert_motion(prev)), 0.5, 1.0)
+        return type(motion)(**{**motion.__dict__, "masks": mask, "obj_rot": torch.eye(3, dtype=torch.float64)[None, None],
+                               "obj_pivot": zeros, "obj_sines": zeros,
+                               "obj_trans": torch.tensor([[[shift_m, 0.0, 0.0]]], dtype=torch.float64)})
+    none = torch.zeros(1, 1, H, W, dtype=torch.float64)
+    left = none.clone()
+    left[..., : W // 2] = 1.0  # the left half of frame t: one vertical edge
+    cam_m = with_object(cam, 0.0, none)
+    still_prev_t = with_object(_camera_motion(prev), 0.0, none)
+    moved_prev_t = with_object(_camera_motion(prev), 0.5, left)
+    still_prev_r = with_object(_camera_motion(G.invert_motion(prev)), 0.0, none)
+    moved_prev_r = with_object(_camera_motion(G.invert_motion(prev)), 0.5, left)
     photo = lambda cfg, mp: L.sfmnet_losses(cfg, batch, depth, cam_m, motion_prev=mp)[1]  # noqa: E731
     assert photo(cfg_t, still_prev_t)["photometric"] == photo(cfg_t, moved_prev_t)["photometric"]
     assert photo(cfg_r, moved_prev_r)["photometric"] > photo(cfg_r, still_prev_r)["photometric"] + 1e-4
-    # both pairs' masks (on frame t) join the mask terms when reversed: a uniform mask has zero
-    # smoothness, so the mean is that of the forward pair's masks alone (zero here)
-    assert photo(cfg_r, moved_prev_r)["smooth_mask"] == 0.0
+    # the mask terms: the forward pair's masks (zero here) alone in time order; with the reversed
+    # pair the mean over both pairs' masks on frame t
+    assert photo(cfg_t, moved_prev_t)["smooth_mask"] == 0.0
+    assert photo(cfg_r, moved_prev_r)["smooth_mask"] == pytest.approx(float(L.smoothness_first_order(left)) / 2, rel=1e-12)
+    assert float(L.smoothness_first_order(left)) > 0
     with pytest.raises(ValueError, match="prev_pair_reversed"):
         make_config("cpu_small", "seq_masks", min_reprojection=False, prev_pair_reversed=True)
 
