@@ -143,21 +143,29 @@ def pose_floors(test) -> dict[str, float]:
             "straight_ahead_t_dir_err_deg": float(np.nanmean(translation_direction_error_deg(gt[:, :3, 3], ahead)))}
 
 
-def pose_diagnosis(test, per_seq_preds) -> dict[str, float]:
-    """Camera-motion errors of the consecutive test pairs (see the module docstring); empty
-    when the method predicts no camera motion or the frames have no ground-truth poses."""
+def motion_errors(gt: np.ndarray, est: np.ndarray) -> dict[str, float]:
+    """rot_err_deg, t_dir_err_deg and t_dir_y (see the module docstring) of (N, 4, 4) estimated
+    against ground-truth cam1_from_cam0; the heading error is NaN when every estimated
+    translation is zero."""
     from sfmbench.metrics.pose import rotation_angle_deg, translation_direction_error_deg
 
+    rot = rotation_angle_deg(np.linalg.inv(gt)[:, :3, :3] @ est[:, :3, :3])
+    t_dir = translation_direction_error_deg(gt, est)  # NaN per pair with a zero translation
+    unit = est[:, :3, 3] / np.maximum(np.linalg.norm(est[:, :3, 3], axis=1, keepdims=True), 1e-12)
+    return {"rot_err_deg": float(rot.mean()),
+            "t_dir_err_deg": float(np.nanmean(t_dir)) if np.isfinite(t_dir).any() else math.nan,
+            "t_dir_y": float(unit[:, 1].mean())}
+
+
+def pose_diagnosis(test, per_seq_preds) -> dict[str, float]:
+    """Camera-motion errors of the consecutive test pairs (:func:`motion_errors`); empty when
+    the method predicts no camera motion or the frames have no ground-truth poses."""
     found = [(m, per_seq_preds[k][i].cam1_from_cam0) for k, i, m in _test_pairs(test)
              if per_seq_preds[k][i].cam1_from_cam0 is not None]
-    gt, est = [g for g, _ in found], [e for _, e in found]
-    if not gt:
+    if not found:
         return {}
-    gt, est = np.stack(gt), np.stack(est)
-    rot = rotation_angle_deg(np.linalg.inv(gt)[:, :3, :3] @ est[:, :3, :3])
-    unit = est[:, :3, 3] / np.maximum(np.linalg.norm(est[:, :3, 3], axis=1, keepdims=True), 1e-12)
-    return {"rot_err_deg": float(rot.mean()), "t_dir_err_deg": float(np.nanmean(translation_direction_error_deg(gt, est))),
-            "t_dir_y": float(unit[:, 1].mean()), "n_pairs": len(gt)}
+    gt, est = np.stack([g for g, _ in found]), np.stack([e for _, e in found])
+    return {**motion_errors(gt, est), "n_pairs": len(gt)}
 
 
 def seed_summary(rows: list[dict], layout: float) -> list[list]:

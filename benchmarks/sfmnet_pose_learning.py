@@ -6,7 +6,8 @@ Trains the motion network *alone*, with the structure network replaced by ground
 pose network's own failure, not a wrong depth's. Objectives:
 
 * ``photometric`` - the self-supervised loss of training (``sfmnet_losses`` with only the
-  photometric weight, one source, the preset's SSIM, scales and augmentation);
+  photometric weight, one source, the preset's SSIM, scales and augmentation; the preset's
+  learning rate, constant);
 * ``supervised`` - the paper's camera-motion supervision (``egomotion_supervision``: |t| of
   inv(gt) est in metres + its rotation angle in radians) against the true poses.
 
@@ -34,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+import sfmnet_learning  # the sibling script (its folder is on sys.path when this one runs)
+
 SKY_DEPTH_M = 1000.0
 
 
@@ -49,13 +52,10 @@ def yaw_slope(gt: np.ndarray, est: np.ndarray) -> float:
 
 
 def pose_errors(gt: np.ndarray, est: np.ndarray) -> dict[str, float]:
-    """rot_err_deg, yaw_slope, t_dir_err_deg of (N, 4, 4) estimated against true cam1_from_cam0."""
-    from sfmbench.metrics.pose import rotation_angle_deg, translation_direction_error_deg
-
-    t_dir = translation_direction_error_deg(gt, est)  # NaN for a zero translation (at step 0)
-    return {"rot_err_deg": float(rotation_angle_deg(np.linalg.inv(gt)[:, :3, :3] @ est[:, :3, :3]).mean()),
-            "yaw_slope": yaw_slope(gt, est),
-            "t_dir_err_deg": float(np.nanmean(t_dir)) if np.isfinite(t_dir).any() else float("nan")}
+    """rot_err_deg, yaw_slope, t_dir_err_deg of (N, 4, 4) estimated against true cam1_from_cam0
+    (the learning benchmark's :func:`sfmnet_learning.motion_errors` plus the yaw slope)."""
+    errors = sfmnet_learning.motion_errors(gt, est)
+    return {"rot_err_deg": errors["rot_err_deg"], "yaw_slope": yaw_slope(gt, est), "t_dir_err_deg": errors["t_dir_err_deg"]}
 
 
 def depth_pyramid(depth_gt, scales: int):
@@ -144,14 +144,11 @@ def main(argv: list[str] | None = None) -> int:
     else:
         root = Path(args.data_root)
     from sfmbench.data import load_dataset
-    from sfmbench.metrics.pose import rotation_angle_deg
-    from sfmbench.models.sfmnet.data import consecutive_pairs, relative_pose
 
     for split in ("train", "test"):
-        gt = [relative_pose(s.frames[i], s.frames[j]) for s in load_dataset("kitti_raw", root, split=split)
-              for i, j in consecutive_pairs(s)]
-        gt = np.stack([g for g in gt if g is not None])
-        print(f"{split}: {len(gt)} pairs, identity rotation error {rotation_angle_deg(gt[:, :3, :3]).mean():.3f} deg")
+        floors = sfmnet_learning.pose_floors(load_dataset("kitti_raw", root, split=split))
+        print(f"{split}: identity rotation error {floors['identity_rot_err_deg']:.3f} deg, straight-ahead heading "
+              f"error {floors['straight_ahead_t_dir_err_deg']:.2f} deg (no image used)")
     summary = []
     for pose_net in args.pose_nets.split(","):
         for objective in args.objectives.split(","):

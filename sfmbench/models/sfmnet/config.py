@@ -294,10 +294,11 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self", 
         # (stereo has no motion network: its fields keep the dataclass defaults)
         # pose from its own encoder over a correlation volume: with the FC head over the motion
         # U-Net's pooled features the predicted yaw stayed constant across pairs even under
-        # ego-motion supervision; a plain conv encoder over the stacked pair memorised the
-        # training drives (see the pose_net field); with the correlation encoder the test
-        # rotation error fell from 0.80-0.95 to 0.31-0.37 deg (1500 steps, seed 0, all four
-        # sequence runs of benchmarks/sfmnet_learning.py)
+        # ego-motion supervision; a plain conv encoder over the stacked pair learned the
+        # training drives rather than motion (see the pose_net field); with the correlation
+        # encoder the test rotation error of the four sequence runs of
+        # benchmarks/sfmnet_learning.py (1500 steps, seeds 0-2) is 0.29-0.37 deg, against
+        # 0.70-0.95 with the stacked-frame encoder
         **({} if variant is Variant.STEREO else {"rotation_scale": CPU_ROTATION_SCALE,
                                                  "translation_scale": CPU_TRANSLATION_SCALE,
                                                  "pose_net": "corr_encoder"}),

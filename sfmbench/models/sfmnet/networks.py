@@ -253,17 +253,17 @@ class MotionNet(nn.Module):
         self.cfg = cfg
         self.k = cfg.k
         widths = cfg.motion_widths
-        conv_pose = cfg.pose_net in ("conv_encoder", "corr_encoder")
+        own_pose = cfg.pose_net in ("conv_encoder", "corr_encoder")  # an encoder of its own
         # The U-Net trunk feeds the masks, the pivot heat maps and the "unet_fc" pose head; with
-        # the conv pose encoder, no masks and no camera pivot (seq_nomasks in the CPU preset)
+        # an own pose encoder, no masks and no camera pivot (seq_nomasks in the CPU preset)
         # nothing reads it, so it is not built (and costs no time).
         self.trunk = (UNet(6, widths, norm=cfg.motion_batchnorm, act=cfg.motion_activation)
-                      if self.k or cfg.camera_pivot or not conv_pose else None)
+                      if self.k or cfg.camera_pivot or not own_pose else None)
         n_motions = 1 + self.k
         self.n_motions = n_motions
         # per motion: 3 sines, 3 translation, 1 pivot depth
         self.fc = self.pose_encoder = None
-        if conv_pose:
+        if own_pose:
             if cfg.pose_net == "corr_encoder":
                 self.pose_encoder = CorrPoseEncoder(cfg.corr_pose_widths, cfg.corr_feature_width, cfg.corr_max_disp,
                                                     cfg.corr_downsample, cfg.motion_activation)
