@@ -310,6 +310,40 @@ def test_min_reprojection_with_true_geometry_reaches_the_floor_and_needs_the_pre
         L.sfmnet_losses(both, _batch(SequencePairs([street], H, W), 1), depth, cam, motion_prev=None)
 
 
+def test_auto_mask_drops_the_pixels_that_standing_still_explains_better(street):
+    """A region pasted from frame t into the sources moves with the camera (the lead car of the
+    street scenes): the true camera motion cannot explain it, the unwarped source explains it
+    exactly, so auto-masking drops it and the term falls back to the floor of the rest."""
+    from sfmbench.models.sfmnet.config import make_config
+    from sfmbench.models.sfmnet.data import relative_pose
+
+    ds = SequencePairs([street], H, W, with_prev=True)
+    batch = _batch(ds, 1)
+    cam = _camera_motion(batch["cam1_from_cam0"])
+    prev = _camera_motion(torch.from_numpy(relative_pose(street.frames[0], street.frames[1]))[None])
+    opts = dict(height=H, width=W, multi_scale=False, augment=False, ssim=False, weights={"smooth_disp_edge": 0.0})
+    plain = make_config("cpu_small", "seq_nomasks", min_reprojection=False, **opts)
+    masked = make_config("cpu_small", "seq_nomasks", min_reprojection=False, auto_mask=True, **opts)
+    depth = [batch["depth_t"]]
+    floor = L.sfmnet_losses(plain, batch, depth, cam)[1]["photometric"]
+    assert L.sfmnet_losses(masked, batch, depth, cam)[1]["photometric"] <= floor + 1e-12
+    co_moving = dict(batch)
+    co_moving["image_t1"] = batch["image_t1"].clone()
+    co_moving["image_t1"][..., : W // 3] = batch["image_t"][..., : W // 3]
+    hurt = L.sfmnet_losses(plain, co_moving, depth, cam)[1]["photometric"]
+    kept = L.sfmnet_losses(masked, co_moving, depth, cam)[1]["photometric"]
+    assert hurt > 2 * floor and kept < 0.02 and kept < 0.5 * hurt, (floor, hurt, kept)
+    # the call's switch (the training loop's schedule) overrides the configuration both ways
+    assert L.sfmnet_losses(masked, co_moving, depth, cam, auto_mask=False)[1]["photometric"] == hurt
+    assert L.sfmnet_losses(plain, co_moving, depth, cam, auto_mask=True)[1]["photometric"] == kept
+    # both neighbours equal to frame t (a camera standing still): every pixel's identity error
+    # is 0, none survives, and the term is 0 (the empty-mask mean), with min_reprojection too
+    still = {**batch, "image_t1": batch["image_t"], "image_tm1": batch["image_t"]}
+    for cfg, extra in ((masked, {}), (make_config("cpu_small", "seq_nomasks", auto_mask=True, **opts), {"motion_prev": prev})):
+        assert L.sfmnet_losses(cfg, still, depth, cam, **extra)[1]["photometric"] == 0.0
+        assert L.sfmnet_losses(plain, still, depth, cam)[1]["photometric"] > 0.02
+
+
 def test_min_reprojection_needs_three_consecutive_frames_and_a_sequence_variant(street):
     import dataclasses
 

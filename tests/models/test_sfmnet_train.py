@@ -162,6 +162,18 @@ def test_learning_rate_step_decay():
         _cfg(lr_decay_at=1.0)
 
 
+def test_auto_mask_schedule():
+    from sfmbench.models.sfmnet.train import auto_mask_on
+
+    assert not any(auto_mask_on(_cfg("seq_nomasks", auto_mask=False, auto_mask_from=0.0), s, 10) for s in range(10))
+    assert all(auto_mask_on(_cfg("seq_nomasks", auto_mask=True, auto_mask_from=0.0), s, 10) for s in range(10))
+    later = _cfg("seq_nomasks", auto_mask=True, auto_mask_from=0.35)
+    assert [auto_mask_on(later, s, 10) for s in range(10)] == [False] * 3 + [True] * 7
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="auto_mask_from"):
+            _cfg("seq_nomasks", auto_mask_from=bad)
+
+
 def test_warm_start_copies_the_structure_net_and_freezing_keeps_it(street, tmp_path):
     from sfmbench.errors import InputError
 

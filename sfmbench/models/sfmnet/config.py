@@ -154,7 +154,15 @@ class SfMNetConfig:
     ssim_alpha: float = 0.85
     multi_scale: bool = True
     num_scales: int = 4
+    #: monodepth2's auto-masking: a pixel counts in the photometric term only where the warped
+    #: source explains it better than the unwarped one (the minimum over both neighbours with
+    #: ``min_reprojection``), which drops what moves with the camera (the street scenes' lead
+    #: vehicle, which monocular training otherwise puts far away) and a standing camera's frames
     auto_mask: bool = False
+    #: auto-masking starts at step ``auto_mask_from`` x (total steps of the run): before the pose
+    #: network has locked on, a wrong motion makes most pixels worse than standing still, they
+    #: drop out, and nothing corrects that motion
+    auto_mask_from: float = 0.0
     #: sequence variants: frame t-1 as a second source beside t+1 and the per-pixel minimum of
     #: the two photometric errors (monodepth2): a pixel occluded or out of view in one neighbour
     #: is scored against the other. The motion of the pair (t-1, t) comes from the same motion
@@ -227,6 +235,8 @@ class SfMNetConfig:
             raise ValueError("pose_widths and corr_pose_widths must name at least one layer")
         if self.corr_downsample < 0 or self.corr_max_disp < 0 or self.corr_feature_width < 1:
             raise ValueError("need corr_downsample >= 0, corr_max_disp >= 0 and corr_feature_width >= 1")
+        if not 0.0 <= self.auto_mask_from < 1.0:
+            raise ValueError(f"need 0 <= auto_mask_from < 1, got {self.auto_mask_from}")
         if not 0.0 <= self.lr_decay_at < 1.0 or not 0.0 < self.lr_decay_factor <= 1.0:
             raise ValueError("need 0 <= lr_decay_at < 1 and 0 < lr_decay_factor <= 1")
         if not 0 < self.min_depth_m < self.init_depth_m < self.max_depth_m:

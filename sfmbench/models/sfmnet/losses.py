@@ -201,8 +201,8 @@ def min_reprojection_error(errors: list[torch.Tensor], valids: list[torch.Tensor
     return torch.where(any_valid, best, torch.zeros_like(best)), any_valid.to(errors[0].dtype)
 
 
-def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], motion, depths_t1=None, motion_prev=None
-                  ) -> tuple[torch.Tensor, dict[str, float], ScaleResult]:
+def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], motion, depths_t1=None, motion_prev=None,
+                  auto_mask: bool | None = None) -> tuple[torch.Tensor, dict[str, float], ScaleResult]:
     """Weighted total loss, its terms (floats, unweighted) and the full-resolution geometry.
 
     ``batch``: image_t, image_t1 (B, 3, H, W); intr_n (B, 4); optional cam1_from_cam0 (B, 4, 4)
@@ -222,7 +222,9 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     whose camera and object motions warp it, its masks joining the mask terms):
     frame t-1 warped that way is a second source, and the ``photometric`` term takes the
     per-pixel minimum of the two errors (:func:`min_reprojection_error`); with ``auto_mask``
-    the identity error is the minimum over both neighbours too.
+    the identity error is the minimum over both neighbours too. ``auto_mask`` (None:
+    ``cfg.auto_mask``) switches auto-masking for this call (the training loop's schedule,
+    ``cfg.auto_mask_from``).
     """
     w = cfg.weights
     img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]
@@ -238,6 +240,7 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         raise ValueError("min_reprojection needs image_tm1 and prev_valid in the batch (a dataset built with "
                          "with_prev=True) and the motion of the pair (t-1, t)")
     reversed_prev = with_prev and cfg.prev_pair_reversed
+    use_auto_mask = cfg.auto_mask if auto_mask is None else auto_mask
     tm1_from_t = G.invert_motion(motion_prev.cam1_from_cam0(cfg.pivot_mode)) if with_prev and not reversed_prev else None
     terms: dict[str, torch.Tensor] = {}
     photo, photo_r, smooth_e, smooth_e2, smooth_2 = [], [], [], [], []
@@ -260,7 +263,7 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
                      else pair_geometry(d, tm1_s, intr_s, cfg, known_cam1_from_cam0=tm1_from_t))
             err_p = photometric_error(t_s, geo_p.warped, cfg.ssim, cfg.ssim_alpha)
             err, mask = min_reprojection_error([err, err_p], [mask, geo_p.valid * prev_ok])
-        if cfg.auto_mask:
+        if use_auto_mask:
             with torch.no_grad():
                 ident = photometric_error(t_s, t1_s, cfg.ssim, cfg.ssim_alpha)
                 if with_prev:
