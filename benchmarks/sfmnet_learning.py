@@ -9,6 +9,9 @@ against the ``const_depth`` and ``layout_prior`` floors:
 * ``si_log_moving``: the same per-image log residual, with the image's mean log ratio removed
   over *all* valid pixels, but its RMS taken over moving-object pixels only (exact instance
   masks from ``sfmbench_gt``): how wrong the moving objects are relative to the scene.
+* ``moving_log_bias``: the mean of that residual over the moving-object pixels (natural log;
+  > 0: the moving objects are predicted too far relative to the scene, as monocular training
+  puts a vehicle that moves with the camera; +0.69 is twice too far).
 * ``si_log_static``: si_log over the pixels that are not on moving objects only (the image's
   scale taken from those pixels too): the depth of the rigid scene, which the camera motion
   alone explains.
@@ -98,7 +101,7 @@ def score(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarr
     """Per-image si-log and moving-pixel residual RMS, averaged (see module docstring)."""
     from sfmbench.metrics.depth import si_log_rmse
 
-    si, si_static, mov, n_mov = [], [], [], 0
+    si, si_static, mov, bias, n_mov = [], [], [], [], 0
     for pred, gt, moving in zip(preds, gts, movings):
         if pred.shape != gt.shape:
             raise ValueError(f"prediction {pred.shape} vs ground truth {gt.shape}")
@@ -113,9 +116,11 @@ def score(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarr
             d = np.log(pred[valid]) - np.log(gt[valid])
             resid = (np.log(pred) - np.log(np.where(valid, gt, 1.0)) - d.mean())[moving & valid]
             mov.append(float(np.sqrt(np.mean(resid ** 2))))
+            bias.append(float(resid.mean()))
             n_mov += int((moving & valid).sum())
     return {"si_log": float(np.mean(si)), "si_log_static": float(np.mean(si_static)) if si_static else math.nan,
-            "si_log_moving": float(np.mean(mov)) if mov else math.nan, "n_images": len(si), "n_moving_pixels": n_mov}
+            "si_log_moving": float(np.mean(mov)) if mov else math.nan,
+            "moving_log_bias": float(np.mean(bias)) if bias else math.nan, "n_images": len(si), "n_moving_pixels": n_mov}
 
 
 def _test_pairs(test):
@@ -268,12 +273,12 @@ def main(argv: list[str] | None = None) -> int:
     from tabulate import tabulate
 
     print(tabulate([[r["method"], r["uses"], r["seed"], f"{r['si_log']:.3f}", f"{r['vs_layout']:.2f}", f"{r['si_log_static']:.3f}", f"{r['si_log_moving']:.3f}",
-                     f"{r['mask_any_frac']:.3f}" if "mask_any_frac" in r else "",
+                     f"{r['moving_log_bias']:+.3f}", f"{r['mask_any_frac']:.3f}" if "mask_any_frac" in r else "",
                      f"{r['mask_on_moving']:.3f} / {r['mask_on_static']:.3f}" if "mask_on_moving" in r else "",
                      f"{r['rot_err_deg']:.2f} / {r['t_dir_err_deg']:.2f} / {r['t_dir_y']:+.3f}" if "rot_err_deg" in r else "",
                      r["fit_s"]] for r in rows],
                    headers=["method", "uses beyond images", "seed", "si_log", "/ layout", "si_log static px", "si_log moving px",
-                            "masked px", "masked moving / static", "rot / t dir err deg / t_y", "fit s"],
+                            "moving px bias", "masked px", "masked moving / static", "rot / t dir err deg / t_y", "fit s"],
                    tablefmt="github"))
     print(f"target: si_log <= {TARGET_RATIO:.2f} x layout_prior = {TARGET_RATIO * layout:.3f}")
     floors = pose_floors(test)

@@ -1,0 +1,47 @@
+"""Known answers of the learning benchmark's depth scoring (benchmarks/sfmnet_learning.py)."""
+from __future__ import annotations
+
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+_PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "sfmnet_learning.py"
+
+
+@pytest.fixture(scope="module")
+def bench():
+    spec = importlib.util.spec_from_file_location("sfmnet_learning", _PATH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_score_splits_static_and_moving_pixels(bench):
+    # four pixels at 10 m; the scene predicted twice too far, the moving object (pixel 0) 8 x:
+    # log ratios (3, 1, 1, 1) log 2, image mean 1.5 log 2, moving residual +1.5 log 2
+    gt = np.full((1, 4), 10.0)
+    pred = np.array([[80.0, 20.0, 20.0, 20.0]])
+    moving = np.array([[True, False, False, False]])
+    out = bench.score([pred], [gt], [moving])
+    assert out["si_log"] == pytest.approx(math.sqrt(0.75) * math.log(2))
+    assert out["si_log_static"] == pytest.approx(0.0, abs=1e-12)
+    assert out["si_log_moving"] == pytest.approx(1.5 * math.log(2))
+    assert out["moving_log_bias"] == pytest.approx(1.5 * math.log(2))
+    assert out["n_moving_pixels"] == 1 and out["n_images"] == 1
+    # the object 2 x too near instead (log ratio -1 log 2, residual -1.5 log 2): the bias changes
+    # sign, the RMS does not
+    near = bench.score([np.array([[5.0, 20.0, 20.0, 20.0]])], [gt], [moving])
+    assert near["moving_log_bias"] == pytest.approx(-1.5 * math.log(2)) and near["si_log_moving"] == pytest.approx(out["si_log_moving"])
+
+
+def test_score_skips_invalid_depth_and_images_without_moving_pixels(bench):
+    gt = np.array([[10.0, np.nan, 0.0, 90.0, 5.0]])  # NaN, 0 and beyond 80 m are not scored
+    pred = np.array([[10.0, 1.0, 1.0, 1.0, 5.0]])
+    out = bench.score([pred], [gt], [None])
+    assert out["si_log"] == pytest.approx(0.0, abs=1e-12)
+    assert math.isnan(out["si_log_moving"]) and math.isnan(out["moving_log_bias"])
+    with pytest.raises(ValueError, match="prediction"):
+        bench.score([pred[:, :3]], [gt], [None])
