@@ -284,6 +284,13 @@ CPU_ROTATION_SCALE = 0.1
 CPU_LR_DECAY_AT = 0.7
 CPU_TRANSLATION_SCALE = 0.05
 CPU_MASK_INIT_LOGIT = -1.0
+#: the sequence variants' auto-masking starts at 10 % of the run. Fully self-supervised
+#: seq_nomasks on the built-in streets, 1500 steps, SI log RMSE by seed 0 / 1 / 2: without
+#: auto-masking 0.405 / 0.423 / 0.406 (the lead vehicle, which moves with the camera, 2.2 x
+#: too far); from step 0: 0.334 / 0.522 / 0.479 (seeds 1 and 2 never locked their pose on:
+#: rotation 1.6 deg, heading 13-15 deg off); from 30 %: 0.384 / 0.397 / -; from 20 %: seed 2
+#: 0.374; from 10 %: seed 2 0.369
+CPU_AUTO_MASK_FROM = 0.1
 
 
 def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self", **overrides: Any) -> SfMNetConfig:
@@ -323,6 +330,9 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self", 
         # the heading tilt gone (mean vertical unit translation +0.04 -> -0.01); with the stereo
         # term 0.251 -> 0.209 (seed 2)
         min_reprojection=variant is not Variant.STEREO,
+        # monodepth2's auto-masking, from 10 % of the run (CPU_AUTO_MASK_FROM)
+        auto_mask=variant is not Variant.STEREO,
+        auto_mask_from=CPU_AUTO_MASK_FROM if variant is not Variant.STEREO else 0.0,
     )
     return replace(cfg, **overrides) if overrides else cfg
 
