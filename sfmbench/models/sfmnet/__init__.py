@@ -25,7 +25,12 @@ Choices where the paper leaves one open (all named options in :class:`.config.Sf
   paper preset.
 * Photometric loss: 0.85 DSSIM + 0.15 L1 at 4 scales on average-pooled images (CPU preset); L1
   at full resolution (paper preset). Smoothness: edge-aware first order on mean-normalised
-  disparity (CPU) or second-order depth (paper). Auto-masking: off by default (option).
+  disparity (CPU) or second-order depth (paper).
+* Auto-masking (monodepth2: a pixel counts only where the warped source beats the unwarped
+  one): on in the CPU preset's sequence variants from 10 % of the run (``auto_mask``,
+  ``auto_mask_from``), off for stereo and in the paper preset. It drops what moves with the
+  camera (the built-in streets' lead vehicle, which monocular training otherwise puts about
+  twice too far); from step 0 it stalled the pose network on two of three seeds.
 * Sequence variants in the CPU preset: frame t-1 as a second source with monodepth2's
   per-pixel minimum (``min_reprojection``); the pair (t-1, t) goes through the motion net in
   time order and its inverted camera motion warps t-1. Without it the fully self-supervised
