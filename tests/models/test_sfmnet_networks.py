@@ -252,7 +252,7 @@ def test_configuration_refuses_negative_weights_and_a_stereo_term_on_the_stereo_
 def test_which_presets_warp_frame_t_minus_1_auto_mask_and_flip_average():
     for variant in ("seq_masks", "seq_nomasks"):
         cpu, paper = make_config("cpu_small", variant), make_config("paper", variant)
-        assert cpu.min_reprojection and cpu.auto_mask and 0 < cpu.auto_mask_from < 0.5
+        assert cpu.min_reprojection and cpu.auto_mask and cpu.auto_mask_from_step > 0
         assert not paper.min_reprojection and not paper.auto_mask
     assert not make_config("cpu_small", "stereo").min_reprojection
     assert not make_config("cpu_small", "stereo").auto_mask

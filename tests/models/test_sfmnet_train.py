@@ -165,13 +165,13 @@ def test_learning_rate_step_decay():
 def test_auto_mask_schedule():
     from sfmbench.models.sfmnet.train import auto_mask_on
 
-    assert not any(auto_mask_on(_cfg("seq_nomasks", auto_mask=False, auto_mask_from=0.0), s, 10) for s in range(10))
-    assert all(auto_mask_on(_cfg("seq_nomasks", auto_mask=True, auto_mask_from=0.0), s, 10) for s in range(10))
-    later = _cfg("seq_nomasks", auto_mask=True, auto_mask_from=0.35)
-    assert [auto_mask_on(later, s, 10) for s in range(10)] == [False] * 3 + [True] * 7
-    for bad in (-0.1, 1.0):
-        with pytest.raises(ValueError, match="auto_mask_from"):
-            _cfg("seq_nomasks", auto_mask_from=bad)
+    assert not any(auto_mask_on(_cfg("seq_nomasks", auto_mask=False, auto_mask_from_step=0), s) for s in range(10))
+    assert all(auto_mask_on(_cfg("seq_nomasks", auto_mask=True, auto_mask_from_step=0), s) for s in range(10))
+    later = _cfg("seq_nomasks", auto_mask=True, auto_mask_from_step=3)
+    assert [auto_mask_on(later, s) for s in range(10)] == [False] * 3 + [True] * 7
+    for bad in (-1, 0.5, True):
+        with pytest.raises(ValueError, match="auto_mask_from_step"):
+            _cfg("seq_nomasks", auto_mask_from_step=bad)
 
 
 def test_warm_start_copies_the_structure_net_and_freezing_keeps_it(street, tmp_path):

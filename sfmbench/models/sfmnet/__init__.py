@@ -27,8 +27,8 @@ Choices where the paper leaves one open (all named options in :class:`.config.Sf
   at full resolution (paper preset). Smoothness: edge-aware first order on mean-normalised
   disparity (CPU) or second-order depth (paper).
 * Auto-masking (monodepth2: a pixel counts only where the warped source beats the unwarped
-  one): on in the CPU preset's sequence variants from 10 % of the run (``auto_mask``,
-  ``auto_mask_from``), off for stereo and in the paper preset. It drops what moves with the
+  one): on in the CPU preset's sequence variants from step 150 (``auto_mask``,
+  ``auto_mask_from_step``), off for stereo and in the paper preset. It drops what moves with the
   camera (the built-in streets' lead vehicle, which monocular training otherwise puts about
   twice too far); from step 0 it stalled the pose network on two of three seeds.
 * Sequence variants in the CPU preset: frame t-1 as a second source with monodepth2's

@@ -159,10 +159,12 @@ class SfMNetConfig:
     #: ``min_reprojection``), which drops what moves with the camera (the street scenes' lead
     #: vehicle, which monocular training otherwise puts far away) and a standing camera's frames
     auto_mask: bool = False
-    #: auto-masking starts at step ``auto_mask_from`` x (total steps of the run): before the pose
-    #: network has locked on, a wrong motion makes most pixels worse than standing still, they
-    #: drop out, and nothing corrects that motion
-    auto_mask_from: float = 0.0
+    #: auto-masking starts at step ``auto_mask_from_step`` (0-based, whatever the run's length):
+    #: before the pose network has locked on, a wrong motion makes most pixels worse than
+    #: standing still, they drop out, and nothing corrects that motion. A step count, not a
+    #: fraction of the run, because locking on takes a number of steps: from 10 % of a 300-step
+    #: run (step 30) fully self-supervised seq_nomasks never left the constant-depth floor
+    auto_mask_from_step: int = 0
     #: sequence variants: frame t-1 as a second source beside t+1 and the per-pixel minimum of
     #: the two photometric errors (monodepth2): a pixel occluded or out of view in one neighbour
     #: is scored against the other. The motion of the pair (t-1, t) comes from the same motion
@@ -235,8 +237,9 @@ class SfMNetConfig:
             raise ValueError("pose_widths and corr_pose_widths must name at least one layer")
         if self.corr_downsample < 0 or self.corr_max_disp < 0 or self.corr_feature_width < 1:
             raise ValueError("need corr_downsample >= 0, corr_max_disp >= 0 and corr_feature_width >= 1")
-        if not 0.0 <= self.auto_mask_from < 1.0:
-            raise ValueError(f"need 0 <= auto_mask_from < 1, got {self.auto_mask_from}")
+        if isinstance(self.auto_mask_from_step, bool) or not isinstance(self.auto_mask_from_step, int) \
+                or self.auto_mask_from_step < 0:
+            raise ValueError(f"need an integer auto_mask_from_step >= 0, got {self.auto_mask_from_step!r}")
         if not 0.0 <= self.lr_decay_at < 1.0 or not 0.0 < self.lr_decay_factor <= 1.0:
             raise ValueError("need 0 <= lr_decay_at < 1 and 0 < lr_decay_factor <= 1")
         if not 0 < self.min_depth_m < self.init_depth_m < self.max_depth_m:
@@ -284,13 +287,15 @@ CPU_ROTATION_SCALE = 0.1
 CPU_LR_DECAY_AT = 0.7
 CPU_TRANSLATION_SCALE = 0.05
 CPU_MASK_INIT_LOGIT = -1.0
-#: the sequence variants' auto-masking starts at 10 % of the run. Fully self-supervised
-#: seq_nomasks on the built-in streets, 1500 steps, SI log RMSE by seed 0 / 1 / 2: without
-#: auto-masking 0.405 / 0.423 / 0.406 (the lead vehicle, which moves with the camera, 2.2 x
-#: too far); from step 0: 0.334 / 0.522 / 0.479 (seeds 1 and 2 never locked their pose on:
-#: rotation 1.6 deg, heading 13-15 deg off); from 30 %: 0.384 / 0.397 / -; from 20 %: seed 2
-#: 0.374; from 10 %: seed 2 0.369
-CPU_AUTO_MASK_FROM = 0.1
+#: the sequence variants' auto-masking starts at step 150. Fully self-supervised seq_nomasks on
+#: the built-in streets, 1500 steps, SI log RMSE by seed 0 / 1 / 2: without auto-masking
+#: 0.405 / 0.423 / 0.406 (the lead vehicle, which moves with the camera, 2.2 x too far); from
+#: step 0: 0.334 / 0.522 / 0.479 (seeds 1 and 2 never locked their pose on: rotation 1.6 deg,
+#: heading 13-15 deg off); from step 450: 0.384 / 0.397 / -; from 300: seed 2 0.374; from 150:
+#: 0.393 / 0.407 / 0.369 (moving-object pixels 0.54 / 0.53 / 0.53 against 0.77 / 0.75 / 0.81
+#: without, the static scene 0.37 / 0.39 / 0.34 against 0.33 / 0.36 / 0.33); seq_masks from
+#: 150: 0.405 / 0.417 / 0.364 against 0.408 / 0.395 / 0.380 without
+CPU_AUTO_MASK_FROM_STEP = 150
 
 
 def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self", **overrides: Any) -> SfMNetConfig:
@@ -330,9 +335,9 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self", 
         # the heading tilt gone (mean vertical unit translation +0.04 -> -0.01); with the stereo
         # term 0.251 -> 0.209 (seed 2)
         min_reprojection=variant is not Variant.STEREO,
-        # monodepth2's auto-masking, from 10 % of the run (CPU_AUTO_MASK_FROM)
+        # monodepth2's auto-masking, from step 150 (CPU_AUTO_MASK_FROM_STEP)
         auto_mask=variant is not Variant.STEREO,
-        auto_mask_from=CPU_AUTO_MASK_FROM if variant is not Variant.STEREO else 0.0,
+        auto_mask_from_step=CPU_AUTO_MASK_FROM_STEP if variant is not Variant.STEREO else 0,
     )
     return replace(cfg, **overrides) if overrides else cfg
 

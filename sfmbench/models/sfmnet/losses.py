@@ -224,7 +224,7 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     per-pixel minimum of the two errors (:func:`min_reprojection_error`); with ``auto_mask``
     the identity error is the minimum over both neighbours too. ``auto_mask`` (None:
     ``cfg.auto_mask``) switches auto-masking for this call (the training loop's schedule,
-    ``cfg.auto_mask_from``).
+    ``cfg.auto_mask_from_step``).
     """
     w = cfg.weights
     img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]

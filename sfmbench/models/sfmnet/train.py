@@ -89,11 +89,10 @@ class StepBatches:
         return self._order[pos * self.batch_size : (pos + 1) * self.batch_size]
 
 
-def auto_mask_on(config: SfMNetConfig, step: int, total_steps: int) -> bool:
-    """Whether auto-masking applies at ``step`` (0-based) of a run of ``total_steps``: with
-    ``config.auto_mask``, from ``floor(auto_mask_from * total_steps)`` on (like the learning
-    rate, a function of (step, total steps) only)."""
-    return config.auto_mask and step >= int(config.auto_mask_from * total_steps)
+def auto_mask_on(config: SfMNetConfig, step: int) -> bool:
+    """Whether auto-masking applies at ``step`` (0-based): with ``config.auto_mask``, from
+    ``config.auto_mask_from_step`` on (a function of the step only, so a resumed run keeps it)."""
+    return config.auto_mask and step >= config.auto_mask_from_step
 
 
 def learning_rate(config: SfMNetConfig, step: int, total_steps: int) -> float:
@@ -265,7 +264,7 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
             depths, motion, depths_t1, motion_prev = net(batch["image_t"], batch["image_t1"], batch["intr_n"], step,
                                                          want_t1_depth, batch.get("image_tm1"))
             loss, terms, _ = sfmnet_losses(config, batch, depths, motion, depths_t1, motion_prev,
-                                           auto_mask=auto_mask_on(config, step, total_steps))
+                                           auto_mask=auto_mask_on(config, step))
             if not math.isfinite(float(loss.detach())):
                 raise FloatingPointError(f"SfM-Net loss became {float(loss)} at step {step} ({terms})")
             for group in optimizer.param_groups:
