@@ -289,10 +289,10 @@ def test_min_reprojection_with_true_geometry_reaches_the_floor_and_needs_the_pre
     np.testing.assert_array_equal(ds.samples[1]["image_tm1"], ds.samples[0]["image_t"])
     prev_motion = torch.from_numpy(relative_pose(street.frames[0], street.frames[1]))[None]  # cam1_from_cam0 of (0, 1)
     plain = make_config("cpu_small", "seq_nomasks", height=H, width=W, multi_scale=False, augment=False, ssim=False,
-                        min_reprojection=False,
+                        min_reprojection=False, auto_mask=False,
                         weights={"smooth_disp_edge": 0.0})
     both = make_config("cpu_small", "seq_nomasks", height=H, width=W, multi_scale=False, augment=False, ssim=False,
-                       weights={"smooth_disp_edge": 0.0}, min_reprojection=True)
+                       weights={"smooth_disp_edge": 0.0}, min_reprojection=True, auto_mask=False)
     depth = [batch["depth_t"]]
     cam = _camera_motion(batch["cam1_from_cam0"])
     one = L.sfmnet_losses(plain, batch, depth, cam)[1]["photometric"]
@@ -322,7 +322,7 @@ def test_auto_mask_drops_the_pixels_that_standing_still_explains_better(street):
     cam = _camera_motion(batch["cam1_from_cam0"])
     prev = _camera_motion(torch.from_numpy(relative_pose(street.frames[0], street.frames[1]))[None])
     opts = dict(height=H, width=W, multi_scale=False, augment=False, ssim=False, weights={"smooth_disp_edge": 0.0})
-    plain = make_config("cpu_small", "seq_nomasks", min_reprojection=False, **opts)
+    plain = make_config("cpu_small", "seq_nomasks", min_reprojection=False, auto_mask=False, **opts)
     masked = make_config("cpu_small", "seq_nomasks", min_reprojection=False, auto_mask=True, **opts)
     depth = [batch["depth_t"]]
     floor = L.sfmnet_losses(plain, batch, depth, cam)[1]["photometric"]
