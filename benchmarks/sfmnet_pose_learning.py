@@ -6,8 +6,9 @@ Trains the motion network *alone*, with the structure network replaced by ground
 pose network's own failure, not a wrong depth's. Objectives:
 
 * ``photometric`` - the self-supervised loss of training (``sfmnet_losses`` with only the
-  photometric weight, one source, the preset's SSIM, scales and augmentation; the preset's
-  learning rate, constant);
+  photometric weight, one source, no auto-masking, the preset's SSIM, scales and
+  augmentation; the preset's learning rate, constant: the conditions its recorded figures
+  were measured in);
 * ``supervised`` - the paper's camera-motion supervision (``egomotion_supervision``: |t| of
   inv(gt) est in metres + its rotation angle in radians) against the true poses.
 
@@ -68,19 +69,26 @@ def depth_pyramid(depth_gt, scales: int):
     return [1.0 / (F.avg_pool2d(disp, 2 ** s) if s else disp) for s in range(scales)]
 
 
+def pose_config(pose_net: str):
+    """The CPU preset's seq_nomasks configuration as this benchmark trains it (module docstring):
+    ``pose_net``, no translation prior, one source, no auto-masking, photometric weight only."""
+    from sfmbench.models.sfmnet.config import LossWeights, make_config
+
+    cfg = make_config("cpu_small", "seq_nomasks", pose_net=pose_net, translation_prior_m=(0.0, 0.0, 0.0),
+                      min_reprojection=False, auto_mask=False)
+    return replace(cfg, weights=LossWeights(photometric=1.0, smooth_disp_edge=0.0))
+
+
 def run(root: Path, pose_net: str, objective: str, steps: int, every: int, seed: int) -> list[dict]:
     import torch
 
     from sfmbench.data import load_dataset
-    from sfmbench.models.sfmnet.config import LossWeights, make_config
     from sfmbench.models.sfmnet.data import augment_pair, make_dataset
     from sfmbench.models.sfmnet.losses import egomotion_supervision, sfmnet_losses
     from sfmbench.models.sfmnet.networks import MotionNet
     from sfmbench.models.sfmnet.train import StepBatches, collate
 
-    cfg = make_config("cpu_small", "seq_nomasks", pose_net=pose_net, translation_prior_m=(0.0, 0.0, 0.0),
-                      min_reprojection=False)
-    cfg = replace(cfg, weights=LossWeights(photometric=1.0, smooth_disp_edge=0.0))
+    cfg = pose_config(pose_net)
     torch.manual_seed(seed)
     train = make_dataset("seq_nomasks", load_dataset("kitti_raw", root, split="train", with_next=True), cfg.height, cfg.width)
     test = make_dataset("seq_nomasks", load_dataset("kitti_raw", root, split="test", with_next=True), cfg.height, cfg.width)

@@ -1,4 +1,5 @@
-"""Known answers of the learning benchmark's depth scoring (benchmarks/sfmnet_learning.py)."""
+"""Known answers of the learning benchmark's depth scoring (benchmarks/sfmnet_learning.py), and the
+pose benchmark's training configuration (benchmarks/sfmnet_pose_learning.py)."""
 from __future__ import annotations
 
 import importlib.util
@@ -45,3 +46,24 @@ def test_score_skips_invalid_depth_and_images_without_moving_pixels(bench):
     assert math.isnan(out["si_log_moving"]) and math.isnan(out["moving_log_bias"])
     with pytest.raises(ValueError, match="prediction"):
         bench.score([pred[:, :3]], [gt], [None])
+
+
+def test_pose_benchmark_trains_without_the_sequence_presets_extras():
+    """benchmarks/sfmnet_pose_learning.py calls the loss without the training loop's schedule, so
+    the preset's auto-masking (and frame t-1) must be off in its configuration explicitly, as in
+    the conditions its recorded figures were measured in."""
+    import sys
+
+    folder = str(_PATH.parent)
+    sys.path.insert(0, folder)  # it imports its sibling script sfmnet_learning
+    try:
+        spec = importlib.util.spec_from_file_location("sfmnet_pose_learning", _PATH.parent / "sfmnet_pose_learning.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(folder)
+    for pose_net in ("conv_encoder", "corr_encoder"):
+        cfg = module.pose_config(pose_net)
+        assert cfg.pose_net == pose_net and not cfg.auto_mask and not cfg.min_reprojection
+        assert cfg.weights.photometric == 1.0 and cfg.weights.smooth_disp_edge == 0.0
+        assert tuple(cfg.translation_prior_m) == (0.0, 0.0, 0.0)

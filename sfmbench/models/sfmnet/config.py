@@ -319,8 +319,8 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self", 
         # ego-motion supervision; a plain conv encoder over the stacked pair learned the
         # training drives rather than motion (see the pose_net field); with the correlation
         # encoder the test rotation error of the four sequence runs of
-        # benchmarks/sfmnet_learning.py (1500 steps, seeds 0-2) is 0.29-0.37 deg, against
-        # 0.70-0.95 with the stacked-frame encoder
+        # benchmarks/sfmnet_learning.py (1500 steps, seeds 0-2, before auto-masking) was
+        # 0.29-0.37 deg, against 0.70-0.95 with the stacked-frame encoder
         **({} if variant is Variant.STEREO else {"rotation_scale": CPU_ROTATION_SCALE,
                                                  "translation_scale": CPU_TRANSLATION_SCALE,
                                                  "pose_net": "corr_encoder"}),

@@ -222,9 +222,10 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     whose camera and object motions warp it, its masks joining the mask terms):
     frame t-1 warped that way is a second source, and the ``photometric`` term takes the
     per-pixel minimum of the two errors (:func:`min_reprojection_error`); with ``auto_mask``
-    the identity error is the minimum over both neighbours too. ``auto_mask`` (None:
-    ``cfg.auto_mask``) switches auto-masking for this call (the training loop's schedule,
-    ``cfg.auto_mask_from_step``).
+    the identity error is the minimum over both neighbours too. ``auto_mask`` switches
+    auto-masking for this call; None takes ``cfg.auto_mask`` as it is, without the schedule
+    ``cfg.auto_mask_from_step``, which a training loop applies by passing
+    ``train.auto_mask_on(cfg, step)``.
     """
     w = cfg.weights
     img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]
