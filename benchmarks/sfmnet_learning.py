@@ -75,6 +75,10 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_nomasks_unet_fc": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "pose_net": "unet_fc"}},
                             "none; pose from FC over the motion U-Net (the paper's head)"),
     "seq_nomasks_depthsup": ("sfmnet_seq_nomasks", {"mode": "depth", "overrides": _NO_PRIOR}, "depth supervision"),
+    "seq_nomasks_no_normdisp": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "normalize_disparity": False}},
+                                "none; disparity not normalised"),
+    "seq_masks_no_normdisp": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "normalize_disparity": False}},
+                              "none; disparity not normalised"),
     "seq_nomasks_no_automask": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "auto_mask": False}},
                                 "none; auto-masking off"),
 }

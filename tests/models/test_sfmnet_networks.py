@@ -249,6 +249,25 @@ def test_configuration_refuses_negative_weights_and_a_stereo_term_on_the_stereo_
         make_config("cpu_small", "stereo", min_reprojection=True)
 
 
+def test_the_cpu_preset_normalises_disparity_exactly_when_nothing_fixes_the_scale():
+    """Fixing the mean disparity contradicts a metric scale: on in the fully self-supervised
+    sequence variants, off with a stereo pair or a metric supervision term, refused if asked for
+    with one of those."""
+    for variant in ("seq_masks", "seq_nomasks"):
+        assert make_config("cpu_small", variant).normalize_disparity
+        assert make_config("cpu_small", variant, weights={"flow_sup": 1.0}).normalize_disparity  # pixels, no scale
+        assert not make_config("cpu_small", variant, normalize_disparity=False).normalize_disparity
+        assert not make_config("paper", variant).normalize_disparity
+        for mode, weights, term in (("depth", None, "depth_sup"), ("egomotion", None, "egomotion_sup"),
+                                    ("self", {"photometric_stereo": 1.0}, "photometric_stereo")):
+            assert not make_config("cpu_small", variant, mode, weights=weights).normalize_disparity, (variant, mode)
+            with pytest.raises(ValueError, match=term):
+                make_config("cpu_small", variant, mode, weights=weights, normalize_disparity=True)
+    assert not make_config("cpu_small", "stereo").normalize_disparity
+    with pytest.raises(ValueError, match="known baseline"):
+        make_config("cpu_small", "stereo", normalize_disparity=True)
+
+
 def test_which_presets_warp_frame_t_minus_1_auto_mask_and_flip_average():
     for variant in ("seq_masks", "seq_nomasks"):
         cpu, paper = make_config("cpu_small", variant), make_config("paper", variant)

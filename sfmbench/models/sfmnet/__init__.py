@@ -36,6 +36,12 @@ Choices where the paper leaves one open (all named options in :class:`.config.Sf
   time order and its inverted camera motion warps t-1. Without it the fully self-supervised
   pose net tilted its heading upwards and the depth of the road and the far street came out
   distorted (benchmarks/sfmnet_learning.py reports heading and rotation errors).
+* Scale of the fully self-supervised sequence variants in the CPU preset: each depth map's
+  mean disparity is fixed at 1 / ``init_depth_m`` (``normalize_disparity``), on exactly when no
+  loss term fixes the metric scale (refused with one). Without it the built-in streets' scene
+  shrank to 0.39 of its size while the pixels with little parallax (far, near the image
+  centre) kept their initial depth, which compressed the depth range; with it the fully
+  self-supervised depth error fell by about a third (benchmarks/sfmnet_learning.py).
 * Test time in the CPU preset: depth averaged in disparity with the mirrored image's
   (``test_flip_average``, Godard et al.'s post-processing without the border ramp).
 * Motion network without batch norm, leaky ReLU, He init in the CPU preset; camera motion =

@@ -93,7 +93,14 @@ class SfMNetConfig:
     init_depth_m: float = 10.0
     #: divide each predicted disparity map by its mean and multiply by 1 / init_depth_m, so
     #: the mean disparity is fixed: monocular training then cannot drift along the unobservable
-    #: scale (depth collapsing while translation stays small); depth is up to scale anyway
+    #: scale (depth collapsing while translation stays small); depth is up to scale anyway. It
+    #: contradicts a metric scale, so it is refused with a stereo pair or a metric supervision
+    #: term in the loss (:func:`metric_scale_terms`). The CPU preset turns it on exactly when
+    #: nothing fixes the scale (sequence variants, no such term): without it, fully
+    #: self-supervised seq_nomasks on the built-in streets (1500 steps) shrank the scene to 0.39
+    #: of its size while the pixels with little parallax (far, near the image centre) stayed near
+    #: their initial 10 m, every prediction below 8.2 m (slope of log prediction on log truth
+    #: 0.48); with it, seed 0 scored 0.262 against 0.393 (SI log RMSE), slope 0.76
     normalize_disparity: bool = False
     #: give the structure network the image row as a fourth input channel (-1 at the top, 1 at
     #: the bottom; CoordConv, Liu et al. 2018): a monocular depth network leans on the vertical
@@ -252,6 +259,11 @@ class SfMNetConfig:
         if self.prev_pair_reversed and not self.min_reprojection:
             raise ValueError("prev_pair_reversed chooses the motion of min_reprojection's t-1 source; "
                              "set min_reprojection=True too")
+        if self.normalize_disparity and (self.variant is Variant.STEREO or metric_scale_terms(self.weights)):
+            why = "the stereo variant's known baseline" if self.variant is Variant.STEREO else \
+                f"the metric scale of {metric_scale_terms(self.weights)}"
+            raise ValueError(f"normalize_disparity fixes the mean disparity at 1 / init_depth_m, which contradicts {why}; "
+                             "set normalize_disparity=False")
         if self.variant is Variant.STEREO and self.weights.photometric_stereo:
             raise ValueError("weights.photometric_stereo applies to the sequence variants (the stereo variant's "
                              "photometric term already warps the right frame)")
@@ -264,6 +276,19 @@ class SfMNetConfig:
     @property
     def scales(self) -> int:
         return self.num_scales if self.multi_scale else 1
+
+
+def metric_scale_terms(weights: LossWeights) -> list[str]:
+    """The switched-on loss terms that fix the metric scale: the stereo pair's known baseline
+    (``photometric_stereo``), depth supervision, camera-motion supervision."""
+    return [name for name in ("photometric_stereo", "depth_sup", "egomotion_sup") if getattr(weights, name) > 0]
+
+
+def _with_weights(base: LossWeights, weights: LossWeights | Any | None) -> LossWeights:
+    """``base`` replaced by ``weights`` (a LossWeights) or updated by it (a mapping of term -> weight)."""
+    if weights is None:
+        return base
+    return weights if isinstance(weights, LossWeights) else replace(base, **dict(weights))
 
 
 def _weights_for_mode(mode: str, base: LossWeights, depth_w: float, ego_w: float) -> LossWeights:
@@ -298,14 +323,19 @@ CPU_MASK_INIT_LOGIT = -1.0
 CPU_AUTO_MASK_FROM_STEP = 150
 
 
-def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self", **overrides: Any) -> SfMNetConfig:
-    """The CPU preset (see module docstring)."""
+def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self",
+              weights: LossWeights | Any | None = None, **overrides: Any) -> SfMNetConfig:
+    """The CPU preset (see module docstring); ``weights`` replaces (a LossWeights) or updates (a
+    mapping) the mode's loss weights."""
     variant = Variant(variant)
     base = LossWeights(photometric=1.0, smooth_disp_edge=1e-3,
                        smooth_mask=0.05 if variant is Variant.SEQ_MASKS else 0.0)
+    w = _with_weights(_weights_for_mode(mode, base, depth_w=1.0, ego_w=1.0), weights)
     cfg = SfMNetConfig(
-        variant=variant, mode=mode, preset="cpu_small", test_flip_average=True,
-        weights=_weights_for_mode(mode, base, depth_w=1.0, ego_w=1.0),
+        variant=variant, mode=mode, preset="cpu_small", test_flip_average=True, weights=w,
+        # the mean disparity fixed wherever nothing in the loss fixes the scale (see the field)
+        normalize_disparity=overrides.pop("normalize_disparity",
+                                          variant is not Variant.STEREO and not metric_scale_terms(w)),
         # learning rate x 0.1 for the last 30 % of the steps: stereo SI log RMSE 0.276 -> 0.269
         # after 1500 steps on the 40 built-in training drives
         lr_decay_at=CPU_LR_DECAY_AT,
@@ -342,8 +372,9 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self", 
     return replace(cfg, **overrides) if overrides else cfg
 
 
-def paper(variant: str | Variant = Variant.SEQ_MASKS, mode: str = "self", **overrides: Any) -> SfMNetConfig:
-    """The paper-faithful preset (see module docstring)."""
+def paper(variant: str | Variant = Variant.SEQ_MASKS, mode: str = "self", weights: LossWeights | Any | None = None,
+          **overrides: Any) -> SfMNetConfig:
+    """The paper-faithful preset (see module docstring); ``weights`` as in :func:`cpu_small`."""
     variant = Variant(variant)
     base = LossWeights(photometric=1.0, smooth_depth2=0.1, smooth_disp_edge=0.0, smooth_flow=0.1,
                        smooth_mask=0.1 if variant is Variant.SEQ_MASKS else 0.0, fb_consistency=0.1)
@@ -352,7 +383,7 @@ def paper(variant: str | Variant = Variant.SEQ_MASKS, mode: str = "self", **over
         structure_widths=(32, 64, 128, 256, 512, 1024), motion_widths=(32, 64, 128, 256, 512, 1024),
         fc_width=512, depth_head=DepthHead.PAPER_RELU, motion_activation="relu", min_depth_m=1.0, motion_batchnorm=True,
         camera_pivot=True, ssim=False, augment=False, multi_scale=False, auto_mask=False, depth_sup_log=False,
-        weights=_weights_for_mode(mode, base, depth_w=1.0, ego_w=1.0), lr=1e-4, steps=100_000,
+        weights=_with_weights(_weights_for_mode(mode, base, depth_w=1.0, ego_w=1.0), weights), lr=1e-4, steps=100_000,
     )
     return replace(cfg, **overrides) if overrides else cfg
 
@@ -365,11 +396,7 @@ def make_config(preset: str = "cpu_small", variant: str | Variant = Variant.SEQ_
     """Preset by name, with field overrides (``weights`` may be a dict of term -> weight)."""
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; expected one of {sorted(PRESETS)}")
-    w = overrides.pop("weights", None)
-    cfg = PRESETS[preset](variant, mode, **overrides)
-    if w is not None:
-        cfg = replace(cfg, weights=w if isinstance(w, LossWeights) else replace(cfg.weights, **w))
-    return cfg
+    return PRESETS[preset](variant, mode, **overrides)
 
 
 def config_to_dict(cfg: SfMNetConfig) -> dict[str, Any]:

@@ -33,9 +33,12 @@ uses that depth too); for the pair (i, i+1), sequence variants
 add ``cam1_from_cam0`` (4x4, metres in the network's scale), masks (K x H x W, seq_masks) and
 flow (H x W x 2 pixels of the input resolution). The stereo variant predicts depth only.
 
-Scale: the stereo variant is metric (known baseline). The sequence variants are monocular;
-with the default street motion prior (``translation_prior_m = (0, 0, -0.6)``, a named motion
-prior, not a learned scale) their outputs are near metric but are reported up to scale.
+Scale: the stereo variant is metric (known baseline). The sequence variants are monocular
+and reported up to scale. Where nothing in their loss fixes the scale (no stereo term, no
+depth or camera-motion supervision), the CPU preset fixes each depth map's mean disparity at
+1 / ``init_depth_m`` (``normalize_disparity``), so their depth and translation have an arbitrary
+common scale, even with the street motion prior (``translation_prior_m = (0, 0, -0.6)``, a
+named motion prior, not a learned scale).
 """
 from __future__ import annotations
 
