@@ -79,6 +79,10 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                                 "none; disparity not normalised"),
     "seq_masks_no_normdisp": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "normalize_disparity": False}},
                               "none; disparity not normalised"),
+    "seq_masks_one_source": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "min_reprojection": False}},
+                             "none; frame t+1 as the only source"),
+    "seq_nomasks_one_source": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "min_reprojection": False}},
+                               "none; frame t+1 as the only source"),
     "seq_nomasks_no_automask": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "auto_mask": False}},
                                 "none; auto-masking off"),
 }

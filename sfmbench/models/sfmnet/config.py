@@ -100,7 +100,8 @@ class SfMNetConfig:
     #: self-supervised seq_nomasks on the built-in streets (1500 steps) shrank the scene to 0.39
     #: of its size while the pixels with little parallax (far, near the image centre) stayed near
     #: their initial 10 m, every prediction below 8.2 m (slope of log prediction on log truth
-    #: 0.48); with it, seed 0 scored 0.262 against 0.393 (SI log RMSE), slope 0.76
+    #: 0.48); with it, seeds 0 / 1 / 2 scored 0.262 / 0.271 / 0.276 against 0.393 / 0.407 /
+    #: 0.369 (SI log RMSE), slope 0.76 on seed 0
     normalize_disparity: bool = False
     #: give the structure network the image row as a fourth input channel (-1 at the top, 1 at
     #: the bottom; CoordConv, Liu et al. 2018): a monocular depth network leans on the vertical
@@ -313,7 +314,8 @@ CPU_LR_DECAY_AT = 0.7
 CPU_TRANSLATION_SCALE = 0.05
 CPU_MASK_INIT_LOGIT = -1.0
 #: the sequence variants' auto-masking starts at step 150. Fully self-supervised seq_nomasks on
-#: the built-in streets, 1500 steps, SI log RMSE by seed 0 / 1 / 2: without auto-masking
+#: the built-in streets, 1500 steps, SI log RMSE by seed 0 / 1 / 2, before normalize_disparity
+#: (with it, auto-masking off scored 0.370 against 0.262 on seed 0): without auto-masking
 #: 0.405 / 0.423 / 0.406 (the lead vehicle, which moves with the camera, 2.2 x too far); from
 #: step 0: 0.334 / 0.522 / 0.479 (seeds 1 and 2 never locked their pose on: rotation 1.6 deg,
 #: heading 13-15 deg off); from step 450: 0.384 / 0.397 / -; from 300: seed 2 0.374; from 150:
