@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -74,9 +73,9 @@ def pose_config(pose_net: str):
     ``pose_net``, no translation prior, one source, no auto-masking, photometric weight only."""
     from sfmbench.models.sfmnet.config import LossWeights, make_config
 
-    cfg = make_config("cpu_small", "seq_nomasks", pose_net=pose_net, translation_prior_m=(0.0, 0.0, 0.0),
-                      min_reprojection=False, auto_mask=False)
-    return replace(cfg, weights=LossWeights(photometric=1.0, smooth_disp_edge=0.0))
+    return make_config("cpu_small", "seq_nomasks", pose_net=pose_net, translation_prior_m=(0.0, 0.0, 0.0),
+                       min_reprojection=False, auto_mask=False,
+                       weights=LossWeights(photometric=1.0, smooth_disp_edge=0.0))
 
 
 def run(root: Path, pose_net: str, objective: str, steps: int, every: int, seed: int) -> list[dict]:

@@ -260,9 +260,9 @@ class SfMNetConfig:
         if self.prev_pair_reversed and not self.min_reprojection:
             raise ValueError("prev_pair_reversed chooses the motion of min_reprojection's t-1 source; "
                              "set min_reprojection=True too")
-        if self.normalize_disparity and (self.variant is Variant.STEREO or metric_scale_terms(self.weights)):
-            why = "the stereo variant's known baseline" if self.variant is Variant.STEREO else \
-                f"the metric scale of {metric_scale_terms(self.weights)}"
+        metric = metric_scale_terms(self.weights)
+        if self.normalize_disparity and (self.variant is Variant.STEREO or metric):
+            why = "the stereo variant's known baseline" if self.variant is Variant.STEREO else f"the metric scale of {metric}"
             raise ValueError(f"normalize_disparity fixes the mean disparity at 1 / init_depth_m, which contradicts {why}; "
                              "set normalize_disparity=False")
         if self.variant is Variant.STEREO and self.weights.photometric_stereo:
