@@ -23,10 +23,12 @@ against the ``const_depth`` and ``layout_prior`` floors:
 * ``rot_err_deg``, ``t_dir_err_deg`` (runs that predict camera motion): mean rotation angle of
   ``inv(gt) est`` and mean angle between the estimated and ground-truth translation directions
   (``metrics.pose.translation_direction_error_deg``) over the test pairs; ``t_dir_y`` is the
-  mean vertical component of the estimated unit translation (ground truth: about 0): a
-  network that explains the road's depth gradient by tilting its heading instead of learning
-  the depth shows it here. The floors printed beside them: the identity rotation's error and
-  a constant straight-ahead heading's (:func:`pose_floors`).
+  mean vertical component of the estimated unit translation (y down), ``t_dir_y_rmse`` the
+  RMS of its difference from the ground truth's per pair. The built-in streets' cameras are
+  pitched by up to 2.5 degrees, so the truth is not 0 (the 6 test drives' mean is printed with
+  the floors): a network that explains the road's depth gradient by tilting its heading, or
+  that never learns the pitch, shows it here. The floors printed beside them: the identity
+  rotation's error and a constant straight-ahead heading's (:func:`pose_floors`).
 
 Usage::
 
@@ -146,7 +148,8 @@ def _test_pairs(test):
 
 def pose_floors(test) -> dict[str, float]:
     """The camera-motion errors of guessing without images: the identity rotation, and a
-    constant straight-ahead heading (translation along -z, the street prior's direction)."""
+    constant straight-ahead heading (translation along -z, the street prior's direction); with
+    the ground truth's mean vertical unit translation (``gt_t_dir_y``)."""
     from sfmbench.metrics.pose import rotation_angle_deg, translation_direction_error_deg
 
     gt = np.array([m for _, _, m in _test_pairs(test)])
@@ -154,21 +157,28 @@ def pose_floors(test) -> dict[str, float]:
         return {}
     ahead = np.tile([0.0, 0.0, -1.0], (len(gt), 1))
     return {"identity_rot_err_deg": float(rotation_angle_deg(gt[:, :3, :3]).mean()),
-            "straight_ahead_t_dir_err_deg": float(np.nanmean(translation_direction_error_deg(gt[:, :3, 3], ahead)))}
+            "straight_ahead_t_dir_err_deg": float(np.nanmean(translation_direction_error_deg(gt[:, :3, 3], ahead))),
+            "gt_t_dir_y": float(_unit(gt[:, :3, 3])[:, 1].mean())}
+
+
+def _unit(t: np.ndarray) -> np.ndarray:
+    """(N, 3) translations -> unit vectors (a zero translation stays zero)."""
+    return t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
 
 
 def motion_errors(gt: np.ndarray, est: np.ndarray) -> dict[str, float]:
-    """rot_err_deg, t_dir_err_deg and t_dir_y (see the module docstring) of (N, 4, 4) estimated
-    against ground-truth cam1_from_cam0; the heading error is NaN when every estimated
-    translation is zero."""
+    """rot_err_deg, t_dir_err_deg, t_dir_y and t_dir_y_rmse (see the module docstring) of
+    (N, 4, 4) estimated against ground-truth cam1_from_cam0; the heading error is NaN when every
+    estimated translation is zero."""
     from sfmbench.metrics.pose import rotation_angle_deg, translation_direction_error_deg
 
     rot = rotation_angle_deg(np.linalg.inv(gt)[:, :3, :3] @ est[:, :3, :3])
     t_dir = translation_direction_error_deg(gt, est)  # NaN per pair with a zero translation
-    unit = est[:, :3, 3] / np.maximum(np.linalg.norm(est[:, :3, 3], axis=1, keepdims=True), 1e-12)
+    unit, unit_gt = _unit(est[:, :3, 3]), _unit(gt[:, :3, 3])
     return {"rot_err_deg": float(rot.mean()),
             "t_dir_err_deg": float(np.nanmean(t_dir)) if np.isfinite(t_dir).any() else math.nan,
-            "t_dir_y": float(unit[:, 1].mean())}
+            "t_dir_y": float(unit[:, 1].mean()),
+            "t_dir_y_rmse": float(np.sqrt(((unit[:, 1] - unit_gt[:, 1]) ** 2).mean()))}
 
 
 def pose_diagnosis(test, per_seq_preds) -> dict[str, float]:
@@ -284,16 +294,18 @@ def main(argv: list[str] | None = None) -> int:
     print(tabulate([[r["method"], r["uses"], r["seed"], f"{r['si_log']:.3f}", f"{r['vs_layout']:.2f}", f"{r['si_log_static']:.3f}", f"{r['si_log_moving']:.3f}",
                      f"{r['moving_log_bias']:+.3f}", f"{r['mask_any_frac']:.3f}" if "mask_any_frac" in r else "",
                      f"{r['mask_on_moving']:.3f} / {r['mask_on_static']:.3f}" if "mask_on_moving" in r else "",
-                     f"{r['rot_err_deg']:.2f} / {r['t_dir_err_deg']:.2f} / {r['t_dir_y']:+.3f}" if "rot_err_deg" in r else "",
+                     f"{r['rot_err_deg']:.2f} / {r['t_dir_err_deg']:.2f} / {r['t_dir_y']:+.3f} / "
+                     f"{r.get('t_dir_y_rmse', math.nan):.3f}" if "rot_err_deg" in r else "",
                      r["fit_s"]] for r in rows],
                    headers=["method", "uses beyond images", "seed", "si_log", "/ layout", "si_log static px", "si_log moving px",
-                            "moving px bias", "masked px", "masked moving / static", "rot / t dir err deg / t_y", "fit s"],
+                            "moving px bias", "masked px", "masked moving / static", "rot / t dir err deg / t_y / t_y rmse", "fit s"],
                    tablefmt="github"))
     print(f"target: si_log <= {TARGET_RATIO:.2f} x layout_prior = {TARGET_RATIO * layout:.3f}")
     floors = pose_floors(test)
     if floors:
         print(f"camera-motion floors (no image used): identity rotation {floors['identity_rot_err_deg']:.2f} deg, "
-              f"straight-ahead heading {floors['straight_ahead_t_dir_err_deg']:.2f} deg")
+              f"straight-ahead heading {floors['straight_ahead_t_dir_err_deg']:.2f} deg; "
+              f"true mean vertical unit translation t_y {floors['gt_t_dir_y']:+.3f}")
     if len(seeds) > 1:
         print(f"\nover seeds {seeds}:")
         print(tabulate(seed_summary(rows, layout), headers=["method", "seeds", "si_log mean", "si_log range", "/ layout",

@@ -48,6 +48,24 @@ def test_score_skips_invalid_depth_and_images_without_moving_pixels(bench):
         bench.score([pred[:, :3]], [gt], [None])
 
 
+
+def _motion(t):
+    m = np.eye(4)
+    m[:3, 3] = t
+    return m
+
+
+def test_motion_errors_score_the_vertical_heading_against_the_truth(bench):
+    # truth: forward with a 0.6 and a 0.8 vertical component of the unit translation (3-4-5
+    # triangles); estimate: straight ahead and exactly right. Vertical errors 0.6 and 0
+    gt = np.stack([_motion([0.0, 0.6, -0.8]), _motion([0.0, -0.8, -0.6])])
+    est = np.stack([_motion([0.0, 0.0, -2.0]), _motion([0.0, -1.6, -1.2])])
+    out = bench.motion_errors(gt, est)
+    assert out["rot_err_deg"] == pytest.approx(0.0, abs=1e-9)
+    assert out["t_dir_y"] == pytest.approx((0.0 - 0.8) / 2)
+    assert out["t_dir_y_rmse"] == pytest.approx(math.sqrt(0.6 ** 2 / 2))
+    assert out["t_dir_err_deg"] == pytest.approx(math.degrees(math.acos(0.8)) / 2)
+
 def test_pose_benchmark_trains_without_the_sequence_presets_extras():
     """benchmarks/sfmnet_pose_learning.py calls the loss without the training loop's schedule, so
     the preset's auto-masking (and frame t-1) must be off in its configuration explicitly, as in
