@@ -163,6 +163,46 @@ def test_pose_net_of_the_presets_and_its_errors():
     assert config_from_dict(config_to_dict(cfg)) == cfg  # tuples survive the JSON-ready dict
 
 
+
+def test_corr_coords_feed_the_camera_coordinates_to_every_conv_over_the_volume():
+    torch.manual_seed(0)
+    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, corr_coords=True)
+    net = MotionNet(cfg)
+    enc = net.pose_encoder
+    convs = [m for m in enc.net if isinstance(m, torch.nn.Conv2d)]
+    seen = []
+    for conv in convs:
+        conv.register_forward_pre_hook(lambda mod, args: seen.append(args[0]))
+    intr = torch.tensor([[0.5, 0.25, 0.8, 2.0], [0.4, 0.5, 1.0, 1.0]])
+    pair = torch.rand(2, 6, H, W)
+    with torch.no_grad():
+        out = enc(pair - 0.5, intr)
+    assert out.shape == (2, cfg.corr_pose_widths[-1], 1, 2)
+    assert len(seen) == len(cfg.corr_pose_widths)
+    # the volume at 1/4 (8x24): channel -2 = (x / 24 - cx_n) / fx_n, channel -1 = (y / 8 - cy_n) / fy_n
+    first = seen[0]
+    assert first.shape[1] == (2 * cfg.corr_max_disp + 1) ** 2 + cfg.corr_feature_width + 2
+    assert first.shape[-2:] == (8, 24)
+    torch.testing.assert_close(first[0, -2, 3, 0], torch.tensor(-0.5 / 0.8))
+    torch.testing.assert_close(first[0, -2, 0, 12], torch.tensor(0.0))
+    torch.testing.assert_close(first[0, -1, 0, 5], torch.tensor(-0.25 / 2.0))
+    torch.testing.assert_close(first[1, -1, 6, 7], torch.tensor(6 / 8 - 0.5))
+    # the next conv gets the coordinates of its own (4x12) grid
+    torch.testing.assert_close(seen[1][0, -2, 0, 3], torch.tensor((3 / 12 - 0.5) / 0.8))
+    # position reaches the output: the same pair with another principal point gives other
+    # features; without the option the encoder takes no intrinsics
+    with torch.no_grad():
+        other = enc(pair - 0.5, intr + torch.tensor([0.1, -0.1, 0.0, 0.0]))
+    assert float((other - out).abs().max()) > 1e-4
+    with pytest.raises(ValueError, match="intr_n of shape"):
+        enc(pair - 0.5)
+    # checkpoints keep their keys: the same parameter names with or without the option
+    plain = MotionNet(make_config("cpu_small", "seq_nomasks", height=H, width=W))
+    assert plain.state_dict().keys() == net.state_dict().keys()
+    with pytest.raises(ValueError, match="corr_coords applies"):
+        make_config("cpu_small", "seq_nomasks", pose_net="conv_encoder", corr_coords=True)
+    assert not make_config("cpu_small", "seq_nomasks").corr_coords
+
 @pytest.mark.parametrize("pose_net", ["conv_encoder", "corr_encoder"])
 def test_seq_nomasks_with_an_own_pose_encoder_builds_no_unused_trunk(pose_net):
     """Nothing reads the motion U-Net without masks, camera pivot or FC pose head: not built."""

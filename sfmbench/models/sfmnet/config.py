@@ -140,6 +140,17 @@ class SfMNetConfig:
     corr_feature_width: int = 32
     corr_max_disp: int = 3
     corr_pose_widths: tuple[int, ...] = (64, 128, 256, 256)
+    #: "corr_encoder": give each stride-2 conv over the volume the pixels' normalised camera
+    #: coordinates as two more channels (CoordConv; see :class:`~.networks.CorrPoseEncoder`),
+    #: so that the pose can depend on where a flow vector lies, not only on its mean: the
+    #: built-in streets' cameras are pitched by up to 2.5 deg, which tilts the heading by as
+    #: much; without coordinates fully self-supervised seq_nomasks (1500 steps, seed 0) predicted
+    #: no tilt (mean vertical unit translation -0.0003 against the test drives' +0.021; RMS error
+    #: of that component 0.025, of the horizontal 0.006) and the roll at 0.12 x the truth. Off in
+    #: the presets: with it (seed 0) the tilt stayed (-0.0003 and +0.003), the roll rose to 0.24 x,
+    #: seq_nomasks scored 0.269 against 0.262 (heading error 1.48 against 1.35 deg) and seq_masks
+    #: 0.268 against 0.271 (1.30 against 1.28 deg)
+    corr_coords: bool = False
     pivot_mode: PivotMode = PivotMode.ABOUT_PIVOT
     #: predict a pivot for the camera motion too (the paper does; it only re-parameterises t)
     camera_pivot: bool = False
@@ -243,6 +254,8 @@ class SfMNetConfig:
             raise ValueError(f"pose_net must be one of {POSE_NETS}, got {self.pose_net!r}")
         if not self.pose_widths or not self.corr_pose_widths:
             raise ValueError("pose_widths and corr_pose_widths must name at least one layer")
+        if self.corr_coords and self.pose_net != "corr_encoder":
+            raise ValueError(f"corr_coords applies to pose_net='corr_encoder', got pose_net={self.pose_net!r}")
         if self.corr_downsample < 0 or self.corr_max_disp < 0 or self.corr_feature_width < 1:
             raise ValueError("need corr_downsample >= 0, corr_max_disp >= 0 and corr_feature_width >= 1")
         if isinstance(self.auto_mask_from_step, bool) or not isinstance(self.auto_mask_from_step, int) \

@@ -199,9 +199,17 @@ class CorrPoseEncoder(nn.Module):
     features are concatenated, then stride-2 3x3 convs of ``widths``. No norm. The volume
     measures the apparent motion directly instead of leaving the network to learn it from
     stacked frames: see the ``pose_net`` field of :class:`~.config.SfMNetConfig` for why.
+
+    ``coords``: each stride-2 conv also gets the pixel's normalised camera coordinates
+    ((x / w - cx_n) / fx_n, (y / h - cy_n) / fy_n) at its resolution as two more channels
+    (CoordConv, Liu et al. 2018; ``intr_n`` (B, 4) is then required by :meth:`forward`).
+    Without them the convolutions and the final spatial mean see where a flow vector lies only
+    through the zero padding at the borders, and the motions whose flow depends on the position
+    (roll; the focus of expansion of a translation off the optical axis) average out.
     """
 
-    def __init__(self, widths: tuple[int, ...], feature_width: int, max_disp: int, down: int, act: str):
+    def __init__(self, widths: tuple[int, ...], feature_width: int, max_disp: int, down: int, act: str,
+                 coords: bool = False):
         super().__init__()
         layers: list[nn.Module] = []
         cin = 3
@@ -211,17 +219,32 @@ class CorrPoseEncoder(nn.Module):
         layers.append(nn.Conv2d(cin, feature_width, 3, padding=1))
         self.features = nn.Sequential(*layers)
         self.max_disp = max_disp
+        self.coords = coords
+        extra = 2 if coords else 0
         layers, cin = [], (2 * max_disp + 1) ** 2 + feature_width
         for cout in widths:
-            layers += [nn.Conv2d(cin, cout, 3, stride=2, padding=1), _activation(act)]
+            layers += [nn.Conv2d(cin + extra, cout, 3, stride=2, padding=1), _activation(act)]
             cin = cout
         self.net = nn.Sequential(*layers)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, intr_n: torch.Tensor | None = None) -> torch.Tensor:
         if x.dim() != 4 or x.shape[1] != 6:
             raise ValueError(f"pair must be (B, 6, H, W), got {tuple(x.shape)}")
+        if self.coords and (intr_n is None or intr_n.shape != (x.shape[0], 4)):
+            got = None if intr_n is None else tuple(intr_n.shape)
+            raise ValueError(f"coords=True needs intr_n of shape ({x.shape[0]}, 4), got {got}")
         f0, f1 = F.normalize(self.features(torch.cat([x[:, :3], x[:, 3:]], dim=0)), dim=1).chunk(2, dim=0)
-        return self.net(torch.cat([correlation(f0, f1, self.max_disp), f0], dim=1))
+        y = torch.cat([correlation(f0, f1, self.max_disp), f0], dim=1)
+        if not self.coords:
+            return self.net(y)
+        for layer in self.net:
+            if isinstance(layer, nn.Conv2d):
+                # unit-depth back-projection of this resolution's grid: the rays' (x, y)
+                rays = G.backproject(y.new_ones(y.shape[0], 1, *y.shape[-2:]), intr_n.to(y.dtype))
+                y = torch.cat([y, rays[:, :2]], dim=1)
+            y = layer(y)
+        return y
+
 
 
 @dataclass
@@ -266,7 +289,7 @@ class MotionNet(nn.Module):
         if own_pose:
             if cfg.pose_net == "corr_encoder":
                 self.pose_encoder = CorrPoseEncoder(cfg.corr_pose_widths, cfg.corr_feature_width, cfg.corr_max_disp,
-                                                    cfg.corr_downsample, cfg.motion_activation)
+                                                    cfg.corr_downsample, cfg.motion_activation, cfg.corr_coords)
                 pose_out = cfg.corr_pose_widths[-1]
             else:
                 self.pose_encoder = PoseEncoder(6, cfg.pose_widths, cfg.motion_activation)
@@ -304,7 +327,9 @@ class MotionNet(nn.Module):
         cfg = self.cfg
         bottom, feats = self.trunk(pair - 0.5) if self.trunk is not None else (None, None)
         if self.pose_encoder is not None:
-            raw = self.motion_head(self.pose_encoder(pair - 0.5)).mean(dim=(2, 3)).view(b, self.n_motions, 7)
+            enc = (self.pose_encoder(pair - 0.5, intr_n) if isinstance(self.pose_encoder, CorrPoseEncoder)
+                   else self.pose_encoder(pair - 0.5))
+            raw = self.motion_head(enc).mean(dim=(2, 3)).view(b, self.n_motions, 7)
         else:
             raw = self.motion_head(self.fc(bottom.mean(dim=(2, 3)))).view(b, self.n_motions, 7)
         sines = (cfg.rotation_scale * raw[..., 0:3]).clamp(-1.0, 1.0)
