@@ -48,7 +48,6 @@ def test_score_skips_invalid_depth_and_images_without_moving_pixels(bench):
         bench.score([pred[:, :3]], [gt], [None])
 
 
-
 def _motion(t):
     m = np.eye(4)
     m[:3, 3] = t
@@ -65,6 +64,7 @@ def test_motion_errors_score_the_vertical_heading_against_the_truth(bench):
     assert out["t_dir_y"] == pytest.approx((0.0 - 0.8) / 2)
     assert out["t_dir_y_rmse"] == pytest.approx(math.sqrt(0.6 ** 2 / 2))
     assert out["t_dir_err_deg"] == pytest.approx(math.degrees(math.acos(0.8)) / 2)
+
 
 def test_pose_benchmark_trains_without_the_sequence_presets_extras():
     """benchmarks/sfmnet_pose_learning.py calls the loss without the training loop's schedule, so

@@ -163,7 +163,6 @@ def test_pose_net_of_the_presets_and_its_errors():
     assert config_from_dict(config_to_dict(cfg)) == cfg  # tuples survive the JSON-ready dict
 
 
-
 def test_corr_coords_feed_the_camera_coordinates_to_every_conv_over_the_volume():
     torch.manual_seed(0)
     cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, corr_coords=True)
@@ -189,8 +188,7 @@ def test_corr_coords_feed_the_camera_coordinates_to_every_conv_over_the_volume()
     torch.testing.assert_close(first[1, -1, 6, 7], torch.tensor(6 / 8 - 0.5))
     # the next conv gets the coordinates of its own (4x12) grid
     torch.testing.assert_close(seen[1][0, -2, 0, 3], torch.tensor((3 / 12 - 0.5) / 0.8))
-    # position reaches the output: the same pair with another principal point gives other
-    # features; without the option the encoder takes no intrinsics
+    # position reaches the output: the same pair with another principal point gives other features
     with torch.no_grad():
         other = enc(pair - 0.5, intr + torch.tensor([0.1, -0.1, 0.0, 0.0]))
     assert float((other - out).abs().max()) > 1e-4
@@ -202,6 +200,7 @@ def test_corr_coords_feed_the_camera_coordinates_to_every_conv_over_the_volume()
     with pytest.raises(ValueError, match="corr_coords applies"):
         make_config("cpu_small", "seq_nomasks", pose_net="conv_encoder", corr_coords=True)
     assert not make_config("cpu_small", "seq_nomasks").corr_coords
+
 
 @pytest.mark.parametrize("pose_net", ["conv_encoder", "corr_encoder"])
 def test_seq_nomasks_with_an_own_pose_encoder_builds_no_unused_trunk(pose_net):

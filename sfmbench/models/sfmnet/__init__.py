@@ -34,8 +34,8 @@ Choices where the paper leaves one open (all named options in :class:`.config.Sf
 * Sequence variants in the CPU preset: frame t-1 as a second source with monodepth2's
   per-pixel minimum (``min_reprojection``); the pair (t-1, t) goes through the motion net in
   time order and its inverted camera motion warps t-1. Without it the fully self-supervised
-  pose net tilted its heading upwards by twice the built-in cameras' mean pitch and the depth
-  of the road and the far street came out distorted (benchmarks/sfmnet_learning.py reports
+  pose net tilted its heading upwards, twice as far as the built-in test drives' cameras are
+  pitched on average, and the depth of the road and the far street came out distorted (benchmarks/sfmnet_learning.py reports
   heading and rotation errors).
 * Scale of the fully self-supervised sequence variants in the CPU preset: each depth map's
   mean disparity is fixed at 1 / ``init_depth_m`` (``normalize_disparity``), on exactly when no

@@ -377,8 +377,8 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self",
            if variant is Variant.SEQ_MASKS else {}),
         # frame t-1 as a second source (per-pixel minimum): fully self-supervised seq_nomasks
         # 0.506 -> 0.438 (seed 0) and 0.524 -> 0.424 (seed 1, flip-averaged) after 1500 steps,
-        # the mean vertical unit translation +0.04 -> -0.01 (the test drives' truth: +0.021); with the stereo
-        # term 0.251 -> 0.209 (seed 2)
+        # the mean vertical unit translation +0.04 -> -0.01 (the test drives' truth: +0.021); with
+        # the stereo term 0.251 -> 0.209 (seed 2)
         min_reprojection=variant is not Variant.STEREO,
         # monodepth2's auto-masking, from step 150 (CPU_AUTO_MASK_FROM_STEP)
         auto_mask=variant is not Variant.STEREO,

@@ -246,7 +246,6 @@ class CorrPoseEncoder(nn.Module):
         return y
 
 
-
 @dataclass
 class MotionOutput:
     """Motion-net outputs for a pair. Shapes: masks (B, K, H, W) in [0, 1]; cam_rot (B, 3, 3);
