@@ -105,6 +105,10 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                                 "none; auto-masking off"),
     "seq_masks_no_automask": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "auto_mask": False}},
                               "none; auto-masking off"),
+    "seq_nomasks_automask_450": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "auto_mask_from_step": 450}},
+                                 "none; auto-masking from step 450"),
+    "seq_masks_automask_450": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "auto_mask_from_step": 450}},
+                               "none; auto-masking from step 450"),
 }
 
 
