@@ -64,6 +64,14 @@ _WARM = {"warm_start": "stereo", "overrides": {**_NO_PRIOR, "structure_frozen_st
 #: stereo pairs in the loss beside the temporal pair (monodepth2's "MS"): no motion prior
 _STEREO_LOSS = {**_NO_PRIOR, "weights": {"photometric_stereo": 1.0}}
 _STEREO_LOSS_USES = "stereo pairs in the loss (known baseline)"
+
+
+def _ablation(variant: str, what: str, **overrides) -> tuple[str, dict, str]:
+    """A fully self-supervised run of ``sfmnet_<variant>`` (no motion prior) with ``overrides``;
+    its table row says "none; <what>"."""
+    return f"sfmnet_{variant}", {"overrides": {**_NO_PRIOR, **overrides}}, f"none; {what}"
+
+
 RUNS: dict[str, tuple[str, dict, str]] = {
     "stereo": ("sfmnet_stereo", {}, "stereo baseline (known)"),
     "seq_nomasks": ("sfmnet_seq_nomasks", {"overrides": _NO_PRIOR}, "none (fully self-supervised)"),
@@ -74,41 +82,27 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_masks_stereo_loss": ("sfmnet_seq_masks", {"overrides": _STEREO_LOSS}, _STEREO_LOSS_USES),
     "seq_nomasks_prior": ("sfmnet_seq_nomasks", {}, _PRIOR),
     "seq_masks_prior": ("sfmnet_seq_masks", {}, _PRIOR),
-    "seq_nomasks_unet_fc": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "pose_net": "unet_fc"}},
-                            "none; pose from FC over the motion U-Net (the paper's head)"),
+    "seq_nomasks_unet_fc": _ablation("seq_nomasks", "pose from FC over the motion U-Net (the paper's head)",
+                                     pose_net="unet_fc"),
     "seq_nomasks_depthsup": ("sfmnet_seq_nomasks", {"mode": "depth", "overrides": _NO_PRIOR}, "depth supervision"),
-    "seq_nomasks_no_normdisp": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "normalize_disparity": False}},
-                                "none; disparity not normalised"),
-    "seq_masks_no_normdisp": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "normalize_disparity": False}},
-                              "none; disparity not normalised"),
-    "seq_masks_one_source": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "min_reprojection": False}},
-                             "none; frame t+1 as the only source"),
-    "seq_nomasks_one_source": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "min_reprojection": False}},
-                               "none; frame t+1 as the only source"),
-    "seq_nomasks_corr_coords": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "corr_coords": True}},
-                                "none; pose encoder with camera coordinates"),
-    "seq_masks_corr_coords": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "corr_coords": True}},
-                              "none; pose encoder with camera coordinates"),
-    "seq_nomasks_smooth_x3": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "weights": {"smooth_disp_edge": 3e-3}}},
-                              "none; disparity smoothness 3e-3"),
-    "seq_nomasks_smooth_x10": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "weights": {"smooth_disp_edge": 1e-2}}},
-                               "none; disparity smoothness 1e-2"),
-    "seq_nomasks_lr_x2": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "lr": 2e-3}}, "none; learning rate 2e-3"),
-    "seq_nomasks_lr_x05": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "lr": 5e-4}}, "none; learning rate 5e-4"),
-    "seq_nomasks_smooth_x03": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "weights": {"smooth_disp_edge": 3e-4}}},
-                               "none; disparity smoothness 3e-4"),
-    "seq_masks_mask_logit0": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "mask_init_logit": 0.0}},
-                              "none; masks start at 0.5"),
-    "seq_nomasks_small_pose": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "corr_pose_widths": [32, 64, 128, 128]}},
-                               "none; pose convs of half the width"),
-    "seq_nomasks_no_automask": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "auto_mask": False}},
-                                "none; auto-masking off"),
-    "seq_masks_no_automask": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "auto_mask": False}},
-                              "none; auto-masking off"),
-    "seq_nomasks_automask_450": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "auto_mask_from_step": 450}},
-                                 "none; auto-masking from step 450"),
-    "seq_masks_automask_450": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "auto_mask_from_step": 450}},
-                               "none; auto-masking from step 450"),
+    "seq_nomasks_no_normdisp": _ablation("seq_nomasks", "disparity not normalised", normalize_disparity=False),
+    "seq_masks_no_normdisp": _ablation("seq_masks", "disparity not normalised", normalize_disparity=False),
+    "seq_masks_one_source": _ablation("seq_masks", "frame t+1 as the only source", min_reprojection=False),
+    "seq_nomasks_one_source": _ablation("seq_nomasks", "frame t+1 as the only source", min_reprojection=False),
+    "seq_nomasks_corr_coords": _ablation("seq_nomasks", "pose encoder with camera coordinates", corr_coords=True),
+    "seq_masks_corr_coords": _ablation("seq_masks", "pose encoder with camera coordinates", corr_coords=True),
+    "seq_nomasks_smooth_x3": _ablation("seq_nomasks", "disparity smoothness 3e-3", weights={"smooth_disp_edge": 3e-3}),
+    "seq_nomasks_smooth_x10": _ablation("seq_nomasks", "disparity smoothness 1e-2", weights={"smooth_disp_edge": 1e-2}),
+    "seq_nomasks_lr_x2": _ablation("seq_nomasks", "learning rate 2e-3", lr=2e-3),
+    "seq_nomasks_lr_x05": _ablation("seq_nomasks", "learning rate 5e-4", lr=5e-4),
+    "seq_nomasks_smooth_x03": _ablation("seq_nomasks", "disparity smoothness 3e-4", weights={"smooth_disp_edge": 3e-4}),
+    "seq_masks_mask_logit0": _ablation("seq_masks", "masks start at 0.5", mask_init_logit=0.0),
+    "seq_nomasks_small_pose": _ablation("seq_nomasks", "pose convs of half the width",
+                                        corr_pose_widths=[32, 64, 128, 128]),
+    "seq_nomasks_no_automask": _ablation("seq_nomasks", "auto-masking off", auto_mask=False),
+    "seq_masks_no_automask": _ablation("seq_masks", "auto-masking off", auto_mask=False),
+    "seq_nomasks_automask_450": _ablation("seq_nomasks", "auto-masking from step 450", auto_mask_from_step=450),
+    "seq_masks_automask_450": _ablation("seq_masks", "auto-masking from step 450", auto_mask_from_step=450),
 }
 
 
@@ -317,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
                      f"{r['moving_log_bias']:+.3f}", f"{r['mask_any_frac']:.3f}" if "mask_any_frac" in r else "",
                      f"{r['mask_on_moving']:.3f} / {r['mask_on_static']:.3f}" if "mask_on_moving" in r else "",
                      f"{r['rot_err_deg']:.2f} / {r['t_dir_err_deg']:.2f} / {r['t_dir_y']:+.3f} / "
-                     f"{r.get('t_dir_y_rmse', math.nan):.3f}" if "rot_err_deg" in r else "",
+                     f"{r['t_dir_y_rmse']:.3f}" if "rot_err_deg" in r else "",
                      r["fit_s"]] for r in rows],
                    headers=["method", "uses beyond images", "seed", "si_log", "/ layout", "si_log static px", "si_log moving px",
                             "moving px bias", "masked px", "masked moving / static", "rot / t dir err deg / t_y / t_y rmse", "fit s"],

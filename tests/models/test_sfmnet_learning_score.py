@@ -66,6 +66,25 @@ def test_motion_errors_score_the_vertical_heading_against_the_truth(bench):
     assert out["t_dir_err_deg"] == pytest.approx(math.degrees(math.acos(0.8)) / 2)
 
 
+
+def test_runs_that_say_they_use_nothing_carry_no_motion_prior(bench):
+    """A row labelled "none" (fully self-supervised) must not train with the street motion prior,
+    stereo pairs, a warm start or a supervised mode."""
+    from sfmbench.registry import create_model
+
+    named = [name for name, (_, _, uses) in bench.RUNS.items() if uses.startswith("none")]
+    assert {"seq_nomasks", "seq_masks", "seq_nomasks_automask_450", "seq_masks_corr_coords"} <= set(named)
+    for name in named:
+        model_name, config, _ = bench.RUNS[name]
+        assert set(config) == {"overrides"}, name  # no mode, no warm start
+        model = create_model(model_name, **config)
+        cfg = model.net_config
+        assert tuple(cfg.translation_prior_m) == (0.0, 0.0, 0.0), name
+        assert cfg.mode == "self" and cfg.weights.photometric_stereo == 0.0, name
+    ablation = bench._ablation("seq_masks", "auto-masking off", auto_mask=False)
+    assert ablation == ("sfmnet_seq_masks", {"overrides": {"translation_prior_m": [0.0, 0.0, 0.0], "auto_mask": False}},
+                        "none; auto-masking off")
+
 def test_pose_benchmark_trains_without_the_sequence_presets_extras():
     """benchmarks/sfmnet_pose_learning.py calls the loss without the training loop's schedule, so
     the preset's auto-masking (and frame t-1) must be off in its configuration explicitly, as in

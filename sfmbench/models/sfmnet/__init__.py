@@ -35,8 +35,8 @@ Choices where the paper leaves one open (all named options in :class:`.config.Sf
   per-pixel minimum (``min_reprojection``); the pair (t-1, t) goes through the motion net in
   time order and its inverted camera motion warps t-1. Without it the fully self-supervised
   pose net tilted its heading upwards, twice as far as the built-in test drives' cameras are
-  pitched on average, and the depth of the road and the far street came out distorted (benchmarks/sfmnet_learning.py reports
-  heading and rotation errors).
+  pitched on average, and the depth of the road and the far street came out distorted
+  (benchmarks/sfmnet_learning.py reports heading and rotation errors).
 * Scale of the fully self-supervised sequence variants in the CPU preset: each depth map's
   mean disparity is fixed at 1 / ``init_depth_m`` (``normalize_disparity``), on exactly when no
   loss term fixes the metric scale (refused with one). Without it the built-in streets' scene

@@ -235,10 +235,8 @@ class CorrPoseEncoder(nn.Module):
             raise ValueError(f"coords=True needs intr_n of shape ({x.shape[0]}, 4), got {got}")
         f0, f1 = F.normalize(self.features(torch.cat([x[:, :3], x[:, 3:]], dim=0)), dim=1).chunk(2, dim=0)
         y = torch.cat([correlation(f0, f1, self.max_disp), f0], dim=1)
-        if not self.coords:
-            return self.net(y)
         for layer in self.net:
-            if isinstance(layer, nn.Conv2d):
+            if self.coords and isinstance(layer, nn.Conv2d):
                 # unit-depth back-projection of this resolution's grid: the rays' (x, y)
                 rays = G.backproject(y.new_ones(y.shape[0], 1, *y.shape[-2:]), intr_n.to(y.dtype))
                 y = torch.cat([y, rays[:, :2]], dim=1)
