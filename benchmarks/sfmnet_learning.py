@@ -16,6 +16,9 @@ against the ``const_depth`` and ``layout_prior`` floors:
   scale taken from those pixels too): the depth of the rigid scene, which the camera motion
   alone explains.
 * ``vs_layout``: si_log relative to the layout prior's (target: <= 0.70).
+* ``static_log_slope`` and ``static_depth_bins`` (:func:`static_depth_bins`): the static
+  pixels' error by true depth (its bias, RMS and share of the squared error per bin) and the
+  slope of centred log prediction on centred log truth (below 1: the depth range is compressed).
 * ``mask_any_frac`` (runs with motion masks): fraction of test pixels where some mask is above
   0.5; near 0 means the masks collapsed and the variant ran as ``seq_nomasks`` does.
   ``mask_on_moving`` / ``mask_on_static``: the same fraction over the moving-object pixels and
@@ -150,6 +153,58 @@ def score(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarr
             "moving_log_bias": float(np.mean(bias)) if bias else math.nan, "n_images": len(si), "n_moving_pixels": n_mov}
 
 
+#: edges (metres) of the true-depth bins of :func:`static_depth_bins`
+DEPTH_BINS_M = (0.0, 3.0, 5.0, 10.0, 20.0, 40.0, MAX_DEPTH_M)
+
+
+def static_depth_bins(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarray | None],
+                      edges: tuple[float, ...] = DEPTH_BINS_M) -> dict:
+    """Where the static scene's error sits, by true depth.
+
+    preds, gts: per image (H, W) depth in metres; movings: per image (H, W) bool or None. Per
+    image the log residual r = log pred - log gt over its static valid pixels (as for
+    ``si_log_static``), minus its mean over them; then pooled over all images' pixels:
+
+    * ``bins``: per true-depth bin [lo, hi) of ``edges``: ``frac`` (share of the pooled
+      pixels), ``bias`` (mean r: < 0 predicted too near relative to the scene), ``rms``
+      and ``share`` (of the pooled sum of r^2, so the shares add up to 1);
+    * ``log_slope``: least-squares slope of the centred log prediction on the centred log truth
+      (sum x y / sum x^2, x and y centred per image): 1 for a depth map right up to scale,
+      below 1 when the predicted depth range is compressed (near too far, far too near).
+    """
+    if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:])):
+        raise ValueError(f"edges must be increasing with at least two entries, got {edges}")
+    res, lgt, xs = [], [], []
+    for pred, gt, moving in zip(preds, gts, movings):
+        if pred.shape != gt.shape:
+            raise ValueError(f"prediction {pred.shape} vs ground truth {gt.shape}")
+        ok = np.isfinite(gt) & (gt > MIN_DEPTH_M) & (gt < MAX_DEPTH_M) & np.isfinite(pred) & (pred > 0)
+        if moving is not None:
+            ok &= ~moving
+        if not ok.any():
+            continue
+        lp, lg = np.log(pred[ok]), np.log(gt[ok])
+        r = lp - lg
+        res.append(r - r.mean())
+        lgt.append(gt[ok])
+        xs.append(lg - lg.mean())
+    if not res:
+        return {"bins": [], "log_slope": math.nan}
+    r, d, x = np.concatenate(res), np.concatenate(lgt), np.concatenate(xs)
+    total = float((r ** 2).sum())
+    bins = []
+    for lo, hi in zip(edges, edges[1:]):
+        sel = (d >= lo) & (d < hi)
+        n = int(sel.sum())
+        bins.append({"lo_m": lo, "hi_m": hi, "frac": n / len(r),
+                     "bias": float(r[sel].mean()) if n else math.nan,
+                     "rms": float(np.sqrt((r[sel] ** 2).mean())) if n else math.nan,
+                     "share": float((r[sel] ** 2).sum() / total) if n and total > 0 else math.nan})
+    y = x + r  # centred log prediction
+    xx = float((x ** 2).sum())
+    return {"bins": bins, "log_slope": float((x * y).sum() / xx) if xx > 0 else math.nan}
+
+
 def _test_pairs(test):
     """(sequence index, frame index i, ground-truth cam1_from_cam0 of (i, i+1)) for every
     consecutive test pair whose frames have poses."""
@@ -274,7 +329,9 @@ def main(argv: list[str] | None = None) -> int:
         fit_s = time.perf_counter() - t0
         per_seq = [model.predict(seq, ctx) for seq in test]
         outs = [p for preds in per_seq for p in preds]
+        bins = static_depth_bins([p.depth for p in outs], gts, movings)
         row = {"method": label, "uses": uses, "seed": seed, **score([p.depth for p in outs], gts, movings),
+               "static_log_slope": bins["log_slope"], "static_depth_bins": bins["bins"],
                **pose_diagnosis(test, per_seq), "fit_s": round(fit_s, 1)}
         masks = [p.masks for p in outs if p.masks is not None]
         if masks:  # collapsed masks (all ~0) make a masks-vs-no-masks difference meaningless
@@ -317,6 +374,13 @@ def main(argv: list[str] | None = None) -> int:
                             "moving px bias", "masked px", "masked moving / static", "rot / t dir err deg / t_y / t_y rmse", "fit s"],
                    tablefmt="github"))
     print(f"target: si_log <= {TARGET_RATIO:.2f} x layout_prior = {TARGET_RATIO * layout:.3f}")
+    print("\nstatic pixels by true depth (pooled, each image's mean log ratio removed): "
+          "share of pixels, bias / rms of the log residual, share of the squared residual")
+    print(tabulate([[r["method"], r["seed"], f"{r['static_log_slope']:.2f}"]
+                    + [f"{b['frac']:.3f}: {b['bias']:+.2f} / {b['rms']:.2f} / {b['share']:.2f}" if b["frac"] else "-"
+                       for b in r["static_depth_bins"]] for r in rows],
+                   headers=["method", "seed", "log slope"]
+                   + [f"{b['lo_m']:g}-{b['hi_m']:g} m" for b in rows[0]["static_depth_bins"]], tablefmt="github"))
     floors = pose_floors(test)
     if floors:
         print(f"camera-motion floors (no image used): identity rotation {floors['identity_rot_err_deg']:.2f} deg, "

@@ -66,6 +66,41 @@ def test_motion_errors_score_the_vertical_heading_against_the_truth(bench):
     assert out["t_dir_err_deg"] == pytest.approx(math.degrees(math.acos(0.8)) / 2)
 
 
+def test_static_depth_bins_place_the_error_by_true_depth(bench):
+    # static pixels at 2, 4, 16 and 60 m; the 2 m one predicted twice too far, the 60 m one twice
+    # too near: log residuals (+1, 0, 0, -1) log 2 with mean 0. The moving pixel (1000 m for 10 m)
+    # is left out, and an image of only invalid depth adds nothing
+    gt = np.array([[2.0, 4.0, 16.0, 60.0, 10.0]])
+    pred = np.array([[4.0, 4.0, 16.0, 30.0, 1000.0]])
+    moving = np.array([[False, False, False, False, True]])
+    out = bench.static_depth_bins([pred, pred], [gt, np.full_like(gt, np.nan)], [moving, None])
+    by_lo = {b["lo_m"]: b for b in out["bins"]}
+    assert [b["lo_m"] for b in out["bins"]] == list(bench.DEPTH_BINS_M[:-1])
+    ln2 = math.log(2)
+    assert by_lo[0.0]["frac"] == pytest.approx(0.25) and by_lo[0.0]["bias"] == pytest.approx(ln2)
+    assert by_lo[0.0]["rms"] == pytest.approx(ln2) and by_lo[0.0]["share"] == pytest.approx(0.5)
+    assert by_lo[40.0]["bias"] == pytest.approx(-ln2) and by_lo[40.0]["share"] == pytest.approx(0.5)
+    assert by_lo[3.0]["bias"] == pytest.approx(0.0, abs=1e-12) and by_lo[3.0]["share"] == pytest.approx(0.0, abs=1e-12)
+    assert by_lo[5.0]["frac"] == 0 and math.isnan(by_lo[5.0]["bias"]) and math.isnan(by_lo[5.0]["share"])
+    assert sum(b["frac"] for b in out["bins"]) == pytest.approx(1.0)
+
+
+def test_static_log_slope_measures_a_compressed_depth_range(bench):
+    # pred = c gt^0.5 with a different scale c per image: slope 0.5 exactly (scale removed per
+    # image); pred = c gt: slope 1 and no residual in any bin
+    gt = np.array([[2.0, 5.0, 12.0, 30.0, 70.0]])
+    half = bench.static_depth_bins([3 * gt ** 0.5, 7 * gt ** 0.5], [gt, gt], [None, None])
+    assert half["log_slope"] == pytest.approx(0.5)
+    exact = bench.static_depth_bins([0.1 * gt], [gt], [None])
+    assert exact["log_slope"] == pytest.approx(1.0)
+    assert all(b["bias"] == pytest.approx(0.0, abs=1e-12) for b in exact["bins"] if b["frac"])
+    empty = bench.static_depth_bins([gt], [np.zeros_like(gt)], [None])
+    assert empty["bins"] == [] and math.isnan(empty["log_slope"])
+    with pytest.raises(ValueError, match="increasing"):
+        bench.static_depth_bins([gt], [gt], [None], edges=(0.0, 5.0, 5.0))
+    with pytest.raises(ValueError, match="prediction"):
+        bench.static_depth_bins([gt[:, :2]], [gt], [None])
+
 
 def test_runs_that_say_they_use_nothing_carry_no_motion_prior(bench):
     """A row labelled "none" (fully self-supervised) must not train with the street motion prior,
@@ -84,6 +119,7 @@ def test_runs_that_say_they_use_nothing_carry_no_motion_prior(bench):
     ablation = bench._ablation("seq_masks", "auto-masking off", auto_mask=False)
     assert ablation == ("sfmnet_seq_masks", {"overrides": {"translation_prior_m": [0.0, 0.0, 0.0], "auto_mask": False}},
                         "none; auto-masking off")
+
 
 def test_pose_benchmark_trains_without_the_sequence_presets_extras():
     """benchmarks/sfmnet_pose_learning.py calls the loss without the training loop's schedule, so
