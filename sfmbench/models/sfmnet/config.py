@@ -173,6 +173,15 @@ class SfMNetConfig:
     ssim_alpha: float = 0.85
     multi_scale: bool = True
     num_scales: int = 4
+    #: the finest photometric term on images at this multiple of the input resolution, with the
+    #: finest depth map upsampled bilinearly in disparity (monodepth2 computes every scale's
+    #: photometric error at the input resolution; this goes one step further, to the recorded
+    #: images' detail): the flow of far pixels near the focus of expansion is a fraction of a
+    #: pixel at 64x208; the coarser terms use the images average-pooled to their own scale and
+    #: the networks the images pooled to the input resolution. 1 = off. Refused with the terms
+    #: that compare the finest geometry with maps at the input resolution (flow supervision,
+    #: flow smoothness, forward-backward consistency)
+    photometric_upscale: int = 1
     #: monodepth2's auto-masking: a pixel counts in the photometric term only where the warped
     #: source explains it better than the unwarped one (the minimum over both neighbours with
     #: ``min_reprojection``), which drops what moves with the camera (the street scenes' lead
@@ -250,6 +259,14 @@ class SfMNetConfig:
             raise ValueError(f"input {self.height}x{self.width} must be divisible by {div} for {levels} down-samplings")
         if not 1 <= self.num_scales <= levels:
             raise ValueError(f"num_scales must be in 1..{levels}")
+        if isinstance(self.photometric_upscale, bool) or not isinstance(self.photometric_upscale, int) \
+                or self.photometric_upscale < 1:
+            raise ValueError(f"need an integer photometric_upscale >= 1, got {self.photometric_upscale!r}")
+        at_input = [n for n in ("flow_sup", "smooth_flow", "fb_consistency") if getattr(self.weights, n) > 0]
+        if self.photometric_upscale > 1 and at_input:
+            raise ValueError(f"photometric_upscale={self.photometric_upscale} computes the finest geometry above the "
+                             f"input resolution, which {at_input} compare with maps at the input resolution; "
+                             "set photometric_upscale=1 or those weights to 0")
         if self.pose_net not in POSE_NETS:
             raise ValueError(f"pose_net must be one of {POSE_NETS}, got {self.pose_net!r}")
         if not self.pose_widths or not self.corr_pose_widths:

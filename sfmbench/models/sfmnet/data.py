@@ -18,7 +18,11 @@ Every sample is a dict of tensors (fixed keys, so the default collate works):
   ``image_tm1`` (3, H, W) frame t-1, ``prev_valid`` () 1.0 where frame t has a recorded
   predecessor (else ``image_tm1`` repeats ``image_t1`` and does not count).
 
-Frames are decoded once at construction and kept as uint8 at the training resolution.
+Frames are decoded once at construction and kept as uint8 at the training resolution; with
+``upscale`` > 1 (the ``photometric_upscale`` option) the images (``image_t``, ``image_t1``,
+``image_r``, ``image_tm1``) are kept at ``upscale`` x that resolution instead, for the finest
+photometric term, and the training loop average-pools them for the networks; depth, flow and the
+normalised intrinsics stay at the training resolution.
 """
 from __future__ import annotations
 
@@ -97,8 +101,10 @@ def relative_pose(f0: Frame, f1: Frame) -> np.ndarray | None:
 
 
 class _PairDataset(Dataset):
-    def __init__(self, height: int, width: int):
-        self.height, self.width = height, width
+    def __init__(self, height: int, width: int, upscale: int = 1):
+        if isinstance(upscale, bool) or not isinstance(upscale, int) or upscale < 1:
+            raise ValueError(f"upscale must be an integer >= 1, got {upscale!r}")
+        self.height, self.width, self.upscale = height, width, upscale
         self.samples: list[dict[str, np.ndarray]] = []
 
     def _add(self, img0: np.ndarray, img1: np.ndarray, intr_n: np.ndarray, motion: np.ndarray | None,
@@ -109,20 +115,21 @@ class _PairDataset(Dataset):
         carry a stereo partner; ``prev``: (image of frame t-1 or None,) for pairs that carry
         the previous frame (every sample of a dataset has the same keys)."""
         h, w = self.height, self.width
+        ih, iw = h * self.upscale, w * self.upscale  # the images' resolution
         extra = {}
         if prev is not None:
             img_p = prev[0]
-            extra |= {"image_tm1": resize_image(img_p if img_p is not None else img1, w, h),
+            extra |= {"image_tm1": resize_image(img_p if img_p is not None else img1, iw, ih),
                       "prev_valid": np.float32(img_p is not None)}
         if right is not None:
             img_r, rig = right
             ok = img_r is not None and rig is not None
-            extra |= {"image_r": resize_image(img_r if ok else img0, w, h),
+            extra |= {"image_r": resize_image(img_r if ok else img0, iw, ih),
                       "right_from_left": (np.asarray(rig) if ok else np.eye(4)).astype(np.float32),
                       "stereo_valid": np.float32(ok)}
         self.samples.append({
-            "image_t": resize_image(img0, w, h),
-            "image_t1": resize_image(img1, w, h),
+            "image_t": resize_image(img0, iw, ih),
+            "image_t1": resize_image(img1, iw, ih),
             "intr_n": intr_n,
             "cam1_from_cam0": (motion if motion is not None else np.eye(4)).astype(np.float32),
             "cam_valid": np.float32(motion is not None),
@@ -166,8 +173,8 @@ class SequencePairs(_PairDataset):
     """
 
     def __init__(self, sequences: SequenceABC[Sequence], height: int, width: int, with_right: bool = False,
-                 with_prev: bool = False):
-        super().__init__(height, width)
+                 with_prev: bool = False, upscale: int = 1):
+        super().__init__(height, width, upscale)
         for seq in sequences:
             intr_n = normalized_intrinsics(seq.intrinsics, width, height)
             pairs = consecutive_pairs(seq)
@@ -192,8 +199,8 @@ class SequencePairs(_PairDataset):
 class StereoPairs(_PairDataset):
     """Left/right pairs of every sequence with a stereo partner; motion = right_from_left."""
 
-    def __init__(self, sequences: SequenceABC[Sequence], height: int, width: int):
-        super().__init__(height, width)
+    def __init__(self, sequences: SequenceABC[Sequence], height: int, width: int, upscale: int = 1):
+        super().__init__(height, width, upscale)
         for seq in sequences:
             if seq.right_frames is None or seq.baseline_m is None:
                 continue
@@ -235,7 +242,7 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
     u = torch.rand(4, generator=generator)
     out = dict(sample)
     if float(u[0]) < FLIP_PROBABILITY:
-        w = sample["image_t"].shape[-1]
+        w = sample["depth_t"].shape[-1]  # the training resolution, which intr_n is normalised by
         flip = lambda x: torch.flip(x, dims=[-1])  # noqa: E731
         intr = sample["intr_n"].clone()
         intr[0] = (w - 1) / w - intr[0]  # cx_n = cx / w and cx' = w - 1 - cx
@@ -266,17 +273,38 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
     return out
 
 
+#: the keys of a sample or batch that hold images (upscaled with the ``upscale`` option)
+IMAGE_KEYS = ("image_t", "image_t1", "image_r", "image_tm1")
+
+
+def pooled_images(batch: dict[str, torch.Tensor], factor: int) -> dict[str, torch.Tensor]:
+    """The batch's images (:data:`IMAGE_KEYS`, (B, 3, factor H, factor W)) average-pooled by
+    ``factor`` to (B, 3, H, W), the other entries as they are (a new dict); ``factor`` 1 returns
+    the batch itself. What the networks see of a dataset built with ``upscale=factor``."""
+    if factor == 1:
+        return batch
+    out = dict(batch)
+    for key in IMAGE_KEYS:
+        if key in batch:
+            img = batch[key]
+            if img.dim() != 4 or img.shape[-2] % factor or img.shape[-1] % factor:
+                raise ValueError(f"{key}: need (B, C, H, W) divisible by {factor}, got {tuple(img.shape)}")
+            out[key] = torch.nn.functional.avg_pool2d(img, factor)
+    return out
+
+
 def make_dataset(variant: str, sequences: SequenceABC[Sequence], height: int, width: int,
-                 with_right: bool = False, with_prev: bool = False) -> _PairDataset:
+                 with_right: bool = False, with_prev: bool = False, upscale: int = 1) -> _PairDataset:
     """Training pairs of ``variant``; ``with_right`` (sequence variants): pairs carry the right
     frame for a stereo loss term, and at least one sequence must have one; ``with_prev``
-    (sequence variants): pairs carry frame t-1, and at least one pair must have it."""
+    (sequence variants): pairs carry frame t-1, and at least one pair must have it; ``upscale``:
+    the images at that multiple of ``height`` x ``width`` (module docstring)."""
     from ...errors import DatasetError
 
     if variant == "stereo":
-        ds = StereoPairs(sequences, height, width)
+        ds = StereoPairs(sequences, height, width, upscale=upscale)
     else:
-        ds = SequencePairs(sequences, height, width, with_right=with_right, with_prev=with_prev)
+        ds = SequencePairs(sequences, height, width, with_right=with_right, with_prev=with_prev, upscale=upscale)
     if len(ds) == 0:
         what = "stereo pairs (sequences with right_frames and baseline_m)" if variant == "stereo" else "consecutive frame pairs"
         raise DatasetError(f"no {what} in the {len(sequences)} training sequences given to SfM-Net ({variant})")

@@ -173,8 +173,9 @@ def pair_geometry(depth: torch.Tensor, source: torch.Tensor, intr_n: torch.Tenso
     else:
         masks = motion.masks
         if masks.shape[1]:
-            if masks.shape[-2:] != depth.shape[-2:]:
-                masks = F.adaptive_avg_pool2d(masks, depth.shape[-2:])
+            if masks.shape[-2:] != depth.shape[-2:]:  # pooled to a coarser scale, bilinear to a finer one
+                masks = (F.adaptive_avg_pool2d(masks, depth.shape[-2:]) if masks.shape[-1] > depth.shape[-1]
+                         else F.interpolate(masks, size=depth.shape[-2:], mode="bilinear", align_corners=False))
             pts_obj = G.apply_object_motions(pts, masks, motion.obj_rot, motion.obj_trans, motion.obj_pivot, cfg.pivot_mode)
         else:
             pts_obj = pts
@@ -184,6 +185,18 @@ def pair_geometry(depth: torch.Tensor, source: torch.Tensor, intr_n: torch.Tenso
     in_front = in_front.to(inside.dtype)
     valid = inside * in_front if cfg.mask_out_of_view else in_front
     return ScaleResult(flow=flow, coords=coords, w_z=w_z, valid=valid, warped=warped)
+
+
+def upsample_depth(depth: torch.Tensor, factor: int) -> torch.Tensor:
+    """Depth (B, 1, h, w) metres -> (B, 1, factor h, factor w), bilinear in disparity (1 / depth)
+    with pixel centres aligned (``align_corners=False``, the half-pixel rule of
+    :func:`~.geometry.rescale_normalized_intrinsics`); ``factor`` 1 returns ``depth``."""
+    _check_img("depth", depth)
+    if isinstance(factor, bool) or not isinstance(factor, int) or factor < 1:
+        raise ValueError(f"factor must be an integer >= 1, got {factor!r}")
+    if factor == 1:
+        return depth
+    return 1.0 / F.interpolate(1.0 / depth, scale_factor=factor, mode="bilinear", align_corners=False)
 
 
 def min_reprojection_error(errors: list[torch.Tensor], valids: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
@@ -226,10 +239,20 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     auto-masking for this call; None takes ``cfg.auto_mask`` as it is, without the schedule
     ``cfg.auto_mask_from_step``, which a training loop applies by passing
     ``train.auto_mask_on(cfg, step)``.
+
+    With ``cfg.photometric_upscale`` = u > 1 the batch's images are at u x the depth's
+    resolution (a dataset built with ``upscale=u``): the finest photometric term warps them at
+    that resolution with ``depths[0]`` upsampled (:func:`upsample_depth`), the term of scale s >= 1
+    uses them pooled by u 2^s, the smoothness terms the images pooled to each depth map's
+    resolution; the returned geometry is then the upsampled one's.
     """
     w = cfg.weights
     img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]
-    h, wd = img_t.shape[-2:]
+    up = cfg.photometric_upscale
+    h, wd = depths[0].shape[-2:]  # the networks' resolution, which intr_n is normalised for
+    if up > 1 and tuple(img_t.shape[-2:]) != (up * h, up * wd):
+        raise ValueError(f"photometric_upscale={up}: images {tuple(img_t.shape)} should be {up} x the depth's "
+                         f"{(h, wd)} (a dataset built with upscale={up})")
     stereo = cfg.variant is Variant.STEREO
     known = batch["cam1_from_cam0"] if stereo else None
     with_right = bool(w.photometric_stereo)  # sequence variants only (the configuration checks)
@@ -247,18 +270,19 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     photo, photo_r, smooth_e, smooth_e2, smooth_2 = [], [], [], [], []
     full = None
     for s in range(cfg.scales):
-        f = 2 ** s
-        t_s = F.avg_pool2d(img_t, f) if f > 1 else img_t
-        t1_s = F.avg_pool2d(img_t1, f) if f > 1 else img_t1
-        d = depths[s]
+        f = 2 ** s  # the depth map's down-sampling
+        fi = 1 if s == 0 else up * f  # the images' pooling for this scale's photometric terms
+        t_s = F.avg_pool2d(img_t, fi) if fi > 1 else img_t
+        t1_s = F.avg_pool2d(img_t1, fi) if fi > 1 else img_t1
+        d = upsample_depth(depths[0], up) if s == 0 else depths[s]
         if d.shape[-2:] != t_s.shape[-2:]:
             raise ValueError(f"scale {s}: depth {tuple(d.shape)} does not match image {tuple(t_s.shape)}")
-        intr_s = G.rescale_normalized_intrinsics(intr, (h, wd), tuple(t_s.shape[-2:])) if f > 1 else intr
+        intr_s = G.rescale_normalized_intrinsics(intr, (h, wd), tuple(t_s.shape[-2:])) if d.shape[-2:] != (h, wd) else intr
         geo = pair_geometry(d, t1_s, intr_s, cfg, motion, known)
         err = photometric_error(t_s, geo.warped, cfg.ssim, cfg.ssim_alpha)
         mask = geo.valid
         if with_prev:
-            tm1_s = F.avg_pool2d(batch["image_tm1"], f) if f > 1 else batch["image_tm1"]
+            tm1_s = F.avg_pool2d(batch["image_tm1"], fi) if fi > 1 else batch["image_tm1"]
             prev_ok = batch["prev_valid"].view(-1, 1, 1, 1).to(err.dtype)
             geo_p = (pair_geometry(d, tm1_s, intr_s, cfg, motion_prev) if reversed_prev
                      else pair_geometry(d, tm1_s, intr_s, cfg, known_cam1_from_cam0=tm1_from_t))
@@ -273,16 +297,18 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
                 mask = mask * (err.detach() < ident + AUTO_MASK_TIE_BREAK).to(mask.dtype)
         photo.append(masked_mean(err, mask))
         if with_right:
-            r_s = F.avg_pool2d(batch["image_r"], f) if f > 1 else batch["image_r"]
+            r_s = F.avg_pool2d(batch["image_r"], fi) if fi > 1 else batch["image_r"]
             geo_r = pair_geometry(d, r_s, intr_s, cfg, known_cam1_from_cam0=batch["right_from_left"])
             err_r = photometric_error(t_s, geo_r.warped, cfg.ssim, cfg.ssim_alpha)
             photo_r.append(masked_mean(err_r, geo_r.valid * batch["stereo_valid"].view(-1, 1, 1, 1).to(err_r.dtype)))
+        # smoothness on the depth map of this scale, edges from the image pooled to it
+        d_net, t_net = depths[s], (F.avg_pool2d(t_s, up) if s == 0 and up > 1 else t_s)
         if w.smooth_disp_edge:
-            smooth_e.append(smoothness_edge_aware(1.0 / d, t_s) / f)
+            smooth_e.append(smoothness_edge_aware(1.0 / d_net, t_net) / f)
         if w.smooth_disp2_edge:
-            smooth_e2.append(smoothness_edge_aware_second_order(1.0 / d, t_s) / f)
+            smooth_e2.append(smoothness_edge_aware_second_order(1.0 / d_net, t_net) / f)
         if w.smooth_depth2:
-            smooth_2.append(smoothness_second_order(d) / f)
+            smooth_2.append(smoothness_second_order(d_net) / f)
         if s == 0:
             full = geo
     terms["photometric"] = torch.stack(photo).mean()

@@ -30,7 +30,7 @@ from ...errors import InputError
 from ...io.atomic import atomic_path, write_json
 from ...types import Sequence
 from .config import STRUCTURE_SHAPE_FIELDS, SfMNetConfig, Variant, config_from_dict, config_to_dict, config_to_json
-from .data import augment_pair, make_dataset
+from .data import augment_pair, make_dataset, pooled_images
 from .losses import sfmnet_losses
 from .networks import SfMNet
 
@@ -220,7 +220,8 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
         torch.manual_seed(seed)
         torch.use_deterministic_algorithms(True, warn_only=True)
         dataset = make_dataset(config.variant.value, train_sequences, config.height, config.width,
-                               with_right=config.weights.photometric_stereo > 0, with_prev=config.min_reprojection)
+                               with_right=config.weights.photometric_stereo > 0, with_prev=config.min_reprojection,
+                               upscale=config.photometric_upscale)
         batches = StepBatches(len(dataset), config.batch_size, seed, rank, world)
         model = SfMNet(config).to(device)
         init_sha = ""
@@ -261,8 +262,9 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
                 gen = torch.Generator().manual_seed(_AUG_SEED_STRIDE * (seed * _AUG_SEED_STRIDE + step) + rank)
                 samples = [augment_pair(s, config.variant is Variant.STEREO, gen) for s in samples]
             batch = collate(samples, device)
-            depths, motion, depths_t1, motion_prev = net(batch["image_t"], batch["image_t1"], batch["intr_n"], step,
-                                                         want_t1_depth, batch.get("image_tm1"))
+            inputs = pooled_images(batch, config.photometric_upscale)  # the networks' resolution
+            depths, motion, depths_t1, motion_prev = net(inputs["image_t"], inputs["image_t1"], batch["intr_n"], step,
+                                                         want_t1_depth, inputs.get("image_tm1"))
             loss, terms, _ = sfmnet_losses(config, batch, depths, motion, depths_t1, motion_prev,
                                            auto_mask=auto_mask_on(config, step))
             if not math.isfinite(float(loss.detach())):
