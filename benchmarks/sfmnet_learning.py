@@ -106,6 +106,14 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_masks_no_automask": _ablation("seq_masks", "auto-masking off", auto_mask=False),
     "seq_nomasks_automask_450": _ablation("seq_nomasks", "auto-masking from step 450", auto_mask_from_step=450),
     "seq_masks_automask_450": _ablation("seq_masks", "auto-masking from step 450", auto_mask_from_step=450),
+    "seq_nomasks_smooth2": _ablation("seq_nomasks", "second-order disparity smoothness 1e-3",
+                                     weights={"smooth_disp_edge": 0.0, "smooth_disp2_edge": 1e-3}),
+    "seq_nomasks_smooth2_x10": _ablation("seq_nomasks", "second-order disparity smoothness 1e-2",
+                                         weights={"smooth_disp_edge": 0.0, "smooth_disp2_edge": 1e-2}),
+    "seq_nomasks_upscale2": _ablation("seq_nomasks", "finest photometric term at 2 x the input resolution",
+                                      photometric_upscale=2),
+    "seq_masks_upscale2": _ablation("seq_masks", "finest photometric term at 2 x the input resolution",
+                                    photometric_upscale=2),
 }
 
 

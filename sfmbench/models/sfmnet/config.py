@@ -58,7 +58,9 @@ class LossWeights:
     smooth_depth2: float = 0.0
     #: edge-aware first-order smoothness of mean-normalised disparity (Godard et al.)
     smooth_disp_edge: float = 1e-3
-    #: edge-aware second-order smoothness of mean-normalised disparity (planar surfaces free)
+    #: edge-aware second-order smoothness of mean-normalised disparity (planar surfaces free);
+    #: off in the presets: in place of the first-order term, fully self-supervised seq_nomasks on
+    #: the built-in streets (1500 steps, seed 0) scored 0.268 (1e-3) and 0.332 (1e-2) against 0.262
     smooth_disp2_edge: float = 0.0
     smooth_flow: float = 0.0
     smooth_mask: float = 0.0
