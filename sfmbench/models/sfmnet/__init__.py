@@ -60,9 +60,12 @@ Choices where the paper leaves one open (all named options in :class:`.config.Sf
 * Mask logits start at ``mask_init_logit`` (-2 in the dataclass, -1 in the CPU preset's
   ``seq_masks``, with object translations at 0.05 x output) and are multiplied by
   ``min(5, 1 + 1e-3 step)``. Known weakness (measured): at -2 / 0.01 the masks collapsed to
-  zero on the built-in streets; at -1 / 0.05 they lower the moving-pixel depth error against
-  ``seq_nomasks`` in every seed tried, but they cover a smaller share of the moving pixels than
-  of the static ones, so they do not segment the moving objects.
+  zero on the built-in streets; at -1 / 0.05 with frame t+1 as the only source they stayed
+  alive and lowered the moving-pixel depth error against ``seq_nomasks`` in every seed tried
+  (with an earlier pose encoder), but covered a smaller share of the moving pixels than of the
+  static ones, so they did not segment the moving objects; with the CPU preset's
+  ``min_reprojection`` they collapse (no test pixel above 0.5) and ``seq_masks`` has the higher
+  moving-pixel error (README, Known limits).
 * Stereo pairs in the loss of the sequence variants (``weights.photometric_stereo``,
   monodepth2's "MS" training): off in the presets (the paper's rows are monocular); a row that
   uses it is named ``stereo``-supervised.
