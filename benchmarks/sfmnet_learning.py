@@ -114,6 +114,10 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                                       photometric_upscale=2),
     "seq_masks_upscale2": _ablation("seq_masks", "finest photometric term at 2 x the input resolution",
                                     photometric_upscale=2),
+    "seq_nomasks_structure_coords": _ablation("seq_nomasks", "image row as a fourth input of the structure net",
+                                              structure_coords=True),
+    "seq_nomasks_egosup": ("sfmnet_seq_nomasks", {"mode": "egomotion", "overrides": _NO_PRIOR},
+                           "camera-motion supervision"),
 }
 
 

@@ -113,7 +113,8 @@ class SfMNetConfig:
     #: mirror-symmetric. Off in the presets: on the built-in streets (1500 steps, SI log RMSE) it
     #: helped fully self-supervised seq_nomasks in every seed (0.469 / 0.476 / 0.524 against
     #: 0.506 / 0.522 / 0.543) but the heading tilt stayed, and it hurt seq_masks (0.604 against
-    #: 0.560) and stereo (0.234 against 0.222-0.227) on seed 0 (plain prediction, one source)
+    #: 0.560) and stereo (0.234 against 0.222-0.227) on seed 0 (plain prediction, one source);
+    #: with the CPU preset as it is now, fully self-supervised seq_nomasks seed 0: 0.315 against 0.262
     structure_coords: bool = False
     #: batch norm in the motion network (the paper: yes; the working CPU recipe: no)
     motion_batchnorm: bool = False
