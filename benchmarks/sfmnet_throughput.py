@@ -79,8 +79,8 @@ def measure(preset: str, variant: str, batch: int, threads: int, steps: int, war
         peak_mib = torch.cuda.max_memory_allocated() / 2**20
     else:
         peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    return {"preset": preset, "variant": variant, "input": f"{h}x{w}", "photometric": f"{ih}x{iw}", "batch": batch, "threads": threads,
-            "device": device, "params_M": round(sum(p.numel() for p in model.parameters()) / 1e6, 2),
+    return {"preset": preset, "variant": variant, "input": f"{h}x{w}", "photometric": f"{ih}x{iw}", "batch": batch,
+            "threads": threads, "device": device, "params_M": round(sum(p.numel() for p in model.parameters()) / 1e6, 2),
             "median_step_s": round(step_s, 3), "pairs_per_s": round(batch / step_s, 2), "peak_mem_MiB": round(peak_mib)}
 
 
