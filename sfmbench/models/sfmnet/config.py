@@ -187,7 +187,7 @@ class SfMNetConfig:
     #: self-supervised seq_masks on the built-in streets (1500 steps) scored 0.259 / 0.281 / 0.270
     #: over seeds 0-2 against 0.271 / 0.304 / 0.292 (static scene 0.230 / 0.258 / 0.246 against
     #: 0.245 / 0.281 / 0.265), seq_nomasks 0.260 against 0.262 on seed 0; the far scene's bias
-    #: stayed (-0.47..-0.55); a training step cost 1.4-1.8 x in those runs
+    #: stayed (-0.47..-0.55); the seq_masks fits took about 1.8 x as long
     photometric_upscale: int = 1
     #: monodepth2's auto-masking: a pixel counts in the photometric term only where the warped
     #: source explains it better than the unwarped one (the minimum over both neighbours with
