@@ -186,7 +186,7 @@ def static_depth_bins(preds: list[np.ndarray], gts: list[np.ndarray], movings: l
     """
     if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:])):
         raise ValueError(f"edges must be increasing with at least two entries, got {edges}")
-    res, lgt, xs = [], [], []
+    res, depths, xs = [], [], []
     for pred, gt, moving in zip(preds, gts, movings):
         if pred.shape != gt.shape:
             raise ValueError(f"prediction {pred.shape} vs ground truth {gt.shape}")
@@ -198,11 +198,11 @@ def static_depth_bins(preds: list[np.ndarray], gts: list[np.ndarray], movings: l
         lp, lg = np.log(pred[ok]), np.log(gt[ok])
         r = lp - lg
         res.append(r - r.mean())
-        lgt.append(gt[ok])
+        depths.append(gt[ok])
         xs.append(lg - lg.mean())
     if not res:
         return {"bins": [], "log_slope": math.nan}
-    r, d, x = np.concatenate(res), np.concatenate(lgt), np.concatenate(xs)
+    r, d, x = np.concatenate(res), np.concatenate(depths), np.concatenate(xs)
     total = float((r ** 2).sum())
     bins = []
     for lo, hi in zip(edges, edges[1:]):
