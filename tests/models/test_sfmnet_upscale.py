@@ -68,9 +68,10 @@ def test_upscaled_dataset_keeps_images_at_the_multiple_and_the_rest_at_the_input
     for key in ("depth_t", "flow", "intr_n", "cam1_from_cam0"):
         torch.testing.assert_close(b[key], a[key], equal_nan=True)
     # the flip augmentation mirrors the principal point at the input resolution either way
-    gen = lambda: torch.Generator().manual_seed(next(s for s in range(100)  # noqa: E731
-                                                     if torch.rand(4, generator=torch.Generator().manual_seed(s))[0] < 0.5))
-    torch.testing.assert_close(augment_pair(b, False, gen())["intr_n"], augment_pair(a, False, gen())["intr_n"])
+    flips = next(s for s in range(100) if torch.rand(4, generator=torch.Generator().manual_seed(s))[0] < 0.5)
+    flipped_up, flipped = (augment_pair(x, False, torch.Generator().manual_seed(flips)) for x in (b, a))
+    torch.testing.assert_close(flipped["depth_t"], torch.flip(a["depth_t"], dims=[-1]))  # the seed does flip
+    torch.testing.assert_close(flipped_up["intr_n"], flipped["intr_n"])
     with pytest.raises(ValueError, match="upscale"):
         SequencePairs([street_2x], H, W, upscale=0)
 
