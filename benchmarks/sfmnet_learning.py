@@ -118,6 +118,12 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                                               structure_coords=True),
     "seq_nomasks_egosup": ("sfmnet_seq_nomasks", {"mode": "egomotion", "overrides": _NO_PRIOR},
                            "camera-motion supervision"),
+    # diagnostics: the depth (and masks) trained against the true camera motion; the pose net
+    # gets no signal, so these rows' camera-motion errors are those of an untrained network
+    "seq_nomasks_gtcam": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True}},
+                          "ground-truth camera motion in the loss"),
+    "seq_masks_gtcam": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True}},
+                        "ground-truth camera motion in the loss"),
 }
 
 

@@ -208,6 +208,15 @@ class SfMNetConfig:
     #: in the t+1 source only. Measured on the built-in streets: with it the masks collapse (at
     #: most 2 % of the test pixels above 0.5 after 1500 steps, every seed)
     min_reprojection: bool = False
+    #: a diagnostic, not a self-supervised recipe: the ground-truth camera motion of each
+    #: training pair (``cam1_from_cam0``, and ``tm1_from_t`` for ``min_reprojection``'s t-1
+    #: source) replaces the predicted camera motion in the photometric terms (seq_masks' object
+    #: motions still come from the network), so the depth and the masks learn against a correct
+    #: pose and the pose network gets no training signal (its test camera motion is untrained).
+    #: It is supervision (the method names Supervision.EGOMOTION) and fixes the metric scale,
+    #: so ``normalize_disparity`` is refused with it; every training pair needs ground-truth
+    #: poses. Sequence variants only
+    camera_motion_gt: bool = False
     #: ``min_reprojection``'s t-1 source: False - the motion net runs on (t-1, t) in time order
     #: and the inverse of its camera motion warps frame t-1 (no object motions: its masks sit
     #: on frame t-1's pixels); True - it runs on (t, t-1), so its masks sit on frame t's pixels
@@ -297,7 +306,13 @@ class SfMNetConfig:
         if self.prev_pair_reversed and not self.min_reprojection:
             raise ValueError("prev_pair_reversed chooses the motion of min_reprojection's t-1 source; "
                              "set min_reprojection=True too")
-        metric = metric_scale_terms(self.weights)
+        if self.camera_motion_gt and self.variant is Variant.STEREO:
+            raise ValueError("camera_motion_gt applies to the sequence variants (the stereo variant's camera motion "
+                             "is the known baseline already)")
+        if self.camera_motion_gt and self.weights.egomotion_sup:
+            raise ValueError("camera_motion_gt replaces the predicted camera motion in the loss, so egomotion_sup "
+                             "would supervise a motion that nothing uses; set weights.egomotion_sup=0")
+        metric = metric_scale_terms(self.weights) + (["camera_motion_gt"] if self.camera_motion_gt else [])
         if self.normalize_disparity and (self.variant is Variant.STEREO or metric):
             why = "the stereo variant's known baseline" if self.variant is Variant.STEREO else f"the metric scale of {metric}"
             raise ValueError(f"normalize_disparity fixes the mean disparity at 1 / init_depth_m, which contradicts {why}; "
@@ -374,7 +389,8 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self",
         variant=variant, mode=mode, preset="cpu_small", test_flip_average=True, weights=w,
         # the mean disparity fixed wherever nothing in the loss fixes the scale (see the field)
         normalize_disparity=overrides.pop("normalize_disparity",
-                                          variant is not Variant.STEREO and not metric_scale_terms(w)),
+                                          variant is not Variant.STEREO and not metric_scale_terms(w)
+                                          and not overrides.get("camera_motion_gt", False)),
         # learning rate x 0.1 for the last 30 % of the steps: stereo SI log RMSE 0.276 -> 0.269
         # after 1500 steps on the 40 built-in training drives
         lr_decay_at=CPU_LR_DECAY_AT,

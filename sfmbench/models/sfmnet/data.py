@@ -16,7 +16,9 @@ Every sample is a dict of tensors (fixed keys, so the default collate works):
   ``image_r`` repeats ``image_t`` and the transform is the identity);
 * only in sequence pairs built ``with_prev=True`` (the ``min_reprojection`` option):
   ``image_tm1`` (3, H, W) frame t-1, ``prev_valid`` () 1.0 where frame t has a recorded
-  predecessor (else ``image_tm1`` repeats ``image_t1`` and does not count).
+  predecessor (else ``image_tm1`` repeats ``image_t1`` and does not count), ``tm1_from_t``
+  (4, 4) the ground-truth camera motion from frame t to frame t-1 (cam_tm1_from_cam_t, metres;
+  the identity where unknown), ``prev_cam_valid`` () 1.0 where it is known;
 
 Frames are decoded once at construction and kept as uint8 at the training resolution; with
 ``upscale`` > 1 (the ``photometric_upscale`` option) the images (``image_t``, ``image_t1``,
@@ -110,17 +112,19 @@ class _PairDataset(Dataset):
     def _add(self, img0: np.ndarray, img1: np.ndarray, intr_n: np.ndarray, motion: np.ndarray | None,
              depth: np.ndarray | None, flow: np.ndarray | None,
              right: tuple[np.ndarray | None, np.ndarray | None] | None = None,
-             prev: tuple[np.ndarray | None] | None = None) -> None:
+             prev: tuple[np.ndarray | None, np.ndarray | None] | None = None) -> None:
         """``right``: (right image of frame t or None, right_from_left or None) for pairs that
-        carry a stereo partner; ``prev``: (image of frame t-1 or None,) for pairs that carry
-        the previous frame (every sample of a dataset has the same keys)."""
+        carry a stereo partner; ``prev``: (image of frame t-1 or None, tm1_from_t or None) for
+        pairs that carry the previous frame (every sample of a dataset has the same keys)."""
         h, w = self.height, self.width
         ih, iw = h * self.upscale, w * self.upscale  # the images' resolution
         extra = {}
         if prev is not None:
-            img_p = prev[0]
+            img_p, motion_p = prev
             extra |= {"image_tm1": resize_image(img_p if img_p is not None else img1, iw, ih),
-                      "prev_valid": np.float32(img_p is not None)}
+                      "prev_valid": np.float32(img_p is not None),
+                      "tm1_from_t": (motion_p if motion_p is not None else np.eye(4)).astype(np.float32),
+                      "prev_cam_valid": np.float32(motion_p is not None)}
         if right is not None:
             img_r, rig = right
             ok = img_r is not None and rig is not None
@@ -150,7 +154,9 @@ class _PairDataset(Dataset):
                      "stereo_valid": torch.tensor(float(s["stereo_valid"]))}
         if "image_tm1" in s:
             extra |= {"image_tm1": torch.from_numpy(s["image_tm1"]).permute(2, 0, 1).float() / 255.0,
-                      "prev_valid": torch.tensor(float(s["prev_valid"]))}
+                      "prev_valid": torch.tensor(float(s["prev_valid"])),
+                      "tm1_from_t": torch.from_numpy(s["tm1_from_t"]),
+                      "prev_cam_valid": torch.tensor(float(s["prev_cam_valid"]))}
         return {
             "image_t": torch.from_numpy(s["image_t"]).permute(2, 0, 1).float() / 255.0,
             "image_t1": torch.from_numpy(s["image_t1"]).permute(2, 0, 1).float() / 255.0,
@@ -169,7 +175,7 @@ class SequencePairs(_PairDataset):
     ``with_right``: each pair also carries the right camera's frame t and the rig transform
     (``image_r``, ``right_from_left``, ``stereo_valid``; see the module docstring).
     ``with_prev``: each pair also carries frame t-1 where the recording has it (``image_tm1``,
-    ``prev_valid``).
+    ``prev_valid``, ``tm1_from_t``, ``prev_cam_valid``).
     """
 
     def __init__(self, sequences: SequenceABC[Sequence], height: int, width: int, with_right: bool = False,
@@ -192,7 +198,8 @@ class SequencePairs(_PairDataset):
                     right = (rights[i].image, seq.right_from_left) if rights is not None else (None, None)
                 prev = None
                 if with_prev:
-                    prev = (seq.frames[predecessor[i]].image if i in predecessor else None,)
+                    f_p = seq.frames[predecessor[i]] if i in predecessor else None
+                    prev = (None, None) if f_p is None else (f_p.image, relative_pose(f0, f_p))
                 self._add(f0.image, f1.image, intr_n, relative_pose(f0, f1), f0.depth, f0.flow, right, prev)
 
 
@@ -232,7 +239,8 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
     * sequences: both frames mirrored; camera motion ``S M S`` with ``S = diag(-1, 1, 1, 1)``;
       principal point ``cx -> w - 1 - cx``; ground-truth depth mirrored, flow mirrored with u negated;
       a right image (``image_r``) mirrored too, its rig transform ``S M S`` (the mirrored
-      partner sits at -baseline along x); a previous frame (``image_tm1``) mirrored too;
+      partner sits at -baseline along x); a previous frame (``image_tm1``) mirrored too, its
+      camera motion (``tm1_from_t``) ``S M S``;
     * stereo: the mirrored right image becomes the target and the mirrored left the source, so
       the source still sits at +baseline along x (``right_from_left`` unchanged); the target has
       no ground-truth depth then (zeros).
@@ -259,6 +267,7 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
                 out["right_from_left"] = _MIRROR_X @ sample["right_from_left"] @ _MIRROR_X
             if "image_tm1" in sample:
                 out["image_tm1"] = flip(sample["image_tm1"])
+                out["tm1_from_t"] = _MIRROR_X @ sample["tm1_from_t"] @ _MIRROR_X
             flow = flip(sample["flow"]).clone()
             flow[0] = -flow[0]
             out["flow"] = flow
@@ -294,11 +303,14 @@ def pooled_images(batch: dict[str, torch.Tensor], factor: int) -> dict[str, torc
 
 
 def make_dataset(variant: str, sequences: SequenceABC[Sequence], height: int, width: int,
-                 with_right: bool = False, with_prev: bool = False, upscale: int = 1) -> _PairDataset:
+                 with_right: bool = False, with_prev: bool = False, upscale: int = 1,
+                 need_poses: bool = False) -> _PairDataset:
     """Training pairs of ``variant``; ``with_right`` (sequence variants): pairs carry the right
     frame for a stereo loss term, and at least one sequence must have one; ``with_prev``
     (sequence variants): pairs carry frame t-1, and at least one pair must have it; ``upscale``:
-    the images at that multiple of ``height`` x ``width`` (module docstring)."""
+    the images at that multiple of ``height`` x ``width`` (module docstring); ``need_poses``
+    (the ``camera_motion_gt`` option): every pair, and its frame t-1 where it has one, must have
+    ground-truth poses."""
     from ...errors import DatasetError
 
     if variant == "stereo":
@@ -315,4 +327,10 @@ def make_dataset(variant: str, sequences: SequenceABC[Sequence], height: int, wi
         raise DatasetError(f"min_reprojection needs frame t-1 of some training pair, but none of the {len(ds)} pairs "
                            f"in the {len(sequences)} training sequences has a recorded predecessor (three consecutive "
                            "frames); load frame t-1 too (kitti_raw: with_prev=True) or set min_reprojection=False")
+    if need_poses:
+        unposed = sum(float(s["cam_valid"]) <= 0 or (float(s.get("prev_valid", 0)) > 0 and float(s["prev_cam_valid"]) <= 0)
+                      for s in ds.samples)
+        if unposed:
+            raise DatasetError(f"camera_motion_gt needs ground-truth poses (world_from_cam) of every training frame, but "
+                               f"{unposed} of the {len(ds)} pairs in the {len(sequences)} training sequences lack them")
     return ds

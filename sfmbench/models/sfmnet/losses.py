@@ -161,11 +161,14 @@ class ScaleResult:
 
 
 def pair_geometry(depth: torch.Tensor, source: torch.Tensor, intr_n: torch.Tensor, cfg: SfMNetConfig, motion=None,
-                  known_cam1_from_cam0: torch.Tensor | None = None) -> ScaleResult:
+                  known_cam1_from_cam0: torch.Tensor | None = None,
+                  camera_cam1_from_cam0: torch.Tensor | None = None) -> ScaleResult:
     """Move frame t's points by the predicted (or known) motion and warp ``source`` back.
 
     depth (B, 1, h, w) at this scale; source (B, 3, h, w) image of frame t+1 (or the right
-    camera) at this scale; intr_n (B, 4) for this scale.
+    camera) at this scale; intr_n (B, 4) for this scale. ``known_cam1_from_cam0`` (B, 4, 4)
+    replaces the whole motion (no object motions); ``camera_cam1_from_cam0`` (B, 4, 4) only
+    the predicted camera motion, after the predicted object motions (``camera_motion_gt``).
     """
     pts = G.backproject(depth, intr_n)
     if known_cam1_from_cam0 is not None:
@@ -179,7 +182,8 @@ def pair_geometry(depth: torch.Tensor, source: torch.Tensor, intr_n: torch.Tenso
             pts_obj = G.apply_object_motions(pts, masks, motion.obj_rot, motion.obj_trans, motion.obj_pivot, cfg.pivot_mode)
         else:
             pts_obj = pts
-        moved = G.rigid_transform(pts_obj, motion.cam_rot, motion.cam_trans, motion.cam_pivot, cfg.pivot_mode)
+        moved = (G.transform_points(camera_cam1_from_cam0, pts_obj) if camera_cam1_from_cam0 is not None
+                 else G.rigid_transform(pts_obj, motion.cam_rot, motion.cam_trans, motion.cam_pivot, cfg.pivot_mode))
     flow, coords, w_z, in_front = G.flow_from_points(moved, pts, intr_n)
     warped, inside = G.warp_backward(source, coords)
     in_front = in_front.to(inside.dtype)
@@ -214,6 +218,25 @@ def min_reprojection_error(errors: list[torch.Tensor], valids: list[torch.Tensor
     return torch.where(any_valid, best, torch.zeros_like(best)), any_valid.to(errors[0].dtype)
 
 
+def _ground_truth_cameras(cfg: SfMNetConfig, batch: dict) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """``camera_motion_gt``: the batch's cam1_from_cam0 (B, 4, 4) and, with ``min_reprojection``,
+    its tm1_from_t (B, 4, 4) (else None), after checking that every pair that counts has them."""
+    if not bool((batch["cam_valid"] > 0).all()):
+        raise ValueError(f"camera_motion_gt needs the ground-truth camera motion of every training pair, but "
+                         f"{int((batch['cam_valid'] <= 0).sum())} of the batch's {len(batch['cam_valid'])} pairs have "
+                         "no poses (train on a dataset with world_from_cam for every frame)")
+    if not cfg.min_reprojection:
+        return batch["cam1_from_cam0"], None
+    if "tm1_from_t" not in batch:
+        raise ValueError("camera_motion_gt with min_reprojection needs tm1_from_t in the batch (a dataset built with "
+                         "with_prev=True)")
+    missing = (batch["prev_valid"] > 0) & (batch["prev_cam_valid"] <= 0)
+    if bool(missing.any()):
+        raise ValueError(f"camera_motion_gt needs the ground-truth motion to frame t-1, but {int(missing.sum())} pairs "
+                         "with a previous frame have no poses for it")
+    return batch["cam1_from_cam0"], batch["tm1_from_t"]
+
+
 def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], motion, depths_t1=None, motion_prev=None,
                   auto_mask: bool | None = None) -> tuple[torch.Tensor, dict[str, float], ScaleResult]:
     """Weighted total loss, its terms (floats, unweighted) and the full-resolution geometry.
@@ -240,6 +263,11 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     ``cfg.auto_mask_from_step``, which a training loop applies by passing
     ``train.auto_mask_on(cfg, step)``.
 
+    With ``cfg.camera_motion_gt`` the batch's ground-truth camera motions replace the predicted
+    ones: ``cam1_from_cam0`` for frame t+1, ``tm1_from_t`` for frame t-1 (``min_reprojection``),
+    after the predicted object motions where the source has them; every pair needs them
+    (``cam_valid``, and ``prev_cam_valid`` where ``prev_valid``).
+
     With ``cfg.photometric_upscale`` = u > 1 the batch's images are at u x the depth's
     resolution (a dataset built with ``upscale=u``): the finest photometric term warps them at
     that resolution with ``depths[0]`` upsampled (:func:`upsample_depth`), the term of scale s >= 1
@@ -265,7 +293,10 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
                          "with_prev=True) and the motion of the pair (t-1, t)")
     reversed_prev = with_prev and cfg.prev_pair_reversed
     use_auto_mask = cfg.auto_mask if auto_mask is None else auto_mask
-    tm1_from_t = G.invert_motion(motion_prev.cam1_from_cam0(cfg.pivot_mode)) if with_prev and not reversed_prev else None
+    gt_next, gt_prev = _ground_truth_cameras(cfg, batch) if cfg.camera_motion_gt else (None, None)
+    tm1_from_t = None
+    if with_prev and not reversed_prev:
+        tm1_from_t = gt_prev if gt_prev is not None else G.invert_motion(motion_prev.cam1_from_cam0(cfg.pivot_mode))
     terms: dict[str, torch.Tensor] = {}
     photo, photo_r, smooth_e, smooth_e2, smooth_2 = [], [], [], [], []
     full = None
@@ -278,13 +309,13 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         if d.shape[-2:] != t_s.shape[-2:]:
             raise ValueError(f"scale {s}: depth {tuple(d.shape)} does not match image {tuple(t_s.shape)}")
         intr_s = G.rescale_normalized_intrinsics(intr, (h, wd), tuple(t_s.shape[-2:])) if d.shape[-2:] != (h, wd) else intr
-        geo = pair_geometry(d, t1_s, intr_s, cfg, motion, known)
+        geo = pair_geometry(d, t1_s, intr_s, cfg, motion, known, camera_cam1_from_cam0=gt_next)
         err = photometric_error(t_s, geo.warped, cfg.ssim, cfg.ssim_alpha)
         mask = geo.valid
         if with_prev:
             tm1_s = F.avg_pool2d(batch["image_tm1"], fi) if fi > 1 else batch["image_tm1"]
             prev_ok = batch["prev_valid"].view(-1, 1, 1, 1).to(err.dtype)
-            geo_p = (pair_geometry(d, tm1_s, intr_s, cfg, motion_prev) if reversed_prev
+            geo_p = (pair_geometry(d, tm1_s, intr_s, cfg, motion_prev, camera_cam1_from_cam0=gt_prev) if reversed_prev
                      else pair_geometry(d, tm1_s, intr_s, cfg, known_cam1_from_cam0=tm1_from_t))
             err_p = photometric_error(t_s, geo_p.warped, cfg.ssim, cfg.ssim_alpha)
             err, mask = min_reprojection_error([err, err_p], [mask, geo_p.valid * prev_ok])

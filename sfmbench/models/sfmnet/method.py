@@ -122,6 +122,9 @@ class _SfMNetMethod(Method):
             # make the known stereo baseline part of the training signal
             if self._warm is not None or self.net_config.weights.photometric_stereo > 0:
                 self.supervision = (self.supervision - {Supervision.NONE}) | {Supervision.STEREO}
+            # the ground-truth camera motion in the loss (a diagnostic) is camera-motion supervision
+            if self.net_config.camera_motion_gt:
+                self.supervision = (self.supervision - {Supervision.NONE}) | {Supervision.EGOMOTION}
 
     def config(self) -> dict[str, Any]:
         out: dict[str, Any] = {"name": self.name, "code_version": SFMNET_CODE_VERSION, "profile": self.profile, "mode": self.mode, "steps": self.steps,
