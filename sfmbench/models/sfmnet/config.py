@@ -183,11 +183,13 @@ class SfMNetConfig:
     #: pixel at 64x208; the coarser terms use the images average-pooled to their own scale and
     #: the networks the images pooled to the input resolution. 1 = off. Refused with the terms
     #: that compare the finest geometry with maps at the input resolution (flow supervision,
-    #: flow smoothness, forward-backward consistency). Off in the presets for now: with 2, fully
+    #: flow smoothness, forward-backward consistency). Off in the presets: with 2, fully
     #: self-supervised seq_masks on the built-in streets (1500 steps) scored 0.259 / 0.281 / 0.270
     #: over seeds 0-2 against 0.271 / 0.304 / 0.292 (static scene 0.230 / 0.258 / 0.246 against
-    #: 0.245 / 0.281 / 0.265), seq_nomasks 0.260 against 0.262 on seed 0; the far scene's bias
-    #: stayed (-0.47..-0.55); the seq_masks fits took about 1.8 x as long
+    #: 0.245 / 0.281 / 0.265), but seq_nomasks 0.260 / 0.271 / 0.275 against 0.262 / 0.271 /
+    #: 0.276 (static 0.229 / 0.238 / 0.252 against 0.237 / 0.249 / 0.254, moving objects worse:
+    #: 0.438 / 0.456 / 0.412 against 0.402 / 0.400 / 0.400); the far scene's bias stayed
+    #: (-0.46..-0.55); the seq_masks fits took about 1.8 x as long
     photometric_upscale: int = 1
     #: monodepth2's auto-masking: a pixel counts in the photometric term only where the warped
     #: source explains it better than the unwarped one (the minimum over both neighbours with
