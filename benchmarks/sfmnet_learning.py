@@ -19,6 +19,11 @@ against the ``const_depth`` and ``layout_prior`` floors:
 * ``static_log_slope`` and ``static_depth_bins`` (:func:`static_depth_bins`): the static
   pixels' error by true depth (its bias, RMS and share of the squared error per bin) and the
   slope of centred log prediction on centred log truth (below 1: the depth range is compressed).
+* ``moving_by_image_motion`` (:func:`moving_by_image_motion`): the moving-object pixels split by
+  their true image motion (``sfmbench_gt`` flow, pixels a frame at the recorded resolution):
+  below 2 px (little image motion, as of a vehicle driving ahead at the camera's speed, which
+  no motion cue places) and the rest (which object motions could explain); pooled bias and RMS
+  of the residual of ``si_log_moving``.
 * ``mask_any_frac`` (runs with motion masks): fraction of test pixels where some mask is above
   0.5; near 0 means the masks collapsed and the variant ran as ``seq_nomasks`` does.
   ``mask_on_moving`` / ``mask_on_static``: the same fraction over the moving-object pixels and
@@ -124,6 +129,14 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                           "ground-truth camera motion in the loss"),
     "seq_masks_gtcam": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True}},
                         "ground-truth camera motion in the loss"),
+    # ... with frame t+1 as the only source (its object motions then explain every pixel), and
+    # also without auto-masking (nothing but the masks can then explain a moving object)
+    "seq_masks_gtcam_one_source": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True,
+                                                                       "min_reprojection": False}},
+                                   "ground-truth camera motion in the loss; frame t+1 as the only source"),
+    "seq_masks_gtcam_plain": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True,
+                                                                  "min_reprojection": False, "auto_mask": False}},
+                              "ground-truth camera motion in the loss; frame t+1 as the only source, no auto-masking"),
 }
 
 
@@ -221,6 +234,60 @@ def static_depth_bins(preds: list[np.ndarray], gts: list[np.ndarray], movings: l
     y = x + r  # centred log prediction
     xx = float((x ** 2).sum())
     return {"bins": bins, "log_slope": float((x * y).sum() / xx) if xx > 0 else math.nan}
+
+
+#: moving-object pixels whose true image motion is below this (pixels a frame at the recorded
+#: resolution) barely move in the image (a vehicle driving ahead at the camera's speed): two
+#: frames say little about their depth
+SLOW_MOVER_PX = 2.0
+
+
+def moving_by_image_motion(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarray | None],
+                           flows_px: list[np.ndarray | None], limit_px: float = SLOW_MOVER_PX) -> dict:
+    """The moving-object pixels' residual, split by their true image motion.
+
+    preds, gts: per image (H, W) depth in metres; movings: per image (H, W) bool or None;
+    flows_px: per image (H, W) magnitude of the true flow to the next frame in pixels (NaN or
+    None where unknown). Per image the residual r = log pred - log gt minus its mean over the
+    image's valid pixels (as for ``si_log_moving``); pooled over the images' moving pixels with
+    a known flow: ``slow`` (flow < ``limit_px``) and ``fast`` (the rest), each with ``n``
+    (pixels), ``bias`` (mean r) and ``rms`` (NaN where empty).
+    """
+    if not limit_px > 0:
+        raise ValueError(f"limit_px must be > 0, got {limit_px}")
+    groups: dict[str, list[np.ndarray]] = {"slow": [], "fast": []}
+    for pred, gt, moving, flow in zip(preds, gts, movings, flows_px):
+        if pred.shape != gt.shape or (flow is not None and flow.shape != gt.shape):
+            raise ValueError(f"prediction {pred.shape}, flow {None if flow is None else flow.shape} vs ground truth "
+                             f"{gt.shape}")
+        valid = np.isfinite(gt) & (gt > MIN_DEPTH_M) & (gt < MAX_DEPTH_M) & np.isfinite(pred) & (pred > 0)
+        if moving is None or flow is None or not valid.any():
+            continue
+        r = np.zeros(gt.shape)
+        r[valid] = np.log(pred[valid]) - np.log(gt[valid])
+        r[valid] -= r[valid].mean()
+        known = moving & valid & np.isfinite(flow)
+        groups["slow"].append(r[known & (flow < limit_px)])
+        groups["fast"].append(r[known & (flow >= limit_px)])
+    out: dict = {"limit_px": limit_px}
+    for name, parts in groups.items():
+        v = np.concatenate(parts) if parts else np.zeros(0)
+        out[name] = {"n": int(v.size), "bias": float(v.mean()) if v.size else math.nan,
+                     "rms": float(np.sqrt((v ** 2).mean())) if v.size else math.nan}
+    return out
+
+
+def _true_flow_px(root: Path, seq_name: str, frame_names: list[str]) -> list[np.ndarray | None]:
+    """Per frame the magnitude of the true flow to the next frame (pixels), from sfmbench_gt."""
+    out = []
+    for name in frame_names:
+        path = root / "sfmbench_gt" / seq_name / f"{name}.npz"
+        if not path.is_file():
+            out.append(None)
+            continue
+        with np.load(path) as z:
+            out.append(np.linalg.norm(z["flow"], axis=-1) if "flow" in z else None)
+    return out
 
 
 def _test_pairs(test):
@@ -328,11 +395,12 @@ def main(argv: list[str] | None = None) -> int:
     train_stereo = load_dataset("kitti_raw", root, split="train")
     train_seq = load_dataset("kitti_raw", root, split="train", with_next=True)
     test = load_dataset("kitti_raw", root, split="test")
-    gts, movings = [], []
+    gts, movings, flows = [], [], []
     for seq in test:
         frames = list(seq.frames)
         gts += [f.depth for f in frames]
         movings += _moving_masks(root, seq.name, [f.name for f in frames])
+        flows += _true_flow_px(root, seq.name, [f.name for f in frames])
     print(f"data: {root} | train {sum(len(s) for s in train_stereo)} frames / {len(train_stereo)} drives, "
           f"test {len(gts)} frames, moving-object pixels marked in {sum(m is not None and m.any() for m in movings)} frames")
 
@@ -350,6 +418,7 @@ def main(argv: list[str] | None = None) -> int:
         bins = static_depth_bins([p.depth for p in outs], gts, movings)
         row = {"method": label, "uses": uses, "seed": seed, **score([p.depth for p in outs], gts, movings),
                "static_log_slope": bins["log_slope"], "static_depth_bins": bins["bins"],
+               "moving_by_image_motion": moving_by_image_motion([p.depth for p in outs], gts, movings, flows),
                **pose_diagnosis(test, per_seq), "fit_s": round(fit_s, 1)}
         masks = [p.masks for p in outs if p.masks is not None]
         if masks:  # collapsed masks (all ~0) make a masks-vs-no-masks difference meaningless
@@ -399,6 +468,13 @@ def main(argv: list[str] | None = None) -> int:
                        for b in r["static_depth_bins"]] for r in rows],
                    headers=["method", "seed", "log slope"]
                    + [f"{b['lo_m']:g}-{b['hi_m']:g} m" for b in rows[0]["static_depth_bins"]], tablefmt="github"))
+    split = rows[0]["moving_by_image_motion"]
+    print(f"\nmoving-object pixels by true image motion (pooled residual bias / rms): below "
+          f"{split['limit_px']:g} px a frame ({split['slow']['n']} px: little image motion) and the rest "
+          f"({split['fast']['n']} px)")
+    print(tabulate([[r["method"], r["seed"]] + [f"{r['moving_by_image_motion'][k]['bias']:+.2f} / "
+                                               f"{r['moving_by_image_motion'][k]['rms']:.2f}" for k in ("slow", "fast")]
+                    for r in rows], headers=["method", "seed", "slow", "fast"], tablefmt="github"))
     floors = pose_floors(test)
     if floors:
         print(f"camera-motion floors (no image used): identity rotation {floors['identity_rot_err_deg']:.2f} deg, "

@@ -140,3 +140,28 @@ def test_pose_benchmark_trains_without_the_sequence_presets_extras():
         assert cfg.pose_net == pose_net and not cfg.auto_mask and not cfg.min_reprojection
         assert cfg.weights.photometric == 1.0 and cfg.weights.smooth_disp_edge == 0.0
         assert tuple(cfg.translation_prior_m) == (0.0, 0.0, 0.0)
+
+
+def test_moving_pixels_split_by_their_true_image_motion(bench):
+    # five pixels at 10 m; the whole image predicted 2 x too far except the moving pixels 0-2,
+    # 8 x, 8 x and 4 x too far: log ratios (3, 3, 2, 1, 1) log 2, image mean 2 log 2, so the
+    # residuals are (+1, +1, 0, -1, -1) log 2; pixel 0 moves 0.5 px (slow), pixels 1 and 2 move
+    # 3 px (fast), pixel 3 is static, pixel 4's flow is unknown (NaN)
+    ln2 = math.log(2)
+    gt = np.full((1, 5), 10.0)
+    pred = 10.0 * np.array([[8.0, 8.0, 4.0, 2.0, 2.0]])
+    moving = np.array([[True, True, True, False, True]])
+    flow = np.array([[0.5, 3.0, 3.0, 0.1, np.nan]])
+    out = bench.moving_by_image_motion([pred], [gt], [moving], [flow])
+    assert out["slow"]["n"] == 1 and out["slow"]["bias"] == pytest.approx(ln2) and out["slow"]["rms"] == pytest.approx(ln2)
+    assert out["fast"]["n"] == 2 and out["fast"]["bias"] == pytest.approx(0.5 * ln2)
+    assert out["fast"]["rms"] == pytest.approx(math.sqrt(0.5) * ln2)
+    # a higher limit moves pixels 1 and 2 to the slow group; images without flow or masks skip
+    high = bench.moving_by_image_motion([pred, pred], [gt, gt], [moving, None], [flow, flow], limit_px=5.0)
+    assert high["slow"]["n"] == 3 and high["fast"]["n"] == 0 and math.isnan(high["fast"]["bias"])
+    assert high["slow"]["bias"] == pytest.approx(2 / 3 * ln2)
+    assert bench.moving_by_image_motion([pred], [gt], [moving], [None])["slow"]["n"] == 0
+    with pytest.raises(ValueError, match="flow"):
+        bench.moving_by_image_motion([pred], [gt], [moving], [flow[:, :3]])
+    with pytest.raises(ValueError, match="limit_px"):
+        bench.moving_by_image_motion([pred], [gt], [moving], [flow], limit_px=0.0)
