@@ -25,7 +25,10 @@ against the ``const_depth`` and ``layout_prior`` floors:
   no motion cue places) and the rest (which object motions could explain); pooled bias and RMS
   of the residual of ``si_log_moving``.
 * ``mask_any_frac`` (runs with motion masks): fraction of test pixels where some mask is above
-  0.5; near 0 means the masks collapsed and the variant ran as ``seq_nomasks`` does.
+  0.5; near 0 means the masks collapsed and the variant ran as ``seq_nomasks`` does, unless
+  ``mask_mean`` (the mean mask value) is well above 0 with a small ``mask_spatial_sd`` (the
+  per-image standard deviation of each mask, averaged): masks spread evenly over the image add
+  one more global motion instead of segmenting.
   ``mask_on_moving`` / ``mask_on_static``: the same fraction over the moving-object pixels and
   over the rest (masks that found the moving objects have the first far above the second).
 * ``rot_err_deg``, ``t_dir_err_deg`` (runs that predict camera motion): mean rotation angle of
@@ -137,6 +140,20 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_masks_gtcam_plain": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True,
                                                                   "min_reprojection": False, "auto_mask": False}},
                               "ground-truth camera motion in the loss; frame t+1 as the only source, no auto-masking"),
+    # ... and the masks without the growing logit factor and the mask smoothness, or with 10 x
+    # the object translations' output scale and masks starting at 0.5
+    "seq_masks_gtcam_plain_free": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True,
+                                                                       "min_reprojection": False, "auto_mask": False,
+                                                                       "mask_logit_growth": 0.0,
+                                                                       "weights": {"smooth_mask": 0.0}}},
+                                   "ground-truth camera motion in the loss; frame t+1 as the only source, no "
+                                   "auto-masking; masks without logit growth or smoothness"),
+    "seq_masks_gtcam_plain_obj10": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True,
+                                                                        "min_reprojection": False, "auto_mask": False,
+                                                                        "object_translation_scale": 0.5,
+                                                                        "mask_init_logit": 0.0}},
+                                    "ground-truth camera motion in the loss; frame t+1 as the only source, no "
+                                    "auto-masking; object translations at 10 x output scale, masks from 0.5"),
 }
 
 
@@ -423,6 +440,10 @@ def main(argv: list[str] | None = None) -> int:
         masks = [p.masks for p in outs if p.masks is not None]
         if masks:  # collapsed masks (all ~0) make a masks-vs-no-masks difference meaningless
             row["mask_any_frac"] = float(np.mean([(m > 0.5).any(axis=0).mean() for m in masks]))
+            # masks below 0.5 everywhere may still be on: spread evenly, they act as one more
+            # global motion rather than as a segmentation (mean value and spatial spread)
+            row["mask_mean"] = float(np.mean([m.mean() for m in masks]))
+            row["mask_spatial_sd"] = float(np.mean([m.reshape(m.shape[0], -1).std(axis=1).mean() for m in masks]))
             on = [((p.masks > 0.5).any(axis=0), mv) for p, mv in zip(outs, movings)
                   if p.masks is not None and mv is not None and mv.any()]
             # do the masks sit on the moving objects? (fractions of moving / static pixels masked)
@@ -452,13 +473,14 @@ def main(argv: list[str] | None = None) -> int:
     from tabulate import tabulate
 
     print(tabulate([[r["method"], r["uses"], r["seed"], f"{r['si_log']:.3f}", f"{r['vs_layout']:.2f}", f"{r['si_log_static']:.3f}", f"{r['si_log_moving']:.3f}",
-                     f"{r['moving_log_bias']:+.3f}", f"{r['mask_any_frac']:.3f}" if "mask_any_frac" in r else "",
+                     f"{r['moving_log_bias']:+.3f}",
+                     f"{r['mask_any_frac']:.3f} ({r['mask_mean']:.2f} +- {r['mask_spatial_sd']:.2f})" if "mask_any_frac" in r else "",
                      f"{r['mask_on_moving']:.3f} / {r['mask_on_static']:.3f}" if "mask_on_moving" in r else "",
                      f"{r['rot_err_deg']:.2f} / {r['t_dir_err_deg']:.2f} / {r['t_dir_y']:+.3f} / "
                      f"{r['t_dir_y_rmse']:.3f}" if "rot_err_deg" in r else "",
                      r["fit_s"]] for r in rows],
                    headers=["method", "uses beyond images", "seed", "si_log", "/ layout", "si_log static px", "si_log moving px",
-                            "moving px bias", "masked px", "masked moving / static", "rot / t dir err deg / t_y / t_y rmse", "fit s"],
+                            "moving px bias", "masked px (mean +- sd)", "masked moving / static", "rot / t dir err deg / t_y / t_y rmse", "fit s"],
                    tablefmt="github"))
     print(f"target: si_log <= {TARGET_RATIO:.2f} x layout_prior = {TARGET_RATIO * layout:.3f}")
     print("\nstatic pixels by true depth (pooled, each image's mean log ratio removed): "

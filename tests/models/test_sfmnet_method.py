@@ -48,6 +48,23 @@ def test_fit_predict_shapes(street, tmp_path, name, k):
     assert all(torch.equal(before[k], v) for k, v in model.model.state_dict().items())
 
 
+def test_predicted_masks_use_the_logit_factor_of_the_last_trained_step(street, tmp_path):
+    model = create_model("sfmnet_seq_masks", profile="smoke", steps=3, overrides=SMALL)
+    ctx = FitContext(seed=0, work_dir=str(tmp_path))
+    model.fit(street, ctx)
+    net = model.model.motion
+    frames = street[0].frames
+    pair = torch.cat([model._tensor(frames[0].image), model._tensor(frames[1].image)], 1)
+    with torch.no_grad():
+        logits = net.mask_head(net.trunk(pair - 0.5)[1][0])
+    factor = net.mask_logit_factor(2)  # steps 0, 1, 2 trained
+    assert factor == pytest.approx(1.002) and net.mask_logit_factor(10**9) == pytest.approx(5.0)
+    expected = torch.sigmoid(logits * factor)[0].numpy()
+    got = model.predict(street[0], ctx)[0].masks  # same resolution: the interpolation is the identity
+    np.testing.assert_allclose(got, expected, atol=1e-6)
+    assert not np.allclose(got, torch.sigmoid(logits * 5.0)[0].numpy(), atol=1e-3)
+
+
 def test_checkpoint_config_key_and_variant_check(street, tmp_path):
     from sfmbench.errors import InputError, PluginError
     from sfmbench.models.sfmnet.config import make_config

@@ -154,10 +154,14 @@ class _SfMNetMethod(Method):
         self._load(path, device)
 
     def _load(self, path: Path, device: str) -> None:
-        model, cfg, _ = load_model(path, device)
+        model, cfg, ckpt = load_model(path, device)
         if cfg.variant is not self.variant:
             raise InputError(f"{path}: checkpoint is for variant {cfg.variant.value}, not {self.variant.value}")
         self.model, self.net_config, self._device = model, cfg, device
+        # the masks' logit factor grows with the training step: predict with the factor of the
+        # last step trained, the masks the loss saw (not the schedule's cap, never reached in a
+        # short run: 1.3 after 300 steps against a cap of 5)
+        self._mask_step = max(int(ckpt.get("step", 0)) - 1, 0)
         self.checkpoint_path = Path(path)
 
     # ------------------------------------------------------------------ predict
@@ -187,7 +191,7 @@ class _SfMNetMethod(Method):
             kwargs: dict[str, Any] = {"depth": depth.cpu().numpy().astype(np.float32)}
             if nxt is not None and model.motion is not None:
                 img_t1 = img_next = self._tensor(nxt.image)
-                motion = model.motion(torch.cat([img_t, img_t1], 1), intr_n, step=10**9)
+                motion = model.motion(torch.cat([img_t, img_t1], 1), intr_n, step=self._mask_step)
                 geo = pair_geometry(depth_t, img_t1, intr_n, cfg, motion)
                 flow = F.interpolate(geo.flow, size=(h, w), mode="bilinear", align_corners=False)[0]
                 flow[0] *= w / cfg.width
