@@ -132,3 +132,27 @@ def test_training_with_the_true_camera_motion_runs_and_names_the_supervision(str
     assert all(np.isfinite(v) for v in ckpt["history"]["photometric"])
     method = SfMNetSeqMasks(overrides={"camera_motion_gt": True})
     assert Supervision.EGOMOTION in method.supervision and Supervision.NONE not in method.supervision
+
+
+def test_true_depth_and_true_motion_minimise_the_loss_on_the_built_in_streets(tmp_path):
+    """The built-in recordings' poses, depth and images agree: with the ground-truth camera motion
+    plugged in, the true depth scores lower than the same depth scaled by 0.9 or 1.1."""
+    synth = pytest.importorskip("sfmbench.data.synth")
+    from sfmbench.data import load_dataset
+
+    root = synth.write_all(tmp_path / "data", preset="tiny", seed=0, formats=["kitti_raw"])["kitti_raw"]
+    seqs = load_dataset("kitti_raw", root, split="train", with_next=True)
+    cfg = make_config("cpu_small", "seq_nomasks", camera_motion_gt=True, multi_scale=False, auto_mask=False,
+                      min_reprojection=False, weights={"smooth_disp_edge": 0.0})
+    ds = make_dataset("seq_nomasks", seqs, cfg.height, cfg.width, need_poses=True)
+    batch = torch.utils.data.default_collate([ds[i] for i in range(len(ds))])
+    gt = batch["depth_t"]
+    assert float((gt > 0).float().mean()) > 0.8
+    depth = torch.where(gt > 0, gt, torch.full_like(gt, 80.0))  # holes (sky) far away
+    n = gt.shape[0]
+    z = lambda *shape: torch.zeros(*shape)  # noqa: E731
+    unused = MotionOutput(masks=z(n, 0, cfg.height, cfg.width), cam_rot=z(n, 3, 3), cam_trans=z(n, 3), cam_pivot=z(n, 3),
+                          cam_sines=z(n, 3), obj_rot=z(n, 0, 3, 3), obj_trans=z(n, 0, 3), obj_pivot=z(n, 0, 3),
+                          obj_sines=z(n, 0, 3))
+    photo = {s: L.sfmnet_losses(cfg, batch, [depth * s], unused)[1]["photometric"] for s in (0.9, 1.0, 1.1)}
+    assert photo[1.0] < 0.95 * min(photo[0.9], photo[1.1]), photo
