@@ -157,22 +157,27 @@ RUNS: dict[str, tuple[str, dict, str]] = {
 }
 
 
-def _moving_masks(root: Path, seq_name: str, frame_names: list[str]) -> list[np.ndarray | None]:
-    out = []
+def _moving_truth(root: Path, seq_name: str, frame_names: list[str]) -> tuple[list, list]:
+    """Per frame, from sfmbench_gt (None where a frame has no file): the moving-object pixels
+    (H, W) bool, and the magnitude of the true flow to the next frame (H, W) in pixels (None
+    where the file has no flow)."""
+    movings, flows = [], []
     for name in frame_names:
         path = root / "sfmbench_gt" / seq_name / f"{name}.npz"
         if not path.is_file():
-            out.append(None)
+            movings.append(None)
+            flows.append(None)
             continue
         with np.load(path) as z:
             inst = z["instance_mask"]
             moving = z["moving"] if "moving" in z else None
+            flows.append(np.linalg.norm(z["flow"], axis=-1) if "flow" in z else None)
         if moving is not None:
             ids = [i for i, m in enumerate(moving) if m]
-            out.append(np.isin(inst, ids) & (inst > 0))
+            movings.append(np.isin(inst, ids) & (inst > 0))
         else:
-            out.append(inst > 0)
-    return out
+            movings.append(inst > 0)
+    return movings, flows
 
 
 def score(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarray | None]) -> dict[str, float]:
@@ -294,19 +299,6 @@ def moving_by_image_motion(preds: list[np.ndarray], gts: list[np.ndarray], movin
     return out
 
 
-def _true_flow_px(root: Path, seq_name: str, frame_names: list[str]) -> list[np.ndarray | None]:
-    """Per frame the magnitude of the true flow to the next frame (pixels), from sfmbench_gt."""
-    out = []
-    for name in frame_names:
-        path = root / "sfmbench_gt" / seq_name / f"{name}.npz"
-        if not path.is_file():
-            out.append(None)
-            continue
-        with np.load(path) as z:
-            out.append(np.linalg.norm(z["flow"], axis=-1) if "flow" in z else None)
-    return out
-
-
 def _test_pairs(test):
     """(sequence index, frame index i, ground-truth cam1_from_cam0 of (i, i+1)) for every
     consecutive test pair whose frames have poses."""
@@ -416,8 +408,9 @@ def main(argv: list[str] | None = None) -> int:
     for seq in test:
         frames = list(seq.frames)
         gts += [f.depth for f in frames]
-        movings += _moving_masks(root, seq.name, [f.name for f in frames])
-        flows += _true_flow_px(root, seq.name, [f.name for f in frames])
+        moving, flow = _moving_truth(root, seq.name, [f.name for f in frames])
+        movings += moving
+        flows += flow
     print(f"data: {root} | train {sum(len(s) for s in train_stereo)} frames / {len(train_stereo)} drives, "
           f"test {len(gts)} frames, moving-object pixels marked in {sum(m is not None and m.any() for m in movings)} frames")
 
