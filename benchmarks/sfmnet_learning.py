@@ -154,6 +154,14 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                                                                         "mask_init_logit": 0.0}},
                                     "ground-truth camera motion in the loss; frame t+1 as the only source, no "
                                     "auto-masking; object translations at 10 x output scale, masks from 0.5"),
+    # object motions pooled from per-pixel estimates with each mask as weights
+    "seq_masks_objpool": _ablation("seq_masks", "object motions mask-pooled from per-pixel estimates",
+                                   object_motion_head="mask_pooled"),
+    "seq_masks_gtcam_plain_objpool": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True,
+                                                                          "min_reprojection": False, "auto_mask": False,
+                                                                          "object_motion_head": "mask_pooled"}},
+                                      "ground-truth camera motion in the loss; frame t+1 as the only source, no "
+                                      "auto-masking; object motions mask-pooled from per-pixel estimates"),
 }
 
 

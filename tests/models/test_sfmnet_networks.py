@@ -363,3 +363,55 @@ def test_correlation_gradcheck():
     f0 = torch.randn(1, 2, 3, 4, dtype=torch.float64, requires_grad=True)
     f1 = torch.randn(1, 2, 3, 4, dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(lambda a, b: correlation(a, b, 1), (f0, f1))
+
+
+def test_mask_pooled_takes_the_mask_weighted_mean():
+    from sfmbench.models.sfmnet.networks import mask_pooled
+
+    # one object, two channels over a 2x2 image: values (1, 2, 3, 4) and (10, 20, 30, 40)
+    f = torch.tensor([[1.0, 2.0], [3.0, 4.0]], dtype=torch.float64)
+    per_pixel = torch.stack([f, 10 * f]).view(1, 1, 2, 2, 2)
+    uniform = torch.full((1, 1, 2, 2), 0.3, dtype=torch.float64)
+    torch.testing.assert_close(mask_pooled(per_pixel, uniform)[0, 0], torch.tensor([2.5, 25.0], dtype=torch.float64))
+    # the top row only: (1 + 2) / 2; weights 1 and 3 on the first column: (1 + 9) / 4
+    top = torch.tensor([[[[1.0, 1.0], [0.0, 0.0]]]], dtype=torch.float64)
+    torch.testing.assert_close(mask_pooled(per_pixel, top)[0, 0], torch.tensor([1.5, 15.0], dtype=torch.float64))
+    column = torch.tensor([[[[1.0, 0.0], [3.0, 0.0]]]], dtype=torch.float64) / 3
+    torch.testing.assert_close(mask_pooled(per_pixel, column)[0, 0], torch.tensor([2.5, 25.0], dtype=torch.float64))
+    # an all-zero mask gives 0, not NaN
+    assert torch.equal(mask_pooled(per_pixel, torch.zeros_like(top)), torch.zeros(1, 1, 2, dtype=torch.float64))
+    with pytest.raises(ValueError, match="per_pixel"):
+        mask_pooled(per_pixel, torch.zeros(1, 2, 2, 2, dtype=torch.float64))
+    m = (torch.rand(1, 2, 3, 4, dtype=torch.float64) * 0.8 + 0.1).requires_grad_()
+    p = torch.randn(1, 2, 3, 3, 4, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(mask_pooled, (p, m))
+
+
+def test_mask_pooled_object_motions_follow_the_masked_region():
+    cfg = make_config("cpu_small", "seq_masks", height=32, width=96, object_motion_head="mask_pooled")
+    torch.manual_seed(0)
+    net = MotionNet(cfg)
+    pair, intr = torch.rand(1, 6, 32, 96), torch.tensor([[0.5, 0.5, 1.0, 3.0]])
+    start = net(pair, intr)
+    # zero at the start, like the global head's objects: identity rotation, no translation
+    assert torch.allclose(start.obj_trans, torch.zeros(1, 3, 3)) and torch.allclose(start.obj_sines, torch.zeros(1, 3, 3))
+    # a per-pixel head that predicts object 0's x translation = the column index: its pooled
+    # value is the mask-weighted mean column
+    out = net(pair, intr)
+    masks = out.masks
+    cols = torch.arange(96, dtype=torch.float32).expand(1, 32, 96)
+    per_pixel = torch.zeros(1, 3, 7, 32, 96)
+    per_pixel[:, 0, 3] = cols
+    from sfmbench.models.sfmnet.networks import mask_pooled
+
+    expected = cfg.object_translation_scale * mask_pooled(per_pixel, masks)[0, 0, 3]
+    net.object_motion_map.register_forward_hook(lambda mod, inp, o: per_pixel.view(1, 21, 32, 96))
+    moved = net(pair, intr)
+    torch.testing.assert_close(moved.obj_trans[0, 0, 0], expected)
+    assert moved.obj_trans[0, 1].abs().max() == 0 and torch.equal(moved.cam_trans, out.cam_trans)
+    # the configuration: seq_masks only, known names only
+    with pytest.raises(ValueError, match="seq_masks"):
+        make_config("cpu_small", "seq_nomasks", object_motion_head="mask_pooled")
+    with pytest.raises(ValueError, match="object_motion_head"):
+        make_config("cpu_small", "seq_masks", object_motion_head="dense")
+    assert make_config("cpu_small", "seq_masks").object_motion_head == "global"

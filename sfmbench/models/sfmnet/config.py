@@ -43,6 +43,7 @@ MODES = ("self", "depth", "egomotion")
 STRUCTURE_SHAPE_FIELDS = ("height", "width", "structure_widths", "depth_head", "num_scales", "multi_scale",
                           "min_depth_m", "max_depth_m", "structure_coords")
 POSE_NETS = ("unet_fc", "conv_encoder", "corr_encoder")
+OBJECT_MOTION_HEADS = ("global", "mask_pooled")
 
 
 @dataclass(frozen=True)
@@ -154,6 +155,14 @@ class SfMNetConfig:
     #: seq_nomasks scored 0.269 against 0.262 (heading error 1.48 against 1.35 deg) and seq_masks
     #: 0.268 against 0.271 (1.30 against 1.28 deg)
     corr_coords: bool = False
+    #: where seq_masks' K object motions come from: "global" - the same head as the camera
+    #: motion (pooled over the whole pair: the FC head or the pose encoder's spatial mean), so
+    #: an object's motion cannot depend on where its mask lies; "mask_pooled" - a 1x1 conv on
+    #: the motion U-Net's full-resolution features predicts every pixel's 7 motion parameters
+    #: per object, averaged with the object's mask as weights (sum m_k f_k / sum m_k), so a mask
+    #: on a region gets that region's motion and the masks a signal to group pixels that move
+    #: alike (the camera motion stays global)
+    object_motion_head: str = "global"
     pivot_mode: PivotMode = PivotMode.ABOUT_PIVOT
     #: predict a pivot for the camera motion too (the paper does; it only re-parameterises t)
     camera_pivot: bool = False
@@ -289,6 +298,11 @@ class SfMNetConfig:
             raise ValueError(f"pose_net must be one of {POSE_NETS}, got {self.pose_net!r}")
         if not self.pose_widths or not self.corr_pose_widths:
             raise ValueError("pose_widths and corr_pose_widths must name at least one layer")
+        if self.object_motion_head not in OBJECT_MOTION_HEADS:
+            raise ValueError(f"object_motion_head must be one of {OBJECT_MOTION_HEADS}, got {self.object_motion_head!r}")
+        if self.object_motion_head != "global" and self.variant is not Variant.SEQ_MASKS:
+            raise ValueError(f"object_motion_head={self.object_motion_head!r} applies to seq_masks (the variant with "
+                             f"object motions), not {self.variant.value}")
         if self.corr_coords and self.pose_net != "corr_encoder":
             raise ValueError(f"corr_coords applies to pose_net='corr_encoder', got pose_net={self.pose_net!r}")
         if self.corr_downsample < 0 or self.corr_max_disp < 0 or self.corr_feature_width < 1:

@@ -265,6 +265,21 @@ class MotionOutput:
         return G.motion_matrix(self.cam_rot, self.cam_trans, self.cam_pivot, mode)
 
 
+#: keeps :func:`mask_pooled` finite where a mask is zero everywhere
+MASK_POOL_EPS = 1e-6
+
+
+def mask_pooled(per_pixel: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+    """Mask-weighted means: per_pixel (B, K, C, H, W), masks (B, K, H, W) in [0, 1] ->
+    (B, K, C) = sum_x m_k(x) f_k(x) / max(sum_x m_k(x), eps); an all-zero mask gives 0."""
+    if per_pixel.dim() != 5 or masks.dim() != 4 or per_pixel.shape[:2] != masks.shape[:2] \
+            or per_pixel.shape[-2:] != masks.shape[-2:]:
+        raise ValueError(f"need per_pixel (B, K, C, H, W) and masks (B, K, H, W) of the same B, K, H, W, got "
+                         f"{tuple(per_pixel.shape)} and {tuple(masks.shape)}")
+    weight = masks.sum(dim=(-2, -1)).clamp_min(MASK_POOL_EPS)  # (B, K)
+    return (per_pixel * masks.unsqueeze(2)).sum(dim=(-2, -1)) / weight.unsqueeze(-1)
+
+
 class MotionNet(nn.Module):
     """Pair (B, 6, H, W) = cat(I_t, I_t+1) -> :class:`MotionOutput` (frame t's camera to t+1's)."""
 
@@ -312,6 +327,14 @@ class MotionNet(nn.Module):
                                         nonlinearity="leaky_relu")
                 if m.bias is not None:
                     nn.init.zeros_(m.bias)
+        # "mask_pooled" object motions: per pixel and object the 7 raw motion parameters
+        # (zero at the start like the global head; built last, so the other layers' random
+        # initialisation is the same as without it)
+        self.object_motion_map = None
+        if self.k and cfg.object_motion_head == "mask_pooled":
+            self.object_motion_map = nn.Conv2d(widths[0], self.k * 7, 1)
+            nn.init.zeros_(self.object_motion_map.weight)
+            nn.init.zeros_(self.object_motion_map.bias)
         self.register_buffer("translation_prior", torch.tensor(cfg.translation_prior_m, dtype=torch.float32))
 
     def mask_logit_factor(self, step: int) -> float:
@@ -329,6 +352,11 @@ class MotionNet(nn.Module):
             raw = self.motion_head(enc).mean(dim=(2, 3)).view(b, self.n_motions, 7)
         else:
             raw = self.motion_head(self.fc(bottom.mean(dim=(2, 3)))).view(b, self.n_motions, 7)
+        masks = (torch.sigmoid(self.mask_head(feats[0]) * self.mask_logit_factor(step)) if self.k
+                 else pair.new_zeros(b, 0, h, w))
+        if self.object_motion_map is not None:
+            per_pixel = self.object_motion_map(feats[0]).view(b, self.k, 7, h, w)
+            raw = torch.cat([raw[:, :1], mask_pooled(per_pixel, masks)], dim=1)
         sines = (cfg.rotation_scale * raw[..., 0:3]).clamp(-1.0, 1.0)
         scale = torch.tensor([cfg.translation_scale] + [cfg.object_translation_scale] * self.k,
                              dtype=pair.dtype, device=pair.device).view(1, -1, 1)
@@ -351,10 +379,6 @@ class MotionNet(nn.Module):
             # (DistributedDataParallel requires a gradient for each one)
             pivots = torch.cat([pivots[:, :1] * 0.0, pivots[:, 1:]], dim=1)
         rots = G.euler_sines_to_rotmat(sines)
-        if self.k:
-            masks = torch.sigmoid(self.mask_head(feats[0]) * self.mask_logit_factor(step))
-        else:
-            masks = pair.new_zeros(b, 0, h, w)
         return MotionOutput(masks=masks, cam_rot=rots[:, 0], cam_trans=trans[:, 0], cam_pivot=pivots[:, 0],
                             cam_sines=sines[:, 0], obj_rot=rots[:, 1:], obj_trans=trans[:, 1:],
                             obj_pivot=pivots[:, 1:], obj_sines=sines[:, 1:])
