@@ -161,7 +161,13 @@ class SfMNetConfig:
     #: the motion U-Net's full-resolution features predicts every pixel's 7 motion parameters
     #: per object, averaged with the object's mask as weights (sum m_k f_k / sum m_k), so a mask
     #: on a region gets that region's motion and the masks a signal to group pixels that move
-    #: alike (the camera motion stays global)
+    #: alike (the camera motion stays global). Off in the presets: fully self-supervised
+    #: seq_masks on the built-in streets (1500 steps) scored 0.258 / 0.285 / 0.265 over seeds
+    #: 0-2 against the preset's 0.271 / 0.304 / 0.292 (moving objects 0.371 / 0.404 / 0.414
+    #: against 0.418 / 0.438 / 0.423; seq_nomasks 0.400-0.402), but not by segmenting: the masks
+    #: stayed spread evenly (0.066-0.074 everywhere) and the object motions near zero, where the
+    #: global head's serve as a global correction of the camera motion (seed 2: 5 % more forward
+    #: translation), so seq_masks became seq_nomasks (0.262 / 0.271 / 0.276)
     object_motion_head: str = "global"
     pivot_mode: PivotMode = PivotMode.ABOUT_PIVOT
     #: predict a pivot for the camera motion too (the paper does; it only re-parameterises t)
