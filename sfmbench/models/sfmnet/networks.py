@@ -18,7 +18,9 @@ map over the full-resolution image whose expected pixel is back-projected at an 
 depth (softplus). Instead of the FC layers the rigid motions can come from an encoder of their
 own (``pose_net``): a plain conv encoder over the stacked pair (:class:`PoseEncoder`), or one
 over the correlation volume of the two frames' features (:class:`CorrPoseEncoder`, the CPU
-preset's).
+preset's). With ``object_motion_head="mask_pooled"`` the object motions are instead the
+mask-weighted means of per-pixel estimates from the U-Net's full-resolution features
+(:func:`mask_pooled`).
 """
 from __future__ import annotations
 
