@@ -334,7 +334,7 @@ class SfMNetConfig:
         if self.camera_motion_gt and self.weights.egomotion_sup:
             raise ValueError("camera_motion_gt replaces the predicted camera motion in the loss, so egomotion_sup "
                              "would supervise a motion that nothing uses; set weights.egomotion_sup=0")
-        metric = metric_scale_terms(self.weights) + (["camera_motion_gt"] if self.camera_motion_gt else [])
+        metric = metric_scale_terms(self.weights, self.camera_motion_gt)
         if self.normalize_disparity and (self.variant is Variant.STEREO or metric):
             why = "the stereo variant's known baseline" if self.variant is Variant.STEREO else f"the metric scale of {metric}"
             raise ValueError(f"normalize_disparity fixes the mean disparity at 1 / init_depth_m, which contradicts {why}; "
@@ -353,10 +353,12 @@ class SfMNetConfig:
         return self.num_scales if self.multi_scale else 1
 
 
-def metric_scale_terms(weights: LossWeights) -> list[str]:
-    """The switched-on loss terms that fix the metric scale: the stereo pair's known baseline
-    (``photometric_stereo``), depth supervision, camera-motion supervision."""
-    return [name for name in ("photometric_stereo", "depth_sup", "egomotion_sup") if getattr(weights, name) > 0]
+def metric_scale_terms(weights: LossWeights, camera_motion_gt: bool = False) -> list[str]:
+    """What in the loss fixes the metric scale: the switched-on terms among the stereo pair's
+    known baseline (``photometric_stereo``), depth supervision and camera-motion supervision,
+    and ``"camera_motion_gt"`` when the true camera motion replaces the predicted one."""
+    terms = [name for name in ("photometric_stereo", "depth_sup", "egomotion_sup") if getattr(weights, name) > 0]
+    return terms + (["camera_motion_gt"] if camera_motion_gt else [])
 
 
 def _with_weights(base: LossWeights, weights: LossWeights | Any | None) -> LossWeights:
@@ -411,8 +413,8 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self",
         variant=variant, mode=mode, preset="cpu_small", test_flip_average=True, weights=w,
         # the mean disparity fixed wherever nothing in the loss fixes the scale (see the field)
         normalize_disparity=overrides.pop("normalize_disparity",
-                                          variant is not Variant.STEREO and not metric_scale_terms(w)
-                                          and not overrides.get("camera_motion_gt", False)),
+                                          variant is not Variant.STEREO and not metric_scale_terms(
+                                              w, overrides.get("camera_motion_gt", False))),
         # learning rate x 0.1 for the last 30 % of the steps: stereo SI log RMSE 0.276 -> 0.269
         # after 1500 steps on the 40 built-in training drives
         lr_decay_at=CPU_LR_DECAY_AT,
