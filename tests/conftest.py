@@ -19,7 +19,8 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 #: folders are not packages, so each helper is registered here once, under a unique name, before
 #: any test module is imported: ``import sfmbench_test_data_fixtures as fx``.
 TEST_HELPERS = {"sfmbench_test_data_fixtures": REPO_ROOT / "tests" / "data" / "fixtures.py",
-                "sfmbench_test_pose_checks": REPO_ROOT / "tests" / "baselines" / "pose_checks.py"}
+                "sfmbench_test_pose_checks": REPO_ROOT / "tests" / "baselines" / "pose_checks.py",
+                "sfmbench_test_sfmnet": REPO_ROOT / "tests" / "models" / "sfmnet_helpers.py"}
 
 
 def _register_test_helpers() -> None:

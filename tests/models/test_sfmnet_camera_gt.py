@@ -7,6 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+import sfmbench_test_sfmnet as helpers
 import torch
 
 from sfmbench.errors import DatasetError
@@ -25,11 +26,8 @@ def street():
 
 
 def _motion(cam1_from_cam0: torch.Tensor, k: int = 0) -> MotionOutput:
-    """A predicted motion with the given camera motion and k zero masks (float64, batch 1)."""
-    z = lambda *shape: torch.zeros(*shape, dtype=torch.float64)  # noqa: E731
-    return MotionOutput(masks=z(1, k, H, W), cam_rot=cam1_from_cam0[:, :3, :3], cam_trans=cam1_from_cam0[:, :3, 3],
-                        cam_pivot=z(1, 3), cam_sines=z(1, 3), obj_rot=torch.eye(3, dtype=torch.float64).expand(1, k, 3, 3),
-                        obj_trans=z(1, k, 3), obj_pivot=z(1, k, 3), obj_sines=z(1, k, 3))
+    """A predicted motion with the given camera motion and k zero masks."""
+    return helpers.camera_motion(cam1_from_cam0, H, W, k)
 
 
 def _wrong_motion() -> torch.Tensor:
@@ -54,7 +52,7 @@ def test_pairs_with_the_previous_frame_carry_its_ground_truth_motion(street):
     # the toy camera drives forward 0.6 m a frame: frame t-1 sits 0.6 m behind frame t
     assert abs(float(second["tm1_from_t"][2, 3]) - 0.6) < 1e-5
     # the flip mirrors it like the forward motion (S M S)
-    flips = next(s for s in range(100) if torch.rand(4, generator=torch.Generator().manual_seed(s))[0] < 0.5)
+    flips = helpers.flipping_seed()
     out = augment_pair(second, False, torch.Generator().manual_seed(flips))
     mirror = torch.diag(torch.tensor([-1.0, 1.0, 1.0, 1.0]))
     torch.testing.assert_close(out["tm1_from_t"], mirror @ second["tm1_from_t"] @ mirror)
@@ -119,6 +117,10 @@ def test_configuration_refusals():
     with pytest.raises(ValueError, match="camera_motion_gt"):
         make_config("cpu_small", "seq_nomasks", camera_motion_gt=True, normalize_disparity=True)
     assert make_config("cpu_small", "seq_nomasks").normalize_disparity  # unchanged without the option
+    from sfmbench.models.sfmnet.config import LossWeights, metric_scale_terms
+
+    assert metric_scale_terms(LossWeights(depth_sup=1.0), True) == ["depth_sup", "camera_motion_gt"]
+    assert metric_scale_terms(LossWeights(depth_sup=1.0)) == ["depth_sup"]
 
 
 def test_training_with_the_true_camera_motion_runs_and_names_the_supervision(street, tmp_path):
@@ -149,10 +151,7 @@ def test_true_depth_and_true_motion_minimise_the_loss_on_the_built_in_streets(tm
     gt = batch["depth_t"]
     assert float((gt > 0).float().mean()) > 0.8
     depth = torch.where(gt > 0, gt, torch.full_like(gt, 80.0))  # holes (sky) far away
-    n = gt.shape[0]
-    z = lambda *shape: torch.zeros(*shape)  # noqa: E731
-    unused = MotionOutput(masks=z(n, 0, cfg.height, cfg.width), cam_rot=z(n, 3, 3), cam_trans=z(n, 3), cam_pivot=z(n, 3),
-                          cam_sines=z(n, 3), obj_rot=z(n, 0, 3, 3), obj_trans=z(n, 0, 3), obj_pivot=z(n, 0, 3),
-                          obj_sines=z(n, 0, 3))
+    # the predicted camera motion, which the option replaces: standing still
+    unused = helpers.camera_motion(torch.eye(4).expand(gt.shape[0], 4, 4), cfg.height, cfg.width)
     photo = {s: L.sfmnet_losses(cfg, batch, [depth * s], unused)[1]["photometric"] for s in (0.9, 1.0, 1.1)}
     assert photo[1.0] < 0.95 * min(photo[0.9], photo[1.1]), photo

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+import sfmbench_test_sfmnet as helpers
 import torch
 
 from sfmbench.models.sfmnet import losses as L
@@ -105,16 +106,10 @@ def test_stereo_photometric_floor_with_true_depth(street):
 
 def test_sequence_photometric_floor_with_true_motion_and_fb_consistency(street):
     from sfmbench.models.sfmnet.config import make_config
-    from sfmbench.models.sfmnet.networks import MotionOutput
 
     ds = SequencePairs([street], H, W)
     batch = _batch(ds)
-    motion = batch["cam1_from_cam0"]
-    eye = torch.eye(3, dtype=torch.float64).unsqueeze(0)
-    cam = MotionOutput(masks=torch.zeros(1, 0, H, W, dtype=torch.float64), cam_rot=motion[:, :3, :3], cam_trans=motion[:, :3, 3],
-                       cam_pivot=torch.zeros(1, 3, dtype=torch.float64), cam_sines=torch.zeros(1, 3, dtype=torch.float64),
-                       obj_rot=eye[:, None][:, :0], obj_trans=torch.zeros(1, 0, 3, dtype=torch.float64),
-                       obj_pivot=torch.zeros(1, 0, 3, dtype=torch.float64), obj_sines=torch.zeros(1, 0, 3, dtype=torch.float64))
+    cam = _camera_motion(batch["cam1_from_cam0"])
     cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W)
     true, geo = _photometric(batch, batch["depth_t"], cam=cam, cfg=cfg)
     # forward motion: a depth off by a factor of two in either direction doubles the error at least
@@ -143,17 +138,12 @@ def test_flip_augmentation_keeps_geometry_consistent(street):
     """A mirrored pair with mirrored ground truth still warps to the photometric floor."""
     from sfmbench.models.sfmnet.config import make_config
     from sfmbench.models.sfmnet.data import augment_pair
-    from sfmbench.models.sfmnet.networks import MotionOutput
 
-    # a generator seed whose first draw flips (augment_pair flips when u[0] < 0.5)
-    flipped = next(seed for seed in range(100) if float(torch.rand(4, generator=torch.Generator().manual_seed(seed))[0]) < 0.5)
+    flipped = helpers.flipping_seed()
     seq_ds, st_ds = SequencePairs([street], H, W), StereoPairs([street], H, W)
     s = augment_pair(seq_ds[0], False, torch.Generator().manual_seed(flipped))
     batch = {k: v.unsqueeze(0).double() for k, v in s.items()}
-    m = batch["cam1_from_cam0"]
-    z = lambda *shape: torch.zeros(*shape, dtype=torch.float64)  # noqa: E731
-    cam = MotionOutput(masks=z(1, 0, H, W), cam_rot=m[:, :3, :3], cam_trans=m[:, :3, 3], cam_pivot=z(1, 3),
-                       cam_sines=z(1, 3), obj_rot=z(1, 0, 3, 3), obj_trans=z(1, 0, 3), obj_pivot=z(1, 0, 3), obj_sines=z(1, 0, 3))
+    cam = _camera_motion(batch["cam1_from_cam0"])
     cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W)
     true, _ = _photometric(batch, batch["depth_t"], cam=cam, cfg=cfg)
     assert true < 0.03, true
@@ -176,7 +166,7 @@ def test_stereo_term_of_sequence_pairs_reaches_the_floor_with_true_depth(street)
     assert "image_r" not in SequencePairs([street], H, W)[0]  # the plain dataset is unchanged
     cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, multi_scale=False, ssim=False,
                       min_reprojection=False, weights={"photometric_stereo": 1.0, "smooth_disp_edge": 0.0})
-    flipped = next(seed for seed in range(100) if float(torch.rand(4, generator=torch.Generator().manual_seed(seed))[0]) < 0.5)
+    flipped = helpers.flipping_seed()
     for sample in (ds[0], augment_pair(ds[0], False, torch.Generator().manual_seed(flipped))):
         batch = {k: v.unsqueeze(0).double() for k, v in sample.items()}
         motion = _zero_motion(batch)
@@ -192,12 +182,8 @@ def test_stereo_term_of_sequence_pairs_reaches_the_floor_with_true_depth(street)
 
 
 def _zero_motion(batch):
-    from sfmbench.models.sfmnet.networks import MotionOutput
-
-    z = lambda *shape: torch.zeros(*shape, dtype=torch.float64)  # noqa: E731
-    return MotionOutput(masks=z(1, 0, H, W), cam_rot=torch.eye(3, dtype=torch.float64)[None], cam_trans=z(1, 3),
-                        cam_pivot=z(1, 3), cam_sines=z(1, 3), obj_rot=z(1, 0, 3, 3), obj_trans=z(1, 0, 3),
-                        obj_pivot=z(1, 0, 3), obj_sines=z(1, 0, 3))
+    """A MotionOutput (no masks, float64, batch 1) that does not move the camera."""
+    return _camera_motion(torch.eye(4, dtype=torch.float64)[None])
 
 
 def test_stereo_term_needs_right_frames(street):
@@ -275,8 +261,7 @@ def test_min_reprojection_error_known_values_and_gradient():
 
 def _camera_motion(cam1_from_cam0):
     """A MotionOutput (no masks) carrying a given (B, 4, 4) camera motion."""
-    motion = _zero_motion(None)
-    return type(motion)(**{**motion.__dict__, "cam_rot": cam1_from_cam0[:, :3, :3], "cam_trans": cam1_from_cam0[:, :3, 3]})
+    return helpers.camera_motion(cam1_from_cam0, H, W)
 
 
 def test_min_reprojection_with_true_geometry_reaches_the_floor_and_needs_the_previous_frame(street):

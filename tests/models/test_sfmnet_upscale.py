@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import sfmbench_test_sfmnet as helpers
 import torch
 
 from sfmbench.models.sfmnet import losses as L
@@ -68,7 +69,7 @@ def test_upscaled_dataset_keeps_images_at_the_multiple_and_the_rest_at_the_input
     for key in ("depth_t", "flow", "intr_n", "cam1_from_cam0"):
         torch.testing.assert_close(b[key], a[key], equal_nan=True)
     # the flip augmentation mirrors the principal point at the input resolution either way
-    flips = next(s for s in range(100) if torch.rand(4, generator=torch.Generator().manual_seed(s))[0] < 0.5)
+    flips = helpers.flipping_seed()
     flipped_up, flipped = (augment_pair(x, False, torch.Generator().manual_seed(flips)) for x in (b, a))
     torch.testing.assert_close(flipped["depth_t"], torch.flip(a["depth_t"], dims=[-1]))  # the seed does flip
     torch.testing.assert_close(flipped_up["intr_n"], flipped["intr_n"])
@@ -76,21 +77,12 @@ def test_upscaled_dataset_keeps_images_at_the_multiple_and_the_rest_at_the_input
         SequencePairs([street_2x], H, W, upscale=0)
 
 
-def _camera_motion(cam1_from_cam0):
-    from sfmbench.models.sfmnet.networks import MotionOutput
-
-    z = lambda *shape: torch.zeros(*shape, dtype=torch.float64)  # noqa: E731
-    return MotionOutput(masks=z(1, 0, H, W), cam_rot=cam1_from_cam0[:, :3, :3], cam_trans=cam1_from_cam0[:, :3, 3],
-                        cam_pivot=z(1, 3), cam_sines=z(1, 3), obj_rot=z(1, 0, 3, 3), obj_trans=z(1, 0, 3),
-                        obj_pivot=z(1, 0, 3), obj_sines=z(1, 0, 3))
-
-
 def test_upscaled_photometric_term_reaches_the_floor_with_true_geometry(street_2x):
     up = SequencePairs([street_2x], H, W, upscale=2)
     batch = {k: v.unsqueeze(0).double() for k, v in up[0].items()}
     cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, photometric_upscale=2, multi_scale=False,
                       min_reprojection=False, auto_mask=False, weights={"smooth_disp_edge": 0.0})
-    cam = _camera_motion(batch["cam1_from_cam0"])
+    cam = helpers.camera_motion(batch["cam1_from_cam0"], H, W)
     true = L.sfmnet_losses(cfg, batch, [batch["depth_t"]], cam)[1]["photometric"]
     wrong = min(L.sfmnet_losses(cfg, batch, [batch["depth_t"] * f], cam)[1]["photometric"] for f in (0.5, 2.0))
     assert true < 0.05 and true < 0.5 * wrong, (true, wrong)
