@@ -74,6 +74,11 @@ WARM_FROZEN_STEPS = 200
 _WARM = {"warm_start": "stereo", "overrides": {**_NO_PRIOR, "structure_frozen_steps": WARM_FROZEN_STEPS}}
 #: stereo pairs in the loss beside the temporal pair (monodepth2's "MS"): no motion prior
 _STEREO_LOSS = {**_NO_PRIOR, "weights": {"photometric_stereo": 1.0}}
+#: the true camera motion in the loss (a diagnostic), and with frame t+1 as the only source and no
+#: auto-masking (nothing but the masks can then explain a moving object)
+_GTCAM = {**_NO_PRIOR, "camera_motion_gt": True}
+_GTCAM_PLAIN = {**_GTCAM, "min_reprojection": False, "auto_mask": False}
+_PLAIN = "frame t+1 as the only source, no auto-masking"
 _STEREO_LOSS_USES = "stereo pairs in the loss (known baseline)"
 
 
@@ -81,6 +86,13 @@ def _ablation(variant: str, what: str, **overrides) -> tuple[str, dict, str]:
     """A fully self-supervised run of ``sfmnet_<variant>`` (no motion prior) with ``overrides``;
     its table row says "none; <what>"."""
     return f"sfmnet_{variant}", {"overrides": {**_NO_PRIOR, **overrides}}, f"none; {what}"
+
+
+def _gtcam(variant: str, what: str | None, base: dict, **overrides) -> tuple[str, dict, str]:
+    """A run of ``variant`` with the true camera motion in the loss (``base``: :data:`_GTCAM` or
+    :data:`_GTCAM_PLAIN`) and further ``overrides``; ``what`` names them in the row."""
+    uses = "ground-truth camera motion in the loss" + (f"; {what}" if what else "")
+    return f"sfmnet_{variant}", {"overrides": {**base, **overrides}}, uses
 
 
 RUNS: dict[str, tuple[str, dict, str]] = {
@@ -128,41 +140,47 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                            "camera-motion supervision"),
     # diagnostics: the depth (and masks) trained against the true camera motion; the pose net
     # gets no signal, so these rows' camera-motion errors are those of an untrained network
-    "seq_nomasks_gtcam": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True}},
-                          "ground-truth camera motion in the loss"),
-    "seq_masks_gtcam": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True}},
-                        "ground-truth camera motion in the loss"),
+    "seq_nomasks_gtcam": _gtcam("seq_nomasks", None, _GTCAM),
+    "seq_masks_gtcam": _gtcam("seq_masks", None, _GTCAM),
     # ... with frame t+1 as the only source (its object motions then explain every pixel), and
-    # also without auto-masking (nothing but the masks can then explain a moving object)
-    "seq_masks_gtcam_one_source": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True,
-                                                                       "min_reprojection": False}},
-                                   "ground-truth camera motion in the loss; frame t+1 as the only source"),
-    "seq_masks_gtcam_plain": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True,
-                                                                  "min_reprojection": False, "auto_mask": False}},
-                              "ground-truth camera motion in the loss; frame t+1 as the only source, no auto-masking"),
+    # also without auto-masking
+    "seq_masks_gtcam_one_source": _gtcam("seq_masks", "frame t+1 as the only source", _GTCAM, min_reprojection=False),
+    "seq_masks_gtcam_plain": _gtcam("seq_masks", _PLAIN, _GTCAM_PLAIN),
     # ... and the masks without the growing logit factor and the mask smoothness, or with 10 x
     # the object translations' output scale and masks starting at 0.5
-    "seq_masks_gtcam_plain_free": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True,
-                                                                       "min_reprojection": False, "auto_mask": False,
-                                                                       "mask_logit_growth": 0.0,
-                                                                       "weights": {"smooth_mask": 0.0}}},
-                                   "ground-truth camera motion in the loss; frame t+1 as the only source, no "
-                                   "auto-masking; masks without logit growth or smoothness"),
-    "seq_masks_gtcam_plain_obj10": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True,
-                                                                        "min_reprojection": False, "auto_mask": False,
-                                                                        "object_translation_scale": 0.5,
-                                                                        "mask_init_logit": 0.0}},
-                                    "ground-truth camera motion in the loss; frame t+1 as the only source, no "
-                                    "auto-masking; object translations at 10 x output scale, masks from 0.5"),
+    "seq_masks_gtcam_plain_free": _gtcam("seq_masks", f"{_PLAIN}; masks without logit growth or smoothness",
+                                         _GTCAM_PLAIN, mask_logit_growth=0.0, weights={"smooth_mask": 0.0}),
+    "seq_masks_gtcam_plain_obj10": _gtcam("seq_masks", f"{_PLAIN}; object translations at 10 x output scale, masks "
+                                          "from 0.5", _GTCAM_PLAIN, object_translation_scale=0.5, mask_init_logit=0.0),
     # object motions pooled from per-pixel estimates with each mask as weights
     "seq_masks_objpool": _ablation("seq_masks", "object motions mask-pooled from per-pixel estimates",
                                    object_motion_head="mask_pooled"),
-    "seq_masks_gtcam_plain_objpool": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "camera_motion_gt": True,
-                                                                          "min_reprojection": False, "auto_mask": False,
-                                                                          "object_motion_head": "mask_pooled"}},
-                                      "ground-truth camera motion in the loss; frame t+1 as the only source, no "
-                                      "auto-masking; object motions mask-pooled from per-pixel estimates"),
+    "seq_masks_gtcam_plain_objpool": _gtcam("seq_masks", f"{_PLAIN}; object motions mask-pooled from per-pixel "
+                                            "estimates", _GTCAM_PLAIN, object_motion_head="mask_pooled"),
 }
+
+
+def mask_stats(masks: list[np.ndarray | None], movings: list[np.ndarray | None]) -> dict[str, float]:
+    """What the predicted motion masks cover (empty for a method without masks).
+
+    masks: per image (K, H, W) in [0, 1] or None; movings: per image (H, W) bool or None.
+    Averaged over the images with masks: ``mask_any_frac`` (share of pixels where some mask is
+    above 0.5: collapsed masks make a masks-vs-no-masks difference meaningless), ``mask_mean``
+    (mean mask value) and ``mask_spatial_sd`` (each mask's standard deviation over the image,
+    averaged over the K masks): masks below 0.5 everywhere may still be on, and spread evenly
+    they act as one more global motion rather than as a segmentation. Over the images that
+    also mark moving pixels: ``mask_on_moving`` / ``mask_on_static``, the share of the moving /
+    the other pixels where some mask is above 0.5 (NaN without such images).
+    """
+    with_masks = [(m, mv) for m, mv in zip(masks, movings) if m is not None]
+    if not with_masks:
+        return {}
+    on = [((m > 0.5).any(axis=0), mv) for m, mv in with_masks if mv is not None and mv.any()]
+    return {"mask_any_frac": float(np.mean([(m > 0.5).any(axis=0).mean() for m, _ in with_masks])),
+            "mask_mean": float(np.mean([m.mean() for m, _ in with_masks])),
+            "mask_spatial_sd": float(np.mean([m.reshape(m.shape[0], -1).std(axis=1).mean() for m, _ in with_masks])),
+            "mask_on_moving": float(np.mean([a[mv].mean() for a, mv in on])) if on else math.nan,
+            "mask_on_static": float(np.mean([a[~mv].mean() for a, mv in on])) if on else math.nan}
 
 
 def _moving_truth(root: Path, seq_name: str, frame_names: list[str]) -> tuple[list, list]:
@@ -188,6 +206,19 @@ def _moving_truth(root: Path, seq_name: str, frame_names: list[str]) -> tuple[li
     return movings, flows
 
 
+def _valid(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """(H, W) bool: pixels scored (ground truth within the caps, a positive finite prediction)."""
+    return np.isfinite(gt) & (gt > MIN_DEPTH_M) & (gt < MAX_DEPTH_M) & np.isfinite(pred) & (pred > 0)
+
+
+def _log_residual(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(H, W) log pred - log gt minus its mean over ``valid`` (non-empty); 0 elsewhere."""
+    r = np.zeros(gt.shape)
+    r[valid] = np.log(pred[valid]) - np.log(gt[valid])
+    r[valid] -= r[valid].mean()
+    return r
+
+
 def score(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarray | None]) -> dict[str, float]:
     """Per-image si-log and moving-pixel residual RMS, averaged (see module docstring)."""
     from sfmbench.metrics.depth import si_log_rmse
@@ -196,7 +227,7 @@ def score(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarr
     for pred, gt, moving in zip(preds, gts, movings):
         if pred.shape != gt.shape:
             raise ValueError(f"prediction {pred.shape} vs ground truth {gt.shape}")
-        valid = np.isfinite(gt) & (gt > MIN_DEPTH_M) & (gt < MAX_DEPTH_M) & np.isfinite(pred) & (pred > 0)
+        valid = _valid(pred, gt)
         if not valid.any():
             continue
         si.append(si_log_rmse(gt[valid], pred[valid]))
@@ -204,8 +235,7 @@ def score(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarr
         if static.any():
             si_static.append(si_log_rmse(gt[static], pred[static]))
         if moving is not None and (moving & valid).any():
-            d = np.log(pred[valid]) - np.log(gt[valid])
-            resid = (np.log(pred) - np.log(np.where(valid, gt, 1.0)) - d.mean())[moving & valid]
+            resid = _log_residual(pred, gt, valid)[moving & valid]
             mov.append(float(np.sqrt(np.mean(resid ** 2))))
             bias.append(float(resid.mean()))
             n_mov += int((moving & valid).sum())
@@ -239,7 +269,7 @@ def static_depth_bins(preds: list[np.ndarray], gts: list[np.ndarray], movings: l
     for pred, gt, moving in zip(preds, gts, movings):
         if pred.shape != gt.shape:
             raise ValueError(f"prediction {pred.shape} vs ground truth {gt.shape}")
-        ok = np.isfinite(gt) & (gt > MIN_DEPTH_M) & (gt < MAX_DEPTH_M) & np.isfinite(pred) & (pred > 0)
+        ok = _valid(pred, gt)
         if moving is not None:
             ok &= ~moving
         if not ok.any():
@@ -290,12 +320,10 @@ def moving_by_image_motion(preds: list[np.ndarray], gts: list[np.ndarray], movin
         if pred.shape != gt.shape or (flow is not None and flow.shape != gt.shape):
             raise ValueError(f"prediction {pred.shape}, flow {None if flow is None else flow.shape} vs ground truth "
                              f"{gt.shape}")
-        valid = np.isfinite(gt) & (gt > MIN_DEPTH_M) & (gt < MAX_DEPTH_M) & np.isfinite(pred) & (pred > 0)
+        valid = _valid(pred, gt)
         if moving is None or flow is None or not valid.any():
             continue
-        r = np.zeros(gt.shape)
-        r[valid] = np.log(pred[valid]) - np.log(gt[valid])
-        r[valid] -= r[valid].mean()
+        r = _log_residual(pred, gt, valid)
         known = moving & valid & np.isfinite(flow)
         groups["slow"].append(r[known & (flow < limit_px)])
         groups["fast"].append(r[known & (flow >= limit_px)])
@@ -438,18 +466,7 @@ def main(argv: list[str] | None = None) -> int:
                "static_log_slope": bins["log_slope"], "static_depth_bins": bins["bins"],
                "moving_by_image_motion": moving_by_image_motion([p.depth for p in outs], gts, movings, flows),
                **pose_diagnosis(test, per_seq), "fit_s": round(fit_s, 1)}
-        masks = [p.masks for p in outs if p.masks is not None]
-        if masks:  # collapsed masks (all ~0) make a masks-vs-no-masks difference meaningless
-            row["mask_any_frac"] = float(np.mean([(m > 0.5).any(axis=0).mean() for m in masks]))
-            # masks below 0.5 everywhere may still be on: spread evenly, they act as one more
-            # global motion rather than as a segmentation (mean value and spatial spread)
-            row["mask_mean"] = float(np.mean([m.mean() for m in masks]))
-            row["mask_spatial_sd"] = float(np.mean([m.reshape(m.shape[0], -1).std(axis=1).mean() for m in masks]))
-            on = [((p.masks > 0.5).any(axis=0), mv) for p, mv in zip(outs, movings)
-                  if p.masks is not None and mv is not None and mv.any()]
-            # do the masks sit on the moving objects? (fractions of moving / static pixels masked)
-            row["mask_on_moving"] = float(np.mean([m[mv].mean() for m, mv in on])) if on else math.nan
-            row["mask_on_static"] = float(np.mean([m[~mv].mean() for m, mv in on])) if on else math.nan
+        row |= mask_stats([p.masks for p in outs], movings)
         rows.append(row)
         print(json.dumps(row), flush=True)
 

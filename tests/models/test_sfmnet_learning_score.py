@@ -165,3 +165,22 @@ def test_moving_pixels_split_by_their_true_image_motion(bench):
         bench.moving_by_image_motion([pred], [gt], [moving], [flow[:, :3]])
     with pytest.raises(ValueError, match="limit_px"):
         bench.moving_by_image_motion([pred], [gt], [moving], [flow], limit_px=0.0)
+
+
+def test_mask_stats_measure_coverage_spread_and_where_the_masks_sit(bench):
+    # image 1: two masks over 4 pixels, mask 0 = (0.9, 0.9, 0.1, 0.1), mask 1 = 0.2 everywhere;
+    # pixels 0 and 1 move. Above 0.5: pixels 0 and 1 (both moving), none of the rest.
+    # image 2: masks 0.3 everywhere (on but spread evenly), no moving pixels marked
+    m1 = np.array([[[0.9, 0.9, 0.1, 0.1]], [[0.2, 0.2, 0.2, 0.2]]])
+    mv1 = np.array([[True, True, False, False]])
+    m2 = np.full((2, 1, 4), 0.3)
+    out = bench.mask_stats([m1, m2, None], [mv1, None, mv1])
+    assert out["mask_any_frac"] == pytest.approx((0.5 + 0.0) / 2)
+    assert out["mask_mean"] == pytest.approx(((0.5 + 0.2) / 2 + 0.3) / 2)
+    # per-mask standard deviations 0.4 and 0 (image 1), 0 and 0 (image 2)
+    assert out["mask_spatial_sd"] == pytest.approx((0.2 + 0.0) / 2)
+    assert out["mask_on_moving"] == pytest.approx(1.0) and out["mask_on_static"] == pytest.approx(0.0)
+    # without masks: nothing; without moving pixels marked: NaN where they would count
+    assert bench.mask_stats([None, None], [mv1, None]) == {}
+    alone = bench.mask_stats([m2], [None])
+    assert math.isnan(alone["mask_on_moving"]) and alone["mask_spatial_sd"] == pytest.approx(0.0)
