@@ -80,6 +80,10 @@ _GTCAM = {**_NO_PRIOR, "camera_motion_gt": True}
 _GTCAM_PLAIN = {**_GTCAM, "min_reprojection": False, "auto_mask": False}
 _PLAIN = "frame t+1 as the only source, no auto-masking"
 _STEREO_LOSS_USES = "stereo pairs in the loss (known baseline)"
+#: seq_masks' object translations as per-pixel fields, regularised (sparsity, smoothness)
+_DENSE_OVERRIDES = {"object_motion_head": "dense_translation",
+                    "weights": {"object_motion_sparsity": 1e-2, "object_motion_smooth": 1e-3}}
+_DENSE = "object translations per pixel, sparse and smooth"
 
 
 def _ablation(variant: str, what: str, **overrides) -> tuple[str, dict, str]:
@@ -157,6 +161,10 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                                    object_motion_head="mask_pooled"),
     "seq_masks_gtcam_plain_objpool": _gtcam("seq_masks", f"{_PLAIN}; object motions mask-pooled from per-pixel "
                                             "estimates", _GTCAM_PLAIN, object_motion_head="mask_pooled"),
+    # object translations per pixel (Li et al. 2020's residual translation field, gated by the
+    # masks) with that paper's regularisers of the object displacement field
+    "seq_masks_dense": _ablation("seq_masks", _DENSE, **_DENSE_OVERRIDES),
+    "seq_masks_gtcam_plain_dense": _gtcam("seq_masks", f"{_PLAIN}; {_DENSE}", _GTCAM_PLAIN, **_DENSE_OVERRIDES),
 }
 
 

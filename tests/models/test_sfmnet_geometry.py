@@ -115,6 +115,37 @@ def test_zero_object_mask_leaves_camera_only_flow():
     np.testing.assert_allclose(moved.numpy(), direct.numpy(), atol=1e-12)
 
 
+def test_per_pixel_object_translation_moves_each_point_by_its_own_vector():
+    b, k = 2, 2
+    points = G.backproject(torch.rand(b, 1, H, W, dtype=torch.float64) + 2, _intr(b))
+    rot_k = G.euler_sines_to_rotmat(torch.rand(b, k, 3, dtype=torch.float64) * 0.2)
+    p_k = torch.randn(b, k, 3, dtype=torch.float64)
+    t_k = torch.randn(b, k, 3, dtype=torch.float64)
+    masks = torch.rand(b, k, H, W, dtype=torch.float64)
+    # a field constant over the image is the global translation
+    const = t_k[..., None, None].expand(b, k, 3, H, W)
+    torch.testing.assert_close(G.apply_object_motions(points, masks, rot_k, const, p_k),
+                               G.apply_object_motions(points, masks, rot_k, t_k, p_k))
+    # identity rotation, full mask of object 0, a field that is zero but on a block: only the
+    # block moves, each point by exactly its vector
+    eye = torch.eye(3, dtype=torch.float64).expand(b, k, 3, 3)
+    field = torch.zeros(b, k, 3, H, W, dtype=torch.float64)
+    field[:, 0, :, 2:5, 3:9] = torch.randn(b, 3, 3, 6, dtype=torch.float64)
+    field[:, 1] = 7.0  # object 1's mask is zero: its field changes nothing
+    full = torch.zeros(b, k, H, W, dtype=torch.float64)
+    full[:, 0] = 1.0
+    moved = G.apply_object_motions(points, full, eye, field, p_k)
+    torch.testing.assert_close(moved - points, field[:, 0], rtol=0, atol=1e-12)
+    # with a rotation about the pivot: the rotated point plus the pixel's vector
+    moved = G.apply_object_motions(points, full, rot_k, field, p_k)
+    rotated = G.rigid_transform(points, rot_k[:, 0], torch.zeros(b, 3, dtype=torch.float64), p_k[:, 0])
+    torch.testing.assert_close(moved, rotated + field[:, 0], rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="trans"):
+        G.apply_object_motions(points, full, rot_k, field[..., :-1], p_k)
+    assert torch.autograd.gradcheck(lambda f, m: G.apply_object_motions(points, m, rot_k, f, p_k),
+                                    (field.clone().requires_grad_(), masks.clone().requires_grad_()))
+
+
 def test_rotation_about_pivot_leaves_pivot_fixed():
     pivot = torch.tensor([[0.4, -0.2, 5.0]], dtype=torch.float64)
     rot = G.euler_sines_to_rotmat(torch.tensor([[0.3, -0.4, 0.5]], dtype=torch.float64))

@@ -223,6 +223,56 @@ def test_mask_sparsity_is_the_mean_mask(street):
     assert "mask_sparsity" not in L.sfmnet_losses(nomasks, batch, [batch["depth_t"]], _zero_motion(batch))[1]
 
 
+def test_object_motion_regularisers_known_values():
+    n = 20
+    one = torch.zeros(1, 1, 4, 5, dtype=torch.float64)
+    one[0, 0, 1, 2] = 3.0
+    m = 3.0 / n  # the channel's mean magnitude
+    assert float(L.sqrt_sparsity(one)) == pytest.approx(2 * m * ((n - 1) + math.sqrt(1 + n)) / n, rel=1e-6)
+    assert float(L.sqrt_sparsity(torch.zeros(1, 2, 4, 5))) == 0.0
+    uniform = torch.full((1, 1, 4, 5), m, dtype=torch.float64)
+    assert float(L.sqrt_sparsity(uniform)) == pytest.approx(2 * m * math.sqrt(2), rel=1e-6)
+    # the same mean on one pixel costs less than spread evenly
+    assert float(L.sqrt_sparsity(one)) < float(L.sqrt_sparsity(uniform))
+    # a step of height 1 between columns 1 and 2 of a 2 x 3 field: one of the 1 x 2 differences
+    step = torch.tensor([[[[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]]]], dtype=torch.float64)
+    assert float(L.smoothness_l2_gradient(step)) == pytest.approx(0.5, abs=1e-6)  # EPS inside the root
+    # the L2 norm over channels: differences 3 and 4 give 5
+    two = torch.zeros(1, 2, 2, 2, dtype=torch.float64)
+    two[0, 0, 0, 1], two[0, 1, 1, 0] = 3.0, 4.0
+    assert float(L.smoothness_l2_gradient(two)) == pytest.approx(5.0, abs=1e-6)
+    assert float(L.smoothness_l2_gradient(torch.ones(1, 3, 4, 4))) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_object_motion_regularisers_take_the_displacement_in_camera_translations(street):
+    from sfmbench.models.sfmnet.config import make_config
+
+    w = {"object_motion_sparsity": 0.3, "object_motion_smooth": 0.2, "smooth_mask": 0.0, "smooth_disp_edge": 0.0}
+    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, multi_scale=False, min_reprojection=False,
+                      object_motion_head="dense_translation", weights=w)
+    batch = _batch(SequencePairs([street], H, W))
+    cam = torch.eye(4, dtype=torch.float64)[None].clone()
+    cam[0, 2, 3] = -2.0  # the camera drives 2 m forward
+    still = helpers.camera_motion(cam, H, W, k=3)
+    total0, terms0, _ = L.sfmnet_losses(cfg, batch, [batch["depth_t"]], still)
+    assert terms0["object_motion_sparsity"] == 0.0 and terms0["object_motion_smooth"] == pytest.approx(0.0, abs=1e-6)
+    # object 0 (full mask) moves a block of pixels 1 m to the right: the field is 0.5 there
+    field = torch.zeros(1, 3, 3, H, W, dtype=torch.float64)
+    field[:, 0, 0, 4:12, 10:30] = 1.0
+    masks = torch.zeros(1, 3, H, W, dtype=torch.float64)
+    masks[:, 0] = 1.0
+    moving = type(still)(**{**still.__dict__, "masks": masks, "obj_trans": field})
+    _, terms, geo = L.sfmnet_losses(cfg, batch, [batch["depth_t"]], moving)
+    expected = field[:, 0] / 2.0
+    torch.testing.assert_close(geo.object_displacement, field[:, 0], rtol=0, atol=1e-12)
+    assert terms["object_motion_sparsity"] == pytest.approx(float(L.sqrt_sparsity(expected)), rel=1e-9)
+    assert terms["object_motion_smooth"] == pytest.approx(float(L.smoothness_l2_gradient(expected)), rel=1e-9)
+    assert terms["object_motion_sparsity"] > 0 and terms["object_motion_smooth"] > 0
+    # variants without object motions refuse the weights
+    with pytest.raises(ValueError, match="seq_masks"):
+        make_config("cpu_small", "seq_nomasks", weights={"object_motion_sparsity": 0.1})
+
+
 def test_out_of_view_pixels_count_unless_masked(street):
     """mask_out_of_view=True drops the pixels whose warp leaves the source; False keeps every
     pixel in front of the camera with its border-padded sample (monodepth2)."""

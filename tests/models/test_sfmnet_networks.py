@@ -415,3 +415,48 @@ def test_mask_pooled_object_motions_follow_the_masked_region():
     with pytest.raises(ValueError, match="object_motion_head"):
         make_config("cpu_small", "seq_masks", object_motion_head="dense")
     assert make_config("cpu_small", "seq_masks").object_motion_head == "global"
+
+
+def test_dense_translation_head_adds_a_per_pixel_residual_to_the_global_translation():
+    dense = make_config("cpu_small", "seq_masks", height=32, width=96, object_motion_head="dense_translation")
+    torch.manual_seed(0)
+    net = MotionNet(dense)
+    torch.manual_seed(0)
+    plain = MotionNet(make_config("cpu_small", "seq_masks", height=32, width=96))
+    # built last: every other layer starts as without it
+    shared = plain.state_dict()
+    assert all(torch.equal(v, shared[n]) for n, v in net.state_dict().items() if not n.startswith("object_translation_map"))
+    pair, intr = torch.rand(2, 6, 32, 96), torch.tensor([[0.5, 0.5, 1.0, 3.0]] * 2)
+    out, ref = net(pair, intr), plain(pair, intr)
+    assert out.obj_trans.shape == (2, 3, 3, 32, 96)
+    # zero residual at the start: the global head's translation at every pixel
+    torch.testing.assert_close(out.obj_trans, ref.obj_trans[..., None, None].expand(2, 3, 3, 32, 96))
+    residual = torch.zeros(2, 3, 3, 32, 96)
+    residual[:, 1, 0, 10:20, 40:60] = 4.0
+    net.object_translation_map.register_forward_hook(lambda mod, inp, o: residual.view(2, 9, 32, 96))
+    moved = net(pair, intr)
+    torch.testing.assert_close(moved.obj_trans - out.obj_trans, dense.object_translation_scale * residual)
+    assert torch.equal(moved.cam_trans, out.cam_trans) and torch.equal(moved.masks, out.masks)
+    with pytest.raises(ValueError, match="seq_masks"):
+        make_config("cpu_small", "stereo", object_motion_head="dense_translation")
+
+
+def test_dense_translation_training_step_reaches_every_weight():
+    """DistributedDataParallel needs a gradient for every parameter: the residual map and the
+    global object translations both feed the per-pixel translation."""
+    from sfmbench.models.sfmnet import losses as L
+
+    cfg = make_config("cpu_small", "seq_masks", height=32, width=96, min_reprojection=False, multi_scale=False,
+                      object_motion_head="dense_translation",
+                      weights={"object_motion_sparsity": 1e-2, "object_motion_smooth": 1e-3})
+    torch.manual_seed(0)
+    net = SfMNet(cfg)
+    batch = {"image_t": torch.rand(2, 3, 32, 96), "image_t1": torch.rand(2, 3, 32, 96),
+             "intr_n": torch.tensor([[0.5, 0.5, 1.0, 3.0]] * 2)}
+    depths, motion, _, _ = net(batch["image_t"], batch["image_t1"], batch["intr_n"])
+    total, terms, _ = L.sfmnet_losses(cfg, batch, depths, motion)
+    assert {"object_motion_sparsity", "object_motion_smooth"} <= set(terms)
+    total.backward()
+    missing = [n for n, p in net.named_parameters() if p.grad is None]
+    assert not missing, missing
+    assert float(net.motion.object_translation_map.weight.grad.abs().sum()) > 0

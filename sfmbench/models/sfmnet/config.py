@@ -43,7 +43,7 @@ MODES = ("self", "depth", "egomotion")
 STRUCTURE_SHAPE_FIELDS = ("height", "width", "structure_widths", "depth_head", "num_scales", "multi_scale",
                           "min_depth_m", "max_depth_m", "structure_coords")
 POSE_NETS = ("unet_fc", "conv_encoder", "corr_encoder")
-OBJECT_MOTION_HEADS = ("global", "mask_pooled")
+OBJECT_MOTION_HEADS = ("global", "mask_pooled", "dense_translation")
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,16 @@ class LossWeights:
     #: not in the paper, cf. the sparsity of Li et al. 2020's residual motion field); off in
     #: the presets: 0.02 and 0.1 drove every mask to 0 within 800 steps on the built-in streets
     mask_sparsity: float = 0.0
+    #: seq_masks: Li et al. 2020's regularisers of the object displacement field D(x) = X' - X
+    #: (what the masked object motions add to frame t's points before the camera motion, at
+    #: full resolution, t+1 source) divided by the norm of the camera translation of the pair
+    #: (no gradient through it; the field is then in units of the camera's motion): square-root
+    #: sparsity (:func:`~.losses.sqrt_sparsity`) and the L2-gradient total variation
+    #: (:func:`~.losses.smoothness_l2_gradient`); meant for ``object_motion_head=
+    #: "dense_translation"``, whose free per-pixel translation could otherwise explain any depth
+    #: error; off in the presets
+    object_motion_sparsity: float = 0.0
+    object_motion_smooth: float = 0.0
     #: forward-backward depth consistency |d_t + W_t - d_t+1(x + U, y + V)| (metres)
     fb_consistency: float = 0.0
     depth_sup: float = 0.0
@@ -167,7 +177,12 @@ class SfMNetConfig:
     #: against 0.418 / 0.438 / 0.423; seq_nomasks 0.400-0.402), but not by segmenting: the masks
     #: stayed spread evenly (0.066-0.074 everywhere) and the object motions near zero, where the
     #: global head's serve as a global correction of the camera motion (seed 2: 5 % more forward
-    #: translation), so seq_masks became seq_nomasks (0.262 / 0.271 / 0.276)
+    #: translation), so seq_masks became seq_nomasks (0.262 / 0.271 / 0.276); "dense_translation"
+    #: - each object's translation is a field over the image, t_k(x) = the global head's t_k + a
+    #: per-pixel residual from a 1x1 conv on those features (Li et al. 2020's residual
+    #: translation field, here gated by the masks; rotations and pivots stay global), so each
+    #: pixel's motion gets its own gradient; unregularised it can explain any depth error,
+    #: hence the weights ``object_motion_sparsity`` and ``object_motion_smooth``
     object_motion_head: str = "global"
     pivot_mode: PivotMode = PivotMode.ABOUT_PIVOT
     #: predict a pivot for the camera motion too (the paper does; it only re-parameterises t)
@@ -309,6 +324,10 @@ class SfMNetConfig:
         if self.object_motion_head != "global" and self.variant is not Variant.SEQ_MASKS:
             raise ValueError(f"object_motion_head={self.object_motion_head!r} applies to seq_masks (the variant with "
                              f"object motions), not {self.variant.value}")
+        field_terms = [n for n in ("object_motion_sparsity", "object_motion_smooth") if getattr(self.weights, n) > 0]
+        if field_terms and self.variant is not Variant.SEQ_MASKS:
+            raise ValueError(f"weights {field_terms} regularise the object motions, which only seq_masks has "
+                             f"(variant {self.variant.value})")
         if self.corr_coords and self.pose_net != "corr_encoder":
             raise ValueError(f"corr_coords applies to pose_net='corr_encoder', got pose_net={self.pose_net!r}")
         if self.corr_downsample < 0 or self.corr_max_disp < 0 or self.corr_feature_width < 1:

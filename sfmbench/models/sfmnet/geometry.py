@@ -169,19 +169,27 @@ def apply_object_motions(points: torch.Tensor, masks: torch.Tensor, rot: torch.T
                          pivot: torch.Tensor, mode: PivotMode = PivotMode.ABOUT_PIVOT) -> torch.Tensor:
     """X' = X + sum_k m_k (M_k(X) - X).
 
-    points (B, 3, H, W); masks (B, K, H, W) in [0, 1]; rot (B, K, 3, 3); trans (B, K, 3);
-    pivot (B, K, 3). K = 0 returns the points unchanged.
+    points (B, 3, H, W); masks (B, K, H, W) in [0, 1]; rot (B, K, 3, 3); trans (B, K, 3), or
+    (B, K, 3, H, W) for a translation per pixel (``object_motion_head="dense_translation"``:
+    M_k(X) = R_k (X - p_k) [+ p_k] + t_k(x)); pivot (B, K, 3). K = 0 returns the points unchanged.
     """
     _check("points", points, 4, {1: 3})
     b, _, h, w = points.shape
     _check("masks", masks, 4, {0: b, 2: h, 3: w})
     k = masks.shape[1]
     _check("rot", rot, 4, {0: b, 1: k, 2: 3, 3: 3})
-    _check("trans", trans, 3, {0: b, 1: k, 2: 3})
+    dense = trans.dim() == 5
+    if dense:
+        _check("trans", trans, 5, {0: b, 1: k, 2: 3, 3: h, 4: w})
+    else:
+        _check("trans", trans, 3, {0: b, 1: k, 2: 3})
     _check("pivot", pivot, 3, {0: b, 1: k, 2: 3})
     out = points
     for i in range(k):
-        moved = rigid_transform(points, rot[:, i], trans[:, i], pivot[:, i], mode)
+        if dense:
+            moved = rigid_transform(points, rot[:, i], trans.new_zeros(b, 3), pivot[:, i], mode) + trans[:, i]
+        else:
+            moved = rigid_transform(points, rot[:, i], trans[:, i], pivot[:, i], mode)
         out = out + masks[:, i : i + 1] * (moved - points)
     return out
 

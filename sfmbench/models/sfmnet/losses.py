@@ -18,6 +18,8 @@ SSIM_C2 = 0.03 ** 2
 #: Tiny noise on the identity error so auto-masking breaks ties in favour of the warp (monodepth2).
 AUTO_MASK_TIE_BREAK = 1e-5
 EPS = 1e-7
+#: the camera translation that the object-motion regularisers divide by is at least this
+MIN_CAMERA_TRANSLATION_M = 1e-3
 
 
 def _check_img(name: str, x: torch.Tensor) -> None:
@@ -103,6 +105,31 @@ def smoothness_second_order(x: torch.Tensor) -> torch.Tensor:
     return dxx.abs().mean() + dyy.abs().mean()
 
 
+def sqrt_sparsity(field: torch.Tensor) -> torch.Tensor:
+    """Li et al. 2020's sparsity of a motion field (their ``sqrt_sparsity``): field (B, C, H, W)
+    -> mean over b, c, x of 2 m_bc sqrt(1 + |f_bc(x)| / m_bc), m_bc = mean_x |f_bc(x)| taken as
+    a constant (no gradient). Near zero it is an L1 penalty (gradient sign(f) at f = 0), far from
+    the channel's mean it grows like a square root, so a field that is large on a few pixels
+    costs less than one spread evenly with the same mean. An all-zero channel gives 0 (its m is
+    0; ``EPS`` keeps the division finite). Scalar, in the field's units."""
+    _check_img("field", field)
+    mag = field.abs()
+    m = mag.mean(dim=(-2, -1), keepdim=True).detach()
+    return (2.0 * m * torch.sqrt(1.0 + mag / (m + EPS))).mean()
+
+
+def smoothness_l2_gradient(field: torch.Tensor) -> torch.Tensor:
+    """Total variation of a (B, C, H, W) field with the L2 norm of its forward differences over
+    (channels, x, y): mean over b, x of sqrt(sum_c (dx f_c)^2 + (dy f_c)^2) on the (H-1) x (W-1)
+    pixels that have both (Li et al. 2020's motion-field smoothness without the wrap-around;
+    the sum over channels and the ``EPS`` inside the root are ours: a rigid object's field is
+    one vector and only its outline costs). Scalar, in the field's units."""
+    _check_img("field", field)
+    dx = field[..., :-1, 1:] - field[..., :-1, :-1]
+    dy = field[..., 1:, :-1] - field[..., :-1, :-1]
+    return torch.sqrt((dx ** 2 + dy ** 2).sum(1) + EPS ** 2).mean()
+
+
 def fb_depth_consistency(depth_t: torch.Tensor, w_z: torch.Tensor, depth_t1: torch.Tensor, coords: torch.Tensor,
                          valid: torch.Tensor) -> torch.Tensor:
     """|d_t + W_t - d_t+1(x + U, y + V)| averaged over ``valid`` pixels (metres); scalar.
@@ -158,6 +185,9 @@ class ScaleResult:
     w_z: torch.Tensor
     valid: torch.Tensor
     warped: torch.Tensor
+    #: (B, 3, h, w) metres: what the object motions add to each point before the camera motion,
+    #: X' - X (zero without object motions; None where a known motion replaced them all)
+    object_displacement: torch.Tensor | None = None
 
 
 def pair_geometry(depth: torch.Tensor, source: torch.Tensor, intr_n: torch.Tensor, cfg: SfMNetConfig, motion=None,
@@ -171,15 +201,17 @@ def pair_geometry(depth: torch.Tensor, source: torch.Tensor, intr_n: torch.Tenso
     the predicted camera motion, after the predicted object motions (``camera_motion_gt``).
     """
     pts = G.backproject(depth, intr_n)
+    pts_obj = None
     if known_cam1_from_cam0 is not None:
         moved = G.transform_points(known_cam1_from_cam0, pts)
     else:
-        masks = motion.masks
-        if masks.shape[1]:
-            if masks.shape[-2:] != depth.shape[-2:]:  # pooled to a coarser scale, bilinear to a finer one
-                masks = (F.adaptive_avg_pool2d(masks, depth.shape[-2:]) if masks.shape[-1] > depth.shape[-1]
-                         else F.interpolate(masks, size=depth.shape[-2:], mode="bilinear", align_corners=False))
-            pts_obj = G.apply_object_motions(pts, masks, motion.obj_rot, motion.obj_trans, motion.obj_pivot, cfg.pivot_mode)
+        if motion.masks.shape[1]:
+            masks = _to_resolution(motion.masks, depth.shape[-2:])
+            trans = motion.obj_trans
+            if trans.dim() == 5:  # a translation per pixel, resized like the masks
+                b, k = trans.shape[:2]
+                trans = _to_resolution(trans.flatten(1, 2), depth.shape[-2:]).view(b, k, 3, *depth.shape[-2:])
+            pts_obj = G.apply_object_motions(pts, masks, motion.obj_rot, trans, motion.obj_pivot, cfg.pivot_mode)
         else:
             pts_obj = pts
         moved = (G.transform_points(camera_cam1_from_cam0, pts_obj) if camera_cam1_from_cam0 is not None
@@ -188,7 +220,18 @@ def pair_geometry(depth: torch.Tensor, source: torch.Tensor, intr_n: torch.Tenso
     warped, inside = G.warp_backward(source, coords)
     in_front = in_front.to(inside.dtype)
     valid = inside * in_front if cfg.mask_out_of_view else in_front
-    return ScaleResult(flow=flow, coords=coords, w_z=w_z, valid=valid, warped=warped)
+    return ScaleResult(flow=flow, coords=coords, w_z=w_z, valid=valid, warped=warped,
+                       object_displacement=None if pts_obj is None else pts_obj - pts)
+
+
+def _to_resolution(maps: torch.Tensor, hw: tuple[int, int]) -> torch.Tensor:
+    """(B, C, H, W) full-resolution motion maps (masks, per-pixel translations) at a depth map's
+    resolution: average-pooled to a coarser one, bilinear to a finer one."""
+    if tuple(maps.shape[-2:]) == tuple(hw):
+        return maps
+    if maps.shape[-1] > hw[-1]:
+        return F.adaptive_avg_pool2d(maps, hw)
+    return F.interpolate(maps, size=hw, mode="bilinear", align_corners=False)
 
 
 def upsample_depth(depth: torch.Tensor, factor: int) -> torch.Tensor:
@@ -267,6 +310,12 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     ones: ``cam1_from_cam0`` for frame t+1, ``tm1_from_t`` for frame t-1 (``min_reprojection``),
     after the predicted object motions where the source has them; every pair needs them
     (``cam_valid``, and ``prev_cam_valid`` where ``prev_valid``).
+
+    ``object_motion_sparsity`` and ``object_motion_smooth`` (seq_masks) regularise the full-
+    resolution object displacement field of the t+1 source (``ScaleResult.object_displacement``)
+    divided per pair by the norm of the camera translation used (predicted, or the true one with
+    ``camera_motion_gt``; no gradient through it; at least ``MIN_CAMERA_TRANSLATION_M``):
+    :func:`sqrt_sparsity` and :func:`smoothness_l2_gradient` of it.
 
     With ``cfg.photometric_upscale`` = u > 1 the batch's images are at u x the depth's
     resolution (a dataset built with ``upscale=u``): the finest photometric term warps them at
@@ -359,6 +408,13 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         terms["smooth_mask"] = torch.stack([smoothness_first_order(m) for m in masks_t]).mean()
     if w.mask_sparsity and masks_t:
         terms["mask_sparsity"] = torch.stack([m.mean() for m in masks_t]).mean()
+    if (w.object_motion_sparsity or w.object_motion_smooth) and full.object_displacement is not None:
+        cam_t = (gt_next[:, :3, 3] if gt_next is not None else motion.cam_trans).detach()
+        field = full.object_displacement / cam_t.norm(dim=1).clamp_min(MIN_CAMERA_TRANSLATION_M).view(-1, 1, 1, 1)
+        if w.object_motion_sparsity:
+            terms["object_motion_sparsity"] = sqrt_sparsity(field)
+        if w.object_motion_smooth:
+            terms["object_motion_smooth"] = smoothness_l2_gradient(field)
     if w.fb_consistency and depths_t1 is not None:
         terms["fb_consistency"] = fb_depth_consistency(depths[0], full.w_z, depths_t1[0], full.coords, full.valid)
     if w.depth_sup and batch.get("depth_t") is not None:

@@ -20,7 +20,9 @@ own (``pose_net``): a plain conv encoder over the stacked pair (:class:`PoseEnco
 over the correlation volume of the two frames' features (:class:`CorrPoseEncoder`, the CPU
 preset's). With ``object_motion_head="mask_pooled"`` the object motions are instead the
 mask-weighted means of per-pixel estimates from the U-Net's full-resolution features
-(:func:`mask_pooled`).
+(:func:`mask_pooled`); with ``"dense_translation"`` each object's translation is a map over the
+image, t_k(x) = the global head's t_k + a per-pixel residual from those features (Li et al.
+2020's residual translation field, gated by the masks), its rotation and pivot stay global.
 """
 from __future__ import annotations
 
@@ -249,7 +251,8 @@ class CorrPoseEncoder(nn.Module):
 @dataclass
 class MotionOutput:
     """Motion-net outputs for a pair. Shapes: masks (B, K, H, W) in [0, 1]; cam_rot (B, 3, 3);
-    cam_trans (B, 3) m; cam_pivot (B, 3) m; obj_rot (B, K, 3, 3); obj_trans (B, K, 3);
+    cam_trans (B, 3) m; cam_pivot (B, 3) m; obj_rot (B, K, 3, 3); obj_trans (B, K, 3) m, or
+    (B, K, 3, H, W) with ``object_motion_head="dense_translation"``;
     obj_pivot (B, K, 3); cam_sines (B, 3); obj_sines (B, K, 3)."""
 
     masks: torch.Tensor
@@ -337,6 +340,13 @@ class MotionNet(nn.Module):
             self.object_motion_map = nn.Conv2d(widths[0], self.k * 7, 1)
             nn.init.zeros_(self.object_motion_map.weight)
             nn.init.zeros_(self.object_motion_map.bias)
+        # "dense_translation": per pixel and object a residual translation (raw units, zero at
+        # the start, built last for the same reason)
+        self.object_translation_map = None
+        if self.k and cfg.object_motion_head == "dense_translation":
+            self.object_translation_map = nn.Conv2d(widths[0], self.k * 3, 1)
+            nn.init.zeros_(self.object_translation_map.weight)
+            nn.init.zeros_(self.object_translation_map.bias)
         self.register_buffer("translation_prior", torch.tensor(cfg.translation_prior_m, dtype=torch.float32))
 
     def mask_logit_factor(self, step: int) -> float:
@@ -364,6 +374,10 @@ class MotionNet(nn.Module):
                              dtype=pair.dtype, device=pair.device).view(1, -1, 1)
         trans = scale * raw[..., 3:6]
         trans = torch.cat([trans[:, :1] + self.translation_prior.to(pair.dtype), trans[:, 1:]], dim=1)
+        obj_trans = trans[:, 1:]
+        if self.object_translation_map is not None:  # (B, K, 3, H, W): global + per-pixel residual
+            residual = self.object_translation_map(feats[0]).view(b, self.k, 3, h, w)
+            obj_trans = obj_trans[..., None, None] + cfg.object_translation_scale * residual
         pivot_z = F.softplus(raw[..., 6]) + PIVOT_DEPTH_OFFSET_M  # (B, M)
         if self.pivot_heat is not None:
             # pivots: softmax heat map -> expected pixel -> back-projected at pivot_z
@@ -382,7 +396,7 @@ class MotionNet(nn.Module):
             pivots = torch.cat([pivots[:, :1] * 0.0, pivots[:, 1:]], dim=1)
         rots = G.euler_sines_to_rotmat(sines)
         return MotionOutput(masks=masks, cam_rot=rots[:, 0], cam_trans=trans[:, 0], cam_pivot=pivots[:, 0],
-                            cam_sines=sines[:, 0], obj_rot=rots[:, 1:], obj_trans=trans[:, 1:],
+                            cam_sines=sines[:, 0], obj_rot=rots[:, 1:], obj_trans=obj_trans,
                             obj_pivot=pivots[:, 1:], obj_sines=sines[:, 1:])
 
 
