@@ -138,6 +138,10 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                                       photometric_upscale=2),
     "seq_masks_upscale2": _ablation("seq_masks", "finest photometric term at 2 x the input resolution",
                                     photometric_upscale=2),
+    "seq_nomasks_scales2": _ablation("seq_nomasks", "photometric terms at 2 scales", num_scales=2),
+    "seq_nomasks_scales1": _ablation("seq_nomasks", "photometric term at the input scale only", num_scales=1),
+    "seq_nomasks_automask_margin": _ablation("seq_nomasks", "auto-masking with a 10 % margin", auto_mask_margin=0.1),
+    "seq_nomasks_batch8": _ablation("seq_nomasks", "batch 8", batch_size=8),
     "seq_nomasks_structure_coords": _ablation("seq_nomasks", "image row as a fourth input of the structure net",
                                               structure_coords=True),
     "seq_nomasks_egosup": ("sfmnet_seq_nomasks", {"mode": "egomotion", "overrides": _NO_PRIOR},
@@ -164,6 +168,11 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     # object translations per pixel (Li et al. 2020's residual translation field, gated by the
     # masks) with that paper's regularisers of the object displacement field
     "seq_masks_dense": _ablation("seq_masks", _DENSE, **_DENSE_OVERRIDES),
+    "seq_masks_dense_masks_on": _ablation("seq_masks", f"{_DENSE}; masks start at 0.73", mask_init_logit=1.0,
+                                          **_DENSE_OVERRIDES),
+    "seq_masks_dense_masks_on_sparse10": _ablation(
+        "seq_masks", f"{_DENSE} (x 10); masks start at 0.73", mask_init_logit=1.0,
+        **{**_DENSE_OVERRIDES, "weights": {"object_motion_sparsity": 0.1, "object_motion_smooth": 1e-2}}),
     "seq_masks_gtcam_plain_dense": _gtcam("seq_masks", f"{_PLAIN}; {_DENSE}", _GTCAM_PLAIN, **_DENSE_OVERRIDES),
 }
 

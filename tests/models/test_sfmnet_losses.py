@@ -368,6 +368,22 @@ def test_auto_mask_drops_the_pixels_that_standing_still_explains_better(street):
     hurt = L.sfmnet_losses(plain, co_moving, depth, cam)[1]["photometric"]
     kept = L.sfmnet_losses(masked, co_moving, depth, cam)[1]["photometric"]
     assert hurt > 2 * floor and kept < 0.02 and kept < 0.5 * hurt, (floor, hurt, kept)
+    # a margin drops the pixels the warp explains only a little better than standing still:
+    # 100 % keeps none, a margin below the pixels' least relative gain keeps all of them
+    import dataclasses
+
+    ident = L.photometric_error(batch["image_t"], batch["image_t1"], False, masked.ssim_alpha)
+    warped = L.pair_geometry(batch["depth_t"], batch["image_t1"], batch["intr_n"], masked, cam)
+    err = L.photometric_error(batch["image_t"], warped.warped, False, masked.ssim_alpha)
+    gain = 1 - err / ident.clamp_min(1e-12)
+    counted = (warped.valid > 0) & (err < ident + L.AUTO_MASK_TIE_BREAK)
+    tight = dataclasses.replace(masked, auto_mask_margin=float(torch.quantile(gain[counted], 0.5)))
+    assert L.sfmnet_losses(tight, batch, depth, cam)[1]["photometric"] < L.sfmnet_losses(masked, batch, depth, cam)[1]["photometric"]
+    lenient = dataclasses.replace(masked, auto_mask_margin=max(float(gain[counted].min()) - 1e-6, 0.0))
+    assert L.sfmnet_losses(lenient, batch, depth, cam)[1]["photometric"] == pytest.approx(
+        L.sfmnet_losses(masked, batch, depth, cam)[1]["photometric"], rel=1e-9)
+    with pytest.raises(ValueError, match="auto_mask_margin"):
+        make_config("cpu_small", "seq_nomasks", auto_mask_margin=1.0)
     # the call's switch (the training loop's schedule) overrides the configuration both ways
     assert L.sfmnet_losses(masked, co_moving, depth, cam, auto_mask=False)[1]["photometric"] == hurt
     assert L.sfmnet_losses(plain, co_moving, depth, cam, auto_mask=True)[1]["photometric"] == kept

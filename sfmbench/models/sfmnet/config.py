@@ -205,6 +205,11 @@ class SfMNetConfig:
     ssim: bool = True
     ssim_alpha: float = 0.85
     multi_scale: bool = True
+    #: photometric (and smoothness) terms at this many scales of the depth decoder, scale s on
+    #: the images average-pooled by 2^s (at most the number of down-samplings). The CPU preset
+    #: keeps 4: fully self-supervised seq_nomasks on the built-in streets (1500 steps, seed 0)
+    #: scored 0.340 with 2 (its depth range more compressed than the preset's: slope 0.65) and never
+    #: left the constant-depth floor with 1 (its pose diverged), against 0.262 with 4
     num_scales: int = 4
     #: the finest photometric term on images at this multiple of the input resolution, with the
     #: finest depth map upsampled bilinearly in disparity (monodepth2 computes every scale's
@@ -232,6 +237,13 @@ class SfMNetConfig:
     #: fraction of the run, because locking on takes a number of steps: from 10 % of a 300-step
     #: run (step 30) fully self-supervised seq_nomasks never left the constant-depth floor
     auto_mask_from_step: int = 0
+    #: auto-masking keeps a pixel only where the warped error is below (1 - margin) x the
+    #: unwarped one (0: monodepth2's rule, "below"). A margin drops the pixels that the warp
+    #: explains barely better than standing still, as a vehicle driving ahead at the camera's
+    #: speed once it is predicted far away (its warp then nearly equals the identity, the pixel
+    #: stays in, and the loss pushes it farther); it also drops far static texture whose flow
+    #: is a fraction of a pixel. In [0, 1)
+    auto_mask_margin: float = 0.0
     #: sequence variants: frame t-1 as a second source beside t+1 and the per-pixel minimum of
     #: the two photometric errors (monodepth2): a pixel occluded or out of view in one neighbour
     #: is scored against the other. The motion of the pair (t-1, t) comes from the same motion
@@ -335,6 +347,8 @@ class SfMNetConfig:
         if isinstance(self.auto_mask_from_step, bool) or not isinstance(self.auto_mask_from_step, int) \
                 or self.auto_mask_from_step < 0:
             raise ValueError(f"need an integer auto_mask_from_step >= 0, got {self.auto_mask_from_step!r}")
+        if not 0.0 <= self.auto_mask_margin < 1.0:
+            raise ValueError(f"need 0 <= auto_mask_margin < 1, got {self.auto_mask_margin!r}")
         if not 0.0 <= self.lr_decay_at < 1.0 or not 0.0 < self.lr_decay_factor <= 1.0:
             raise ValueError("need 0 <= lr_decay_at < 1 and 0 < lr_decay_factor <= 1")
         if not 0 < self.min_depth_m < self.init_depth_m < self.max_depth_m:

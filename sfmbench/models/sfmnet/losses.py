@@ -374,7 +374,7 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
                 if with_prev:
                     ident_p = photometric_error(t_s, tm1_s, cfg.ssim, cfg.ssim_alpha)
                     ident = torch.where(prev_ok > 0, torch.minimum(ident, ident_p), ident)
-                mask = mask * (err.detach() < ident + AUTO_MASK_TIE_BREAK).to(mask.dtype)
+                mask = mask * (err.detach() < (1.0 - cfg.auto_mask_margin) * ident + AUTO_MASK_TIE_BREAK).to(mask.dtype)
         photo.append(masked_mean(err, mask))
         if with_right:
             r_s = F.avg_pool2d(batch["image_r"], fi) if fi > 1 else batch["image_r"]
