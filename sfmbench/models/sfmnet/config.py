@@ -182,7 +182,12 @@ class SfMNetConfig:
     #: per-pixel residual from a 1x1 conv on those features (Li et al. 2020's residual
     #: translation field, here gated by the masks; rotations and pivots stay global), so each
     #: pixel's motion gets its own gradient; unregularised it can explain any depth error,
-    #: hence the weights ``object_motion_sparsity`` and ``object_motion_smooth``
+    #: hence the weights ``object_motion_sparsity`` and ``object_motion_smooth``. Off in the
+    #: presets: fully self-supervised seq_masks on the built-in streets (1500 steps, weights 1e-2
+    #: and 1e-3) scored 0.251 / 0.323 / 0.328 over seeds 0-2 (mean 0.301 against the preset's
+    #: 0.289), the field dead by the end (0.01-0.04 camera translations on every pixel) and the
+    #: masks even (0.05); with the masks starting at 0.73 the field took over the heading (17 deg
+    #: off; 0.412, and 0.453 with 10 x the weights)
     object_motion_head: str = "global"
     pivot_mode: PivotMode = PivotMode.ABOUT_PIVOT
     #: predict a pivot for the camera motion too (the paper does; it only re-parameterises t)
