@@ -141,6 +141,8 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_nomasks_scales2": _ablation("seq_nomasks", "photometric terms at 2 scales", num_scales=2),
     "seq_nomasks_scales1": _ablation("seq_nomasks", "photometric term at the input scale only", num_scales=1),
     "seq_nomasks_automask_margin": _ablation("seq_nomasks", "auto-masking with a 10 % margin", auto_mask_margin=0.1),
+    "seq_nomasks_batch8_margin": _ablation("seq_nomasks", "batch 8; auto-masking with a 10 % margin", batch_size=8,
+                                           auto_mask_margin=0.1),
     "seq_nomasks_batch8": _ablation("seq_nomasks", "batch 8", batch_size=8),
     "seq_nomasks_structure_coords": _ablation("seq_nomasks", "image row as a fourth input of the structure net",
                                               structure_coords=True),
