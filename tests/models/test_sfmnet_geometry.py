@@ -99,12 +99,17 @@ def test_camera_rotation_gives_homography_flow_independent_of_depth():
         np.testing.assert_allclose(flow[0].permute(1, 2, 0).numpy(), exp, atol=1e-9)
 
 
-def test_zero_object_mask_leaves_camera_only_flow():
-    b, k = 2, 3
+def _objects(b, k):
+    """Random float64 points of a scene 2-3 m away (B, 3, H, W) and K object motions: rotations
+    (B, K, 3, 3) of small angles, translations (B, K, 3), pivots (B, K, 3)."""
     points = G.backproject(torch.rand(b, 1, H, W, dtype=torch.float64) + 2, _intr(b))
     rot_k = G.euler_sines_to_rotmat(torch.rand(b, k, 3, dtype=torch.float64) * 0.2)
-    t_k = torch.randn(b, k, 3, dtype=torch.float64)
-    p_k = torch.randn(b, k, 3, dtype=torch.float64)
+    return points, rot_k, torch.randn(b, k, 3, dtype=torch.float64), torch.randn(b, k, 3, dtype=torch.float64)
+
+
+def test_zero_object_mask_leaves_camera_only_flow():
+    b, k = 2, 3
+    points, rot_k, t_k, p_k = _objects(b, k)
     masks = torch.zeros(b, k, H, W, dtype=torch.float64)
     moved = G.apply_object_motions(points, masks, rot_k, t_k, p_k)
     assert torch.equal(moved, points)
@@ -117,10 +122,7 @@ def test_zero_object_mask_leaves_camera_only_flow():
 
 def test_per_pixel_object_translation_moves_each_point_by_its_own_vector():
     b, k = 2, 2
-    points = G.backproject(torch.rand(b, 1, H, W, dtype=torch.float64) + 2, _intr(b))
-    rot_k = G.euler_sines_to_rotmat(torch.rand(b, k, 3, dtype=torch.float64) * 0.2)
-    p_k = torch.randn(b, k, 3, dtype=torch.float64)
-    t_k = torch.randn(b, k, 3, dtype=torch.float64)
+    points, rot_k, t_k, p_k = _objects(b, k)
     masks = torch.rand(b, k, H, W, dtype=torch.float64)
     # a field constant over the image is the global translation
     const = t_k[..., None, None].expand(b, k, 3, H, W)
