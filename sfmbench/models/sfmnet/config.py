@@ -247,7 +247,10 @@ class SfMNetConfig:
     #: explains barely better than standing still, as a vehicle driving ahead at the camera's
     #: speed once it is predicted far away (its warp then nearly equals the identity, the pixel
     #: stays in, and the loss pushes it farther); it also drops far static texture whose flow
-    #: is a fraction of a pixel. In [0, 1)
+    #: is a fraction of a pixel. In [0, 1). Off in the presets: with 0.1, fully self-supervised
+    #: seq_nomasks on the built-in streets (1500 steps) scored 0.268 / 0.300 / 0.281 over seeds
+    #: 0-2 against 0.262 / 0.271 / 0.276 (moving objects 0.370 / 0.460 / 0.386 against 0.400-0.402,
+    #: the static scene worse in every seed: 0.247 / 0.271 / 0.262 against 0.237 / 0.249 / 0.254)
     auto_mask_margin: float = 0.0
     #: sequence variants: frame t-1 as a second source beside t+1 and the per-pixel minimum of
     #: the two photometric errors (monodepth2): a pixel occluded or out of view in one neighbour
