@@ -108,7 +108,7 @@ def smoothness_second_order(x: torch.Tensor) -> torch.Tensor:
 def sqrt_sparsity(field: torch.Tensor) -> torch.Tensor:
     """Li et al. 2020's sparsity of a motion field (their ``sqrt_sparsity``): field (B, C, H, W)
     -> mean over b, c, x of 2 m_bc sqrt(1 + |f_bc(x)| / m_bc), m_bc = mean_x |f_bc(x)| taken as
-    a constant (no gradient). Near zero it is an L1 penalty (gradient sign(f) at f = 0), far from
+    a constant (no gradient). Near zero it is an L1 penalty (gradient sign(f) as f -> 0), far from
     the channel's mean it grows like a square root, so a field that is large on a few pixels
     costs less than one spread evenly with the same mean. An all-zero channel gives 0 (its m is
     0; ``EPS`` keeps the division finite). Scalar, in the field's units."""
