@@ -425,7 +425,7 @@ def test_dense_translation_head_adds_a_per_pixel_residual_to_the_global_translat
     plain = MotionNet(make_config("cpu_small", "seq_masks", height=32, width=96))
     # built last: every other layer starts as without it
     shared = plain.state_dict()
-    assert all(torch.equal(v, shared[n]) for n, v in net.state_dict().items() if not n.startswith("object_translation_map"))
+    assert all(torch.equal(v, shared[n]) for n, v in net.state_dict().items() if not n.startswith("object_motion_map"))
     pair, intr = torch.rand(2, 6, 32, 96), torch.tensor([[0.5, 0.5, 1.0, 3.0]] * 2)
     out, ref = net(pair, intr), plain(pair, intr)
     assert out.obj_trans.shape == (2, 3, 3, 32, 96)
@@ -433,7 +433,7 @@ def test_dense_translation_head_adds_a_per_pixel_residual_to_the_global_translat
     torch.testing.assert_close(out.obj_trans, ref.obj_trans[..., None, None].expand(2, 3, 3, 32, 96))
     residual = torch.zeros(2, 3, 3, 32, 96)
     residual[:, 1, 0, 10:20, 40:60] = 4.0
-    net.object_translation_map.register_forward_hook(lambda mod, inp, o: residual.view(2, 9, 32, 96))
+    net.object_motion_map.register_forward_hook(lambda mod, inp, o: residual.view(2, 9, 32, 96))
     moved = net(pair, intr)
     torch.testing.assert_close(moved.obj_trans - out.obj_trans, dense.object_translation_scale * residual)
     assert torch.equal(moved.cam_trans, out.cam_trans) and torch.equal(moved.masks, out.masks)
@@ -459,4 +459,4 @@ def test_dense_translation_training_step_reaches_every_weight():
     total.backward()
     missing = [n for n, p in net.named_parameters() if p.grad is None]
     assert not missing, missing
-    assert float(net.motion.object_translation_map.weight.grad.abs().sum()) > 0
+    assert float(net.motion.object_motion_map.weight.grad.abs().sum()) > 0

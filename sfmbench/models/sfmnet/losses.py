@@ -186,7 +186,7 @@ class ScaleResult:
     valid: torch.Tensor
     warped: torch.Tensor
     #: (B, 3, h, w) metres: what the object motions add to each point before the camera motion,
-    #: X' - X (zero without object motions; None where a known motion replaced them all)
+    #: X' - X (None without object motions: no masks, or a known motion replacing them all)
     object_displacement: torch.Tensor | None = None
 
 
@@ -201,7 +201,7 @@ def pair_geometry(depth: torch.Tensor, source: torch.Tensor, intr_n: torch.Tenso
     the predicted camera motion, after the predicted object motions (``camera_motion_gt``).
     """
     pts = G.backproject(depth, intr_n)
-    pts_obj = None
+    pts_obj = None  # frame t's points after the object motions, where there are any
     if known_cam1_from_cam0 is not None:
         moved = G.transform_points(known_cam1_from_cam0, pts)
     else:
@@ -212,10 +212,10 @@ def pair_geometry(depth: torch.Tensor, source: torch.Tensor, intr_n: torch.Tenso
                 b, k = trans.shape[:2]
                 trans = _to_resolution(trans.flatten(1, 2), depth.shape[-2:]).view(b, k, 3, *depth.shape[-2:])
             pts_obj = G.apply_object_motions(pts, masks, motion.obj_rot, trans, motion.obj_pivot, cfg.pivot_mode)
-        else:
-            pts_obj = pts
-        moved = (G.transform_points(camera_cam1_from_cam0, pts_obj) if camera_cam1_from_cam0 is not None
-                 else G.rigid_transform(pts_obj, motion.cam_rot, motion.cam_trans, motion.cam_pivot, cfg.pivot_mode))
+        before_camera = pts if pts_obj is None else pts_obj
+        moved = (G.transform_points(camera_cam1_from_cam0, before_camera) if camera_cam1_from_cam0 is not None
+                 else G.rigid_transform(before_camera, motion.cam_rot, motion.cam_trans, motion.cam_pivot,
+                                        cfg.pivot_mode))
     flow, coords, w_z, in_front = G.flow_from_points(moved, pts, intr_n)
     warped, inside = G.warp_backward(source, coords)
     in_front = in_front.to(inside.dtype)

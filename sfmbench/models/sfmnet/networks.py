@@ -332,21 +332,16 @@ class MotionNet(nn.Module):
                                         nonlinearity="leaky_relu")
                 if m.bias is not None:
                     nn.init.zeros_(m.bias)
-        # "mask_pooled" object motions: per pixel and object the 7 raw motion parameters
-        # (zero at the start like the global head; built last, so the other layers' random
-        # initialisation is the same as without it)
+        # the per-pixel object heads, per pixel and object: "mask_pooled" the 7 raw motion
+        # parameters, "dense_translation" a residual translation (raw units); zero at the start
+        # like the global head, and built last, so the other layers' random initialisation is
+        # the same as without them
         self.object_motion_map = None
-        if self.k and cfg.object_motion_head == "mask_pooled":
-            self.object_motion_map = nn.Conv2d(widths[0], self.k * 7, 1)
+        per_pixel = {"mask_pooled": 7, "dense_translation": 3}.get(cfg.object_motion_head)
+        if self.k and per_pixel:
+            self.object_motion_map = nn.Conv2d(widths[0], self.k * per_pixel, 1)
             nn.init.zeros_(self.object_motion_map.weight)
             nn.init.zeros_(self.object_motion_map.bias)
-        # "dense_translation": per pixel and object a residual translation (raw units, zero at
-        # the start, built last for the same reason)
-        self.object_translation_map = None
-        if self.k and cfg.object_motion_head == "dense_translation":
-            self.object_translation_map = nn.Conv2d(widths[0], self.k * 3, 1)
-            nn.init.zeros_(self.object_translation_map.weight)
-            nn.init.zeros_(self.object_translation_map.bias)
         self.register_buffer("translation_prior", torch.tensor(cfg.translation_prior_m, dtype=torch.float32))
 
     def mask_logit_factor(self, step: int) -> float:
@@ -366,7 +361,7 @@ class MotionNet(nn.Module):
             raw = self.motion_head(self.fc(bottom.mean(dim=(2, 3)))).view(b, self.n_motions, 7)
         masks = (torch.sigmoid(self.mask_head(feats[0]) * self.mask_logit_factor(step)) if self.k
                  else pair.new_zeros(b, 0, h, w))
-        if self.object_motion_map is not None:
+        if self.object_motion_map is not None and cfg.object_motion_head == "mask_pooled":
             per_pixel = self.object_motion_map(feats[0]).view(b, self.k, 7, h, w)
             raw = torch.cat([raw[:, :1], mask_pooled(per_pixel, masks)], dim=1)
         sines = (cfg.rotation_scale * raw[..., 0:3]).clamp(-1.0, 1.0)
@@ -375,8 +370,9 @@ class MotionNet(nn.Module):
         trans = scale * raw[..., 3:6]
         trans = torch.cat([trans[:, :1] + self.translation_prior.to(pair.dtype), trans[:, 1:]], dim=1)
         obj_trans = trans[:, 1:]
-        if self.object_translation_map is not None:  # (B, K, 3, H, W): global + per-pixel residual
-            residual = self.object_translation_map(feats[0]).view(b, self.k, 3, h, w)
+        if self.object_motion_map is not None and cfg.object_motion_head == "dense_translation":
+            # (B, K, 3, H, W): global + per-pixel residual
+            residual = self.object_motion_map(feats[0]).view(b, self.k, 3, h, w)
             obj_trans = obj_trans[..., None, None] + cfg.object_translation_scale * residual
         pivot_z = F.softplus(raw[..., 6]) + PIVOT_DEPTH_OFFSET_M  # (B, M)
         if self.pivot_heat is not None:
