@@ -84,6 +84,7 @@ _STEREO_LOSS_USES = "stereo pairs in the loss (known baseline)"
 _DENSE_OVERRIDES = {"object_motion_head": "dense_translation",
                     "weights": {"object_motion_sparsity": 1e-2, "object_motion_smooth": 1e-3}}
 _DENSE = "object translations per pixel, sparse and smooth"
+_CAMFRAME = "object motions relative to the camera"
 
 
 def _ablation(variant: str, what: str, **overrides) -> tuple[str, dict, str]:
@@ -144,6 +145,7 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_nomasks_batch8_margin": _ablation("seq_nomasks", "batch 8; auto-masking with a 10 % margin", batch_size=8,
                                            auto_mask_margin=0.1),
     "seq_nomasks_batch8": _ablation("seq_nomasks", "batch 8", batch_size=8),
+    "seq_nomasks_wide": _ablation("seq_nomasks", "structure net widths 16..256", structure_widths=(16, 32, 64, 128, 256)),
     "seq_nomasks_structure_coords": _ablation("seq_nomasks", "image row as a fourth input of the structure net",
                                               structure_coords=True),
     "seq_nomasks_egosup": ("sfmnet_seq_nomasks", {"mode": "egomotion", "overrides": _NO_PRIOR},
@@ -176,6 +178,23 @@ RUNS: dict[str, tuple[str, dict, str]] = {
         "seq_masks", f"{_DENSE} (x 10); masks start at 0.73", mask_init_logit=1.0,
         **{**_DENSE_OVERRIDES, "weights": {"object_motion_sparsity": 0.1, "object_motion_smooth": 1e-2}}),
     "seq_masks_gtcam_plain_dense": _gtcam("seq_masks", f"{_PLAIN}; {_DENSE}", _GTCAM_PLAIN, **_DENSE_OVERRIDES),
+    # object motions relative to the camera (zero output: the object rides along with the
+    # camera), the masks starting low because at zero output they now hold pixels still
+    "seq_masks_camframe": _ablation("seq_masks", f"{_CAMFRAME}; masks start at 0.047", object_motion_frame="camera",
+                                    mask_init_logit=-3.0),
+    "seq_masks_camframe_m2": _ablation("seq_masks", f"{_CAMFRAME}; masks start at 0.12", object_motion_frame="camera",
+                                       mask_init_logit=-2.0),
+    # ... with the object translations held near zero (riding along) unless masked pixels pay
+    "seq_masks_camframe_l1": _ablation("seq_masks", f"{_CAMFRAME}; masks start at 0.12; object translation L1 1e-2",
+                                       object_motion_frame="camera", mask_init_logit=-2.0,
+                                       weights={"object_translation_l1": 1e-2}),
+    "seq_masks_camframe_pooled_l1": _ablation(
+        "seq_masks", f"{_CAMFRAME}, mask-pooled from per-pixel estimates; masks start at 0.12; object translation L1 "
+        "1e-2", object_motion_frame="camera", object_motion_head="mask_pooled", mask_init_logit=-2.0,
+        weights={"object_translation_l1": 1e-2}),
+    "seq_masks_camframe_l1x10": _ablation("seq_masks", f"{_CAMFRAME}; masks start at 0.12; object translation L1 0.1",
+                                          object_motion_frame="camera", mask_init_logit=-2.0,
+                                          weights={"object_translation_l1": 0.1}),
 }
 
 

@@ -120,6 +120,31 @@ def test_zero_object_mask_leaves_camera_only_flow():
     np.testing.assert_allclose(moved.numpy(), direct.numpy(), atol=1e-12)
 
 
+def test_object_motions_blend_away_from_a_given_base():
+    b, k = 2, 2
+    points, rot_k, t_k, p_k = _objects(b, k)
+    base = points + torch.randn_like(points)
+    masks = torch.rand(b, k, H, W, dtype=torch.float64)
+    # no mask: each pixel stays at its base point
+    assert torch.equal(G.apply_object_motions(points, torch.zeros_like(masks), rot_k, t_k, p_k, base=base), base)
+    # a full mask of object 0 gives that motion of the points, whatever the base
+    full = torch.zeros_like(masks)
+    full[:, 0] = 1.0
+    torch.testing.assert_close(G.apply_object_motions(points, full, rot_k, t_k, p_k, base=base),
+                               G.rigid_transform(points, rot_k[:, 0], t_k[:, 0], p_k[:, 0]), rtol=0, atol=1e-12)
+    # fractional masks: B + sum_k m_k (M_k(X) - B), by hand
+    by_hand = base.clone()
+    for i in range(k):
+        by_hand = by_hand + masks[:, i : i + 1] * (G.rigid_transform(points, rot_k[:, i], t_k[:, i], p_k[:, i]) - base)
+    torch.testing.assert_close(G.apply_object_motions(points, masks, rot_k, t_k, p_k, base=base), by_hand,
+                               rtol=0, atol=1e-12)
+    # the base defaults to the points themselves
+    torch.testing.assert_close(G.apply_object_motions(points, masks, rot_k, t_k, p_k, base=points),
+                               G.apply_object_motions(points, masks, rot_k, t_k, p_k), rtol=0, atol=0)
+    with pytest.raises(ValueError, match="base"):
+        G.apply_object_motions(points, masks, rot_k, t_k, p_k, base=base[..., :-1])
+
+
 def test_per_pixel_object_translation_moves_each_point_by_its_own_vector():
     b, k = 2, 2
     points, rot_k, t_k, p_k = _objects(b, k)

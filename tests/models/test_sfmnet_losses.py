@@ -273,6 +273,97 @@ def test_object_motion_regularisers_take_the_displacement_in_camera_translations
         make_config("cpu_small", "seq_nomasks", weights={"object_motion_sparsity": 0.1})
 
 
+def test_object_translation_l1_is_in_camera_translations(street):
+    from sfmbench.models.sfmnet.config import make_config
+
+    w = {"object_translation_l1": 0.4, "smooth_mask": 0.0, "smooth_disp_edge": 0.0}
+    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, multi_scale=False, min_reprojection=False, weights=w)
+    batch = _batch(SequencePairs([street], H, W))
+    cam = torch.eye(4, dtype=torch.float64)[None].clone()
+    cam[0, 2, 3] = -2.0  # the camera drives 2 m forward
+    still = helpers.camera_motion(cam, H, W, k=3)
+    assert L.sfmnet_losses(cfg, batch, [batch["depth_t"]], still)[1]["object_translation_l1"] == 0.0
+    # L1 norms 1, 3 and 0 m: mean 4/3 m, in units of the 2 m camera translation 2/3
+    trans = torch.tensor([[[1.0, 0.0, 0.0], [0.0, -2.0, 1.0], [0.0, 0.0, 0.0]]], dtype=torch.float64, requires_grad=True)
+    moving = type(still)(**{**still.__dict__, "obj_trans": trans})
+    total, terms, _ = L.sfmnet_losses(cfg, batch, [batch["depth_t"]], moving)
+    assert terms["object_translation_l1"] == pytest.approx(2.0 / 3.0, rel=1e-12)
+    # masks of zeros: the photometric term does not see the object motions, so the gradient is
+    # the term's own: weight x sign / (K x |t_cam|)
+    (grad,) = torch.autograd.grad(total, trans)
+    np.testing.assert_allclose(grad.numpy(), 0.4 * np.sign(trans.detach().numpy()) / (3 * 2.0), atol=1e-12)
+    # a translation per pixel: the mean over the pixels too
+    field = torch.zeros(1, 3, 3, H, W, dtype=torch.float64)
+    field[:, 0, 0, :, : W // 4] = 4.0   # 4 m on a quarter of the pixels of object 0: 1 m on average
+    dense = make_config("cpu_small", "seq_masks", height=H, width=W, multi_scale=False, min_reprojection=False,
+                        object_motion_head="dense_translation", weights=w)
+    terms = L.sfmnet_losses(dense, batch, [batch["depth_t"]], type(still)(**{**still.__dict__, "obj_trans": field}))[1]
+    assert terms["object_translation_l1"] == pytest.approx(1.0 / 3.0 / 2.0, rel=1e-12)
+    with pytest.raises(ValueError, match="seq_masks"):
+        make_config("cpu_small", "seq_nomasks", weights={"object_translation_l1": 0.1})
+
+
+def test_object_motions_relative_to_the_camera(street):
+    """object_motion_frame="camera": a mask with the zero object motion holds its pixels still
+    whatever the depth; in general the result equals the scene frame's with C^-1 M_k."""
+    from sfmbench.models.sfmnet import geometry as G
+    from sfmbench.models.sfmnet.config import make_config
+
+    cam_cfg = make_config("cpu_small", "seq_masks", height=H, width=W, object_motion_frame="camera")
+    scene_cfg = make_config("cpu_small", "seq_masks", height=H, width=W)
+    batch = _batch(SequencePairs([street], H, W))
+    depth, source, intr = batch["depth_t"].clone().requires_grad_(), batch["image_t1"], batch["intr_n"]
+    cam = torch.eye(4, dtype=torch.float64)[None].clone()
+    cam[0, :3, :3] = G.euler_sines_to_rotmat(torch.tensor([[0.02, -0.05, 0.01]], dtype=torch.float64))
+    cam[0, :3, 3] = torch.tensor([0.1, -0.05, -0.8], dtype=torch.float64)
+    still = helpers.camera_motion(cam, H, W, k=2)
+    # no mask: the camera-only flow, as in the scene frame and in seq_nomasks
+    nomasks = make_config("cpu_small", "seq_nomasks", height=H, width=W)
+    camera_only = L.pair_geometry(depth, source, intr, nomasks, helpers.camera_motion(cam, H, W))
+    geo = L.pair_geometry(depth, source, intr, cam_cfg, still)
+    torch.testing.assert_close(geo.flow, camera_only.flow, rtol=0, atol=1e-12)
+    assert float(geo.object_displacement.detach().abs().max()) < 1e-12
+    # a full mask with the zero object motion: no flow, the identity warp, no depth gradient
+    masks = torch.zeros(1, 2, H, W, dtype=torch.float64)
+    masks[:, 0] = 1.0
+    riding = type(still)(**{**still.__dict__, "masks": masks})
+    geo = L.pair_geometry(depth, source, intr, cam_cfg, riding)
+    assert float(geo.flow.detach().abs().max()) < 1e-9
+    torch.testing.assert_close(geo.warped, source, rtol=0, atol=1e-9)
+    (grad,) = torch.autograd.grad(geo.warped.sum() + geo.flow.sum(), depth)
+    assert float(grad.abs().max()) < 1e-9
+    # X' - X of that pixel: C^-1 (X) - X, the camera motion undone
+    pts = G.backproject(depth.detach(), intr)
+    undone = G.transform_points(G.invert_motion(cam), pts) - pts
+    torch.testing.assert_close(geo.object_displacement.detach(), undone, rtol=0, atol=1e-9)
+    # random masks and object motions: the scene frame with the object motions C^-1 M_k
+    gen = torch.Generator().manual_seed(0)
+    masks = torch.rand(1, 2, H, W, dtype=torch.float64, generator=gen)
+    rot_k = G.euler_sines_to_rotmat(torch.rand(1, 2, 3, dtype=torch.float64, generator=gen) * 0.2)
+    t_k = torch.randn(1, 2, 3, dtype=torch.float64, generator=gen)
+    p_k = torch.randn(1, 2, 3, dtype=torch.float64, generator=gen) + torch.tensor([0.0, 0.0, 8.0], dtype=torch.float64)
+    r_c, t_c = cam[:, None, :3, :3], cam[:, None, :3, 3]
+    r_ct = r_c.transpose(-1, -2)
+    scene_rot = r_ct @ rot_k
+    scene_t = (r_ct @ (p_k + t_k - t_c).unsqueeze(-1)).squeeze(-1) - p_k
+    moving = type(still)(**{**still.__dict__, "masks": masks, "obj_rot": rot_k, "obj_trans": t_k, "obj_pivot": p_k})
+    as_scene = type(still)(**{**moving.__dict__, "obj_rot": scene_rot, "obj_trans": scene_t})
+    geo_c = L.pair_geometry(depth.detach(), source, intr, cam_cfg, moving)
+    geo_s = L.pair_geometry(depth.detach(), source, intr, scene_cfg, as_scene)
+    torch.testing.assert_close(geo_c.flow, geo_s.flow, rtol=0, atol=1e-9)
+    torch.testing.assert_close(geo_c.object_displacement, geo_s.object_displacement, rtol=0, atol=1e-9)
+    # the true camera motion in the loss (camera_motion_gt) takes the same path
+    no_camera = type(still)(**{**moving.__dict__, "cam_rot": torch.eye(3, dtype=torch.float64)[None],
+                               "cam_trans": torch.zeros(1, 3, dtype=torch.float64)})
+    geo_gt = L.pair_geometry(depth.detach(), source, intr, cam_cfg, no_camera, camera_cam1_from_cam0=cam)
+    torch.testing.assert_close(geo_gt.flow, geo_c.flow, rtol=0, atol=1e-9)
+    torch.testing.assert_close(geo_gt.object_displacement, geo_c.object_displacement, rtol=0, atol=1e-9)
+    with pytest.raises(ValueError, match="seq_masks"):
+        make_config("cpu_small", "seq_nomasks", object_motion_frame="camera")
+    with pytest.raises(ValueError, match="object_motion_frame"):
+        make_config("cpu_small", "seq_masks", object_motion_frame="world")
+
+
 def test_out_of_view_pixels_count_unless_masked(street):
     """mask_out_of_view=True drops the pixels whose warp leaves the source; False keeps every
     pixel in front of the camera with its border-padded sample (monodepth2)."""

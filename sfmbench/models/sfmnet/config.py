@@ -44,6 +44,7 @@ STRUCTURE_SHAPE_FIELDS = ("height", "width", "structure_widths", "depth_head", "
                           "min_depth_m", "max_depth_m", "structure_coords")
 POSE_NETS = ("unet_fc", "conv_encoder", "corr_encoder")
 OBJECT_MOTION_HEADS = ("global", "mask_pooled", "dense_translation")
+OBJECT_MOTION_FRAMES = ("scene", "camera")
 
 
 @dataclass(frozen=True)
@@ -79,6 +80,14 @@ class LossWeights:
     #: error; off in the presets
     object_motion_sparsity: float = 0.0
     object_motion_smooth: float = 0.0
+    #: seq_masks: L1 norm of each predicted object translation t_k (metres, mean over the objects
+    #: and, for per-pixel translations, the pixels) divided by the norm of the pair's camera
+    #: translation (no gradient through it): the object motions stay at their zero (a static
+    #: object, or with ``object_motion_frame="camera"`` one that rides along with the camera)
+    #: unless their masked pixels pay for moving; it keeps them from learning a copy of the
+    #: camera motion, which lowers the loss a little on every pixel while the masks are spread
+    #: evenly; off in the presets
+    object_translation_l1: float = 0.0
     #: forward-backward depth consistency |d_t + W_t - d_t+1(x + U, y + V)| (metres)
     fb_consistency: float = 0.0
     depth_sup: float = 0.0
@@ -189,6 +198,16 @@ class SfMNetConfig:
     #: masks even (0.05); with the masks starting at 0.73 the field took over the heading (17 deg
     #: off; 0.412, and 0.453 with 10 x the weights)
     object_motion_head: str = "global"
+    #: what seq_masks' predicted object motion M_k is relative to: "scene" - the paper's form, M_k
+    #: moves frame t's points before the camera motion C, X'' = C(X + sum_k m_k (M_k(X) - X)), so
+    #: the network's zero output is a static object; "camera" - M_k maps frame t's points into
+    #: frame t+1's camera directly, X'' = C(X) + sum_k m_k (M_k(X) - C(X)) (the scene form with
+    #: the object motion C^-1 M_k), so the zero output is an object that rides along with the
+    #: camera and keeps its place in the image, as a vehicle driving ahead in the ego lane at the
+    #: camera's speed does: a mask on such a vehicle lowers the photometric error from the first
+    #: step, before any object motion has been learned, and the warp of a fully masked pixel no
+    #: longer depends on its depth, so the loss stops pushing the vehicle far away
+    object_motion_frame: str = "scene"
     pivot_mode: PivotMode = PivotMode.ABOUT_PIVOT
     #: predict a pivot for the camera motion too (the paper does; it only re-parameterises t)
     camera_pivot: bool = False
@@ -344,7 +363,13 @@ class SfMNetConfig:
         if self.object_motion_head != "global" and self.variant is not Variant.SEQ_MASKS:
             raise ValueError(f"object_motion_head={self.object_motion_head!r} applies to seq_masks (the variant with "
                              f"object motions), not {self.variant.value}")
-        field_terms = [n for n in ("object_motion_sparsity", "object_motion_smooth") if getattr(self.weights, n) > 0]
+        if self.object_motion_frame not in OBJECT_MOTION_FRAMES:
+            raise ValueError(f"object_motion_frame must be one of {OBJECT_MOTION_FRAMES}, got {self.object_motion_frame!r}")
+        if self.object_motion_frame != "scene" and self.variant is not Variant.SEQ_MASKS:
+            raise ValueError(f"object_motion_frame={self.object_motion_frame!r} applies to seq_masks (the variant with "
+                             f"object motions), not {self.variant.value}")
+        field_terms = [n for n in ("object_motion_sparsity", "object_motion_smooth", "object_translation_l1")
+                       if getattr(self.weights, n) > 0]
         if field_terms and self.variant is not Variant.SEQ_MASKS:
             raise ValueError(f"weights {field_terms} regularise the object motions, which only seq_masks has "
                              f"(variant {self.variant.value})")

@@ -166,15 +166,24 @@ def rigid_transform(points: torch.Tensor, rot: torch.Tensor, trans: torch.Tensor
 
 
 def apply_object_motions(points: torch.Tensor, masks: torch.Tensor, rot: torch.Tensor, trans: torch.Tensor,
-                         pivot: torch.Tensor, mode: PivotMode = PivotMode.ABOUT_PIVOT) -> torch.Tensor:
-    """X' = X + sum_k m_k (M_k(X) - X).
+                         pivot: torch.Tensor, mode: PivotMode = PivotMode.ABOUT_PIVOT,
+                         base: torch.Tensor | None = None) -> torch.Tensor:
+    """X' = B + sum_k m_k (M_k(X) - B), with B = X unless ``base`` is given.
 
     points (B, 3, H, W); masks (B, K, H, W) in [0, 1]; rot (B, K, 3, 3); trans (B, K, 3), or
     (B, K, 3, H, W) for a translation per pixel (``object_motion_head="dense_translation"``:
-    M_k(X) = R_k (X - p_k) [+ p_k] + t_k(x)); pivot (B, K, 3). K = 0 returns the points unchanged.
+    M_k(X) = R_k (X - p_k) [+ p_k] + t_k(x)); pivot (B, K, 3). K = 0 returns the base unchanged.
+    ``base`` (B, 3, H, W): what a pixel outside every mask becomes; the paper's form is B = X
+    (the object motions act before the camera motion); ``object_motion_frame="camera"`` passes
+    the camera-moved points, B = C(X), so that M_k maps frame t's points into frame t+1's camera
+    directly (M_k = identity: the object rides along with the camera).
     """
     _check("points", points, 4, {1: 3})
     b, _, h, w = points.shape
+    if base is None:
+        base = points
+    elif base.shape != points.shape:
+        raise ValueError(f"base must have the points' shape {tuple(points.shape)}, got {tuple(base.shape)}")
     _check("masks", masks, 4, {0: b, 2: h, 3: w})
     k = masks.shape[1]
     _check("rot", rot, 4, {0: b, 1: k, 2: 3, 3: 3})
@@ -184,13 +193,13 @@ def apply_object_motions(points: torch.Tensor, masks: torch.Tensor, rot: torch.T
     else:
         _check("trans", trans, 3, {0: b, 1: k, 2: 3})
     _check("pivot", pivot, 3, {0: b, 1: k, 2: 3})
-    out = points
+    out = base
     for i in range(k):
         if dense:
             moved = rigid_transform(points, rot[:, i], trans.new_zeros(b, 3), pivot[:, i], mode) + trans[:, i]
         else:
             moved = rigid_transform(points, rot[:, i], trans[:, i], pivot[:, i], mode)
-        out = out + masks[:, i : i + 1] * (moved - points)
+        out = out + masks[:, i : i + 1] * (moved - base)
     return out
 
 

@@ -201,27 +201,41 @@ def pair_geometry(depth: torch.Tensor, source: torch.Tensor, intr_n: torch.Tenso
     the predicted camera motion, after the predicted object motions (``camera_motion_gt``).
     """
     pts = G.backproject(depth, intr_n)
-    pts_obj = None  # frame t's points after the object motions, where there are any
+    displacement = None  # X' - X: what the object motions add before the camera motion
     if known_cam1_from_cam0 is not None:
         moved = G.transform_points(known_cam1_from_cam0, pts)
     else:
-        if motion.masks.shape[1]:
+        def camera(points: torch.Tensor) -> torch.Tensor:
+            if camera_cam1_from_cam0 is not None:
+                return G.transform_points(camera_cam1_from_cam0, points)
+            return G.rigid_transform(points, motion.cam_rot, motion.cam_trans, motion.cam_pivot, cfg.pivot_mode)
+
+        if not motion.masks.shape[1]:
+            moved = camera(pts)
+        else:
             masks = _to_resolution(motion.masks, depth.shape[-2:])
             trans = motion.obj_trans
             if trans.dim() == 5:  # a translation per pixel, resized like the masks
                 b, k = trans.shape[:2]
                 trans = _to_resolution(trans.flatten(1, 2), depth.shape[-2:]).view(b, k, 3, *depth.shape[-2:])
-            pts_obj = G.apply_object_motions(pts, masks, motion.obj_rot, trans, motion.obj_pivot, cfg.pivot_mode)
-        before_camera = pts if pts_obj is None else pts_obj
-        moved = (G.transform_points(camera_cam1_from_cam0, before_camera) if camera_cam1_from_cam0 is not None
-                 else G.rigid_transform(before_camera, motion.cam_rot, motion.cam_trans, motion.cam_pivot,
-                                        cfg.pivot_mode))
+            if cfg.object_motion_frame == "camera":
+                # X'' = C(X) + sum_k m_k (M_k(X) - C(X)): the same as the scene frame's form with
+                # the object motions C^-1 M_k (C is affine), so X' - X = R_c^T (X'' - C(X))
+                cam_only = camera(pts)
+                moved = G.apply_object_motions(pts, masks, motion.obj_rot, trans, motion.obj_pivot, cfg.pivot_mode,
+                                               base=cam_only)
+                rot_c = camera_cam1_from_cam0[:, :3, :3] if camera_cam1_from_cam0 is not None else motion.cam_rot
+                displacement = torch.einsum("bji,bjhw->bihw", rot_c, moved - cam_only)
+            else:
+                pts_obj = G.apply_object_motions(pts, masks, motion.obj_rot, trans, motion.obj_pivot, cfg.pivot_mode)
+                moved = camera(pts_obj)
+                displacement = pts_obj - pts
     flow, coords, w_z, in_front = G.flow_from_points(moved, pts, intr_n)
     warped, inside = G.warp_backward(source, coords)
     in_front = in_front.to(inside.dtype)
     valid = inside * in_front if cfg.mask_out_of_view else in_front
     return ScaleResult(flow=flow, coords=coords, w_z=w_z, valid=valid, warped=warped,
-                       object_displacement=None if pts_obj is None else pts_obj - pts)
+                       object_displacement=displacement)
 
 
 def _to_resolution(maps: torch.Tensor, hw: tuple[int, int]) -> torch.Tensor:
@@ -315,7 +329,9 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     resolution object displacement field of the t+1 source (``ScaleResult.object_displacement``)
     divided per pair by the norm of the camera translation used (predicted, or the true one with
     ``camera_motion_gt``; no gradient through it; at least ``MIN_CAMERA_TRANSLATION_M``):
-    :func:`sqrt_sparsity` and :func:`smoothness_l2_gradient` of it.
+    :func:`sqrt_sparsity` and :func:`smoothness_l2_gradient` of it. ``object_translation_l1``
+    (seq_masks) is the mean over pairs and objects (and pixels, for per-pixel translations) of
+    the L1 norm of the predicted object translation t_k in units of that camera translation.
 
     With ``cfg.photometric_upscale`` = u > 1 the batch's images are at u x the depth's
     resolution (a dataset built with ``upscale=u``): the finest photometric term warps them at
@@ -408,9 +424,15 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         terms["smooth_mask"] = torch.stack([smoothness_first_order(m) for m in masks_t]).mean()
     if w.mask_sparsity and masks_t:
         terms["mask_sparsity"] = torch.stack([m.mean() for m in masks_t]).mean()
+    if motion is not None and motion.masks.shape[1]:
+        # the norm of the pair's camera translation (B,), the unit of the object-motion terms
+        cam_norm = (gt_next[:, :3, 3] if gt_next is not None else motion.cam_trans).detach().norm(dim=1) \
+            .clamp_min(MIN_CAMERA_TRANSLATION_M)
+        if w.object_translation_l1:
+            l1 = motion.obj_trans.abs().sum(dim=2).flatten(1).mean(dim=1)  # (B,): mean over objects (and pixels)
+            terms["object_translation_l1"] = (l1 / cam_norm).mean()
     if (w.object_motion_sparsity or w.object_motion_smooth) and full.object_displacement is not None:
-        cam_t = (gt_next[:, :3, 3] if gt_next is not None else motion.cam_trans).detach()
-        field = full.object_displacement / cam_t.norm(dim=1).clamp_min(MIN_CAMERA_TRANSLATION_M).view(-1, 1, 1, 1)
+        field = full.object_displacement / cam_norm.view(-1, 1, 1, 1)
         if w.object_motion_sparsity:
             terms["object_motion_sparsity"] = sqrt_sparsity(field)
         if w.object_motion_smooth:
