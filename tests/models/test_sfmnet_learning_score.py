@@ -121,20 +121,54 @@ def test_runs_that_say_they_use_nothing_carry_no_motion_prior(bench):
                         "none; auto-masking off")
 
 
-def test_pose_benchmark_trains_without_the_sequence_presets_extras():
-    """benchmarks/sfmnet_pose_learning.py calls the loss without the training loop's schedule, so
-    the preset's auto-masking (and frame t-1) must be off in its configuration explicitly, as in
-    the conditions its recorded figures were measured in."""
+def _sibling(name: str):
+    """The benchmark script ``benchmarks/<name>.py``, which imports its sibling sfmnet_learning."""
     import sys
 
     folder = str(_PATH.parent)
-    sys.path.insert(0, folder)  # it imports its sibling script sfmnet_learning
+    sys.path.insert(0, folder)
     try:
-        spec = importlib.util.spec_from_file_location("sfmnet_pose_learning", _PATH.parent / "sfmnet_pose_learning.py")
+        spec = importlib.util.spec_from_file_location(name, _PATH.parent / f"{name}.py")
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
     finally:
         sys.path.remove(folder)
+    return module
+
+
+def test_photometric_push_summaries_known_values():
+    push = _sibling("sfmnet_photometric_push")
+    # pixels 0-2 moving, 3-5 static, pixel 5 not counted (out of view)
+    errors = {"pred": np.array([0.2, 0.3, 0.1, 0.1, 0.2, 9.0]),
+              "true": np.array([0.3, 0.2, 0.2, 0.05, 0.3, 9.0]),
+              "ident": np.array([0.25, 0.1, 0.1, 0.4, 0.1, 0.0])}
+    log_ratio = np.array([0.3, 0.6, 0.0, -0.2, 0.0, 5.0])
+    moving = np.array([True, True, True, False, False, False])
+    counted = np.array([True, True, True, True, True, False])
+    out = push.push_stats(errors, log_ratio, moving, counted)
+    mv, st = out["moving"], out["static"]
+    assert mv["n"] == 3 and st["n"] == 2
+    assert mv["err_pred"] == pytest.approx(0.2) and mv["err_true"] == pytest.approx(0.7 / 3)
+    assert mv["err_ident"] == pytest.approx(0.15)
+    assert mv["pred_below_true"] == pytest.approx(2 / 3)       # pixels 0 and 2
+    assert mv["ident_below_pred"] == pytest.approx(1 / 3)      # pixel 1 (a tie at pixel 2 is not below)
+    assert mv["ident_below_true"] == 1.0                        # 0.25 < 0.3, 0.1 < 0.2, 0.1 < 0.2
+    assert mv["log_ratio"] == pytest.approx(0.3)
+    assert st["pred_below_true"] == pytest.approx(0.5) and st["ident_below_pred"] == pytest.approx(0.5)
+    assert st["err_ident"] == pytest.approx(0.25) and st["log_ratio"] == pytest.approx(-0.1)
+    empty = push.push_stats(errors, log_ratio, moving, np.zeros(6, dtype=bool))
+    assert empty["moving"]["n"] == 0 and math.isnan(empty["moving"]["err_pred"])
+    with pytest.raises(ValueError, match="shape"):
+        push.push_stats(errors, log_ratio[:-1], moving, counted)
+    with pytest.raises(ValueError, match="exactly"):
+        push.push_stats({"pred": errors["pred"]}, log_ratio, moving, counted)
+
+
+def test_pose_benchmark_trains_without_the_sequence_presets_extras():
+    """benchmarks/sfmnet_pose_learning.py calls the loss without the training loop's schedule, so
+    the preset's auto-masking (and frame t-1) must be off in its configuration explicitly, as in
+    the conditions its recorded figures were measured in."""
+    module = _sibling("sfmnet_pose_learning")
     for pose_net in ("conv_encoder", "corr_encoder"):
         cfg = module.pose_config(pose_net)
         assert cfg.pose_net == pose_net and not cfg.auto_mask and not cfg.min_reprojection
