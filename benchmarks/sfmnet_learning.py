@@ -178,6 +178,14 @@ RUNS: dict[str, tuple[str, dict, str]] = {
         "seq_masks", f"{_DENSE} (x 10); masks start at 0.73", mask_init_logit=1.0,
         **{**_DENSE_OVERRIDES, "weights": {"object_motion_sparsity": 0.1, "object_motion_smooth": 1e-2}}),
     "seq_masks_gtcam_plain_dense": _gtcam("seq_masks", f"{_PLAIN}; {_DENSE}", _GTCAM_PLAIN, **_DENSE_OVERRIDES),
+    # the true moving-object masks in the loss (a diagnostic: can the object motions and the depth
+    # use a segmentation at all?), with each object's motion pooled under its mask, and also
+    # relative to the camera with the L1 of the object translations
+    "seq_masks_gtmasks_objpool": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True,
+                                                                    "object_motion_head": "mask_pooled"}},
+                                  "ground-truth moving-object masks in the loss; object motions mask-pooled"),
+    "seq_masks_gtmasks_global": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True}},
+                                 "ground-truth moving-object masks in the loss"),
     # object motions relative to the camera (zero output: the object rides along with the
     # camera), the masks starting low because at zero output they now hold pixels still
     "seq_masks_camframe": _ablation("seq_masks", f"{_CAMFRAME}; masks start at 0.047", object_motion_frame="camera",
@@ -192,6 +200,14 @@ RUNS: dict[str, tuple[str, dict, str]] = {
         "seq_masks", f"{_CAMFRAME}, mask-pooled from per-pixel estimates; masks start at 0.12; object translation L1 "
         "1e-2", object_motion_frame="camera", object_motion_head="mask_pooled", mask_init_logit=-2.0,
         weights={"object_translation_l1": 1e-2}),
+    # ... with per-pixel object translations (each pixel's residual gets its own gradient)
+    "seq_masks_camframe_dense_l1": _ablation(
+        "seq_masks", f"{_CAMFRAME}, translations per pixel; masks start at 0.12; object translation L1 1e-2",
+        object_motion_frame="camera", object_motion_head="dense_translation", mask_init_logit=-2.0,
+        weights={"object_translation_l1": 1e-2}),
+    "seq_masks_camframe_dense_l1_m1": _ablation(
+        "seq_masks", f"{_CAMFRAME}, translations per pixel; object translation L1 1e-2",
+        object_motion_frame="camera", object_motion_head="dense_translation", weights={"object_translation_l1": 1e-2}),
     "seq_masks_camframe_l1x10": _ablation("seq_masks", f"{_CAMFRAME}; masks start at 0.12; object translation L1 0.1",
                                           object_motion_frame="camera", mask_init_logit=-2.0,
                                           weights={"object_translation_l1": 0.1}),
@@ -221,27 +237,55 @@ def mask_stats(masks: list[np.ndarray | None], movings: list[np.ndarray | None])
             "mask_on_static": float(np.mean([a[~mv].mean() for a, mv in on])) if on else math.nan}
 
 
+def _moving_instances(root: Path, seq_name: str, frame_name: str) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """From sfmbench_gt (Nones where the frame has no file): the frame's instance ids (H, W)
+    int32 with those of bodies that do not move set to 0, and the magnitude of the true flow to
+    the next frame (H, W) in pixels (None where the file has no flow)."""
+    path = root / "sfmbench_gt" / seq_name / f"{frame_name}.npz"
+    if not path.is_file():
+        return None, None
+    with np.load(path) as z:
+        inst = z["instance_mask"].astype(np.int32)
+        moving = z["moving"] if "moving" in z else None
+        flow = np.linalg.norm(z["flow"], axis=-1) if "flow" in z else None
+    if moving is not None:
+        inst = np.where(np.isin(inst, [i for i, m in enumerate(moving) if m]) & (inst > 0), inst, 0)
+    return inst, flow
+
+
 def _moving_truth(root: Path, seq_name: str, frame_names: list[str]) -> tuple[list, list]:
-    """Per frame, from sfmbench_gt (None where a frame has no file): the moving-object pixels
-    (H, W) bool, and the magnitude of the true flow to the next frame (H, W) in pixels (None
-    where the file has no flow)."""
+    """Per frame (None where a frame has no file): the moving-object pixels (H, W) bool, and the
+    magnitude of the true flow (:func:`_moving_instances`)."""
     movings, flows = [], []
     for name in frame_names:
-        path = root / "sfmbench_gt" / seq_name / f"{name}.npz"
-        if not path.is_file():
-            movings.append(None)
-            flows.append(None)
-            continue
-        with np.load(path) as z:
-            inst = z["instance_mask"]
-            moving = z["moving"] if "moving" in z else None
-            flows.append(np.linalg.norm(z["flow"], axis=-1) if "flow" in z else None)
-        if moving is not None:
-            ids = [i for i, m in enumerate(moving) if m]
-            movings.append(np.isin(inst, ids) & (inst > 0))
-        else:
-            movings.append(inst > 0)
+        inst, flow = _moving_instances(root, seq_name, name)
+        movings.append(None if inst is None else inst > 0)
+        flows.append(flow)
     return movings, flows
+
+
+def with_moving_instances(sequences: list, root: Path) -> list:
+    """The sequences with each frame's ``instance_mask`` set to its moving instances from
+    sfmbench_gt (for the ``object_masks_gt`` diagnostic; frames load lazily as before; a frame
+    without a file keeps none)."""
+    from dataclasses import replace
+
+    from sfmbench.types import LazyFrames
+
+    def wrap(seq):
+        frames = seq.frames
+
+        def loader(i):
+            def load():
+                frame = frames[i]
+                inst, _ = _moving_instances(root, seq.name, frame.name)
+                return frame if inst is None else frame.with_(instance_mask=inst)
+            return load
+
+        names = frames.names if isinstance(frames, LazyFrames) else [f.name for f in frames]
+        return replace(seq, frames=LazyFrames([loader(i) for i in range(len(frames))], names))
+
+    return [wrap(seq) for seq in sequences]
 
 
 def _valid(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
@@ -520,8 +564,10 @@ def main(argv: list[str] | None = None) -> int:
                 cfg["steps"] = args.steps
                 if "warm_start" in cfg:
                     cfg["warm_start_steps"] = args.steps
-            run_method(f"sfmnet_{name}", model_name, cfg, uses, train_stereo if name.startswith("stereo") else train_seq,
-                       seed)
+            train_set = train_stereo if name.startswith("stereo") else train_seq
+            if config.get("overrides", {}).get("object_masks_gt"):
+                train_set = with_moving_instances(train_set, root)
+            run_method(f"sfmnet_{name}", model_name, cfg, uses, train_set, seed)
 
     layout = next(r["si_log"] for r in rows if r["method"] == "layout_prior")
     for r in rows:

@@ -260,6 +260,7 @@ class Supervision(str, enum.Enum):
     DEPTH = "depth"        # depth maps (e.g. Kinect)
     EGOMOTION = "egomotion"  # camera poses
     FLOW = "flow"          # optical flow
+    MASKS = "masks"        # moving-object instance masks
 
 
 @dataclass(frozen=True, eq=False)

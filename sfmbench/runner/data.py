@@ -237,9 +237,8 @@ def _view(seq: Sequence, keep: frozenset[str], stereo: bool) -> Sequence:
 
 
 def training_view(seq: Sequence, granted: frozenset[Supervision]) -> Sequence:
-    """The sequence with only the ground truth a row is granted (depth, poses, flow, stereo).
-
-    Instance masks never reach a method. Frames load lazily, so memory stays flat.
+    """The sequence with only the ground truth a row is granted (depth, poses, flow, stereo,
+    moving-object instance masks). Frames load lazily, so memory stays flat.
     """
     keep = set()
     if Supervision.DEPTH in granted:
@@ -248,6 +247,8 @@ def training_view(seq: Sequence, granted: frozenset[Supervision]) -> Sequence:
         keep.add("world_from_cam")
     if Supervision.FLOW in granted:
         keep.add("flow")
+    if Supervision.MASKS in granted:
+        keep.add("instance_mask")
     return _view(seq, frozenset(keep), Supervision.STEREO in granted)
 
 

@@ -61,8 +61,10 @@ def test_training_view_keeps_only_the_granted_ground_truth():
     both = D.training_view(seq, frozenset({Supervision.DEPTH, Supervision.STEREO}))
     assert both.frames[1].depth is not None and both.frames[1].world_from_cam is None
     assert both.right_frames is not None and both.baseline_m == 0.5 and both.right_frames[0].depth is not None
-    assert both.frames[0].instance_mask is None  # masks never reach a method
+    assert both.frames[0].instance_mask is None  # masks reach a method only when granted
     assert seq.frames[0].depth is not None       # the original is untouched
+    masks = D.training_view(seq, frozenset({Supervision.MASKS}))
+    assert masks.frames[0].instance_mask is not None and masks.frames[0].depth is None
 
 
 def test_prediction_view_keeps_sensor_inputs_only():

@@ -86,7 +86,9 @@ class LossWeights:
     #: object, or with ``object_motion_frame="camera"`` one that rides along with the camera)
     #: unless their masked pixels pay for moving; it keeps them from learning a copy of the
     #: camera motion, which lowers the loss a little on every pixel while the masks are spread
-    #: evenly; off in the presets
+    #: evenly. Off in the presets: with ``object_motion_frame="camera"``, 1e-2 held the object
+    #: translations at 0.000 m (fully self-supervised seq_masks, built-in streets, 1500 steps,
+    #: seed 0: 0.260) but the masks stayed even (0.04); 0.1 scored 0.316 (heading 4.9 deg off)
     object_translation_l1: float = 0.0
     #: forward-backward depth consistency |d_t + W_t - d_t+1(x + U, y + V)| (metres)
     fb_consistency: float = 0.0
@@ -104,6 +106,8 @@ class SfMNetConfig:
     height: int = 64
     width: int = 208
     # --- networks --------------------------------------------------------------------
+    #: the CPU preset's; twice the channels (16..256) did not help fully self-supervised
+    #: seq_nomasks on the built-in streets (1500 steps, seed 0: 0.259 against 0.262)
     structure_widths: tuple[int, ...] = (8, 16, 32, 64, 128)
     motion_widths: tuple[int, ...] = (8, 16, 32, 64, 128)
     fc_width: int = 128
@@ -206,7 +210,13 @@ class SfMNetConfig:
     #: camera and keeps its place in the image, as a vehicle driving ahead in the ego lane at the
     #: camera's speed does: a mask on such a vehicle lowers the photometric error from the first
     #: step, before any object motion has been learned, and the warp of a fully masked pixel no
-    #: longer depends on its depth, so the loss stops pushing the vehicle far away
+    #: longer depends on its depth, so the loss stops pushing the vehicle far away. Off in the
+    #: presets: fully self-supervised seq_masks on the built-in streets (1500 steps, seed 0) never
+    #: grew the masks on the vehicles (even 0.04 everywhere, with masks starting at 0.12) and
+    #: scored 0.260 against the preset's 0.271 (moving objects 0.420 against 0.418), the object
+    #: translations learning a copy of the static scene's motion (0.58 m towards the camera) unless
+    #: ``object_translation_l1`` held them (then 0.260, moving 0.444): on those vehicles the loss
+    #: prefers a too-far depth to holding the pixels still (benchmarks/sfmnet_photometric_push.py)
     object_motion_frame: str = "scene"
     pivot_mode: PivotMode = PivotMode.ABOUT_PIVOT
     #: predict a pivot for the camera motion too (the paper does; it only re-parameterises t)
@@ -288,6 +298,14 @@ class SfMNetConfig:
     #: so ``normalize_disparity`` is refused with it; every training pair needs ground-truth
     #: poses. Sequence variants only
     camera_motion_gt: bool = False
+    #: a diagnostic, not a self-supervised recipe: seq_masks' masks in the loss are the ground-truth
+    #: moving objects of frame t (its ``instance_mask``; mask k = the k-th moving instance by id,
+    #: those beyond K merged into the last: :func:`~.data.instance_channels`) in place of the
+    #: predicted ones, so the object motions learn on the true segmentation and the mask head gets
+    #: no training signal (the test masks are untrained). It answers whether SfM-Net's object
+    #: motions and depth can use a segmentation at all, apart from finding one. It is supervision
+    #: (the method names Supervision.MASKS); every training frame t needs an instance mask
+    object_masks_gt: bool = False
     #: ``min_reprojection``'s t-1 source: False - the motion net runs on (t-1, t) in time order
     #: and the inverse of its camera motion warps frame t-1 (no object motions: its masks sit
     #: on frame t-1's pixels); True - it runs on (t, t-1), so its masks sit on frame t's pixels
@@ -397,6 +415,8 @@ class SfMNetConfig:
         if self.camera_motion_gt and self.variant is Variant.STEREO:
             raise ValueError("camera_motion_gt applies to the sequence variants (the stereo variant's camera motion "
                              "is the known baseline already)")
+        if self.object_masks_gt and self.variant is not Variant.SEQ_MASKS:
+            raise ValueError(f"object_masks_gt replaces seq_masks' predicted masks; variant {self.variant.value} has none")
         if self.camera_motion_gt and self.weights.egomotion_sup:
             raise ValueError("camera_motion_gt replaces the predicted camera motion in the loss, so egomotion_sup "
                              "would supervise a motion that nothing uses; set weights.egomotion_sup=0")

@@ -66,6 +66,24 @@ def resize_depth(depth: np.ndarray | None, width: int, height: int) -> np.ndarra
     return _resize(d, width, height, nearest=True)
 
 
+def instance_channels(instance_mask: np.ndarray, k: int, width: int, height: int) -> np.ndarray:
+    """HxW instance ids (0 static, > 0 moving object, -1 unlabelled; :class:`~sfmbench.types.
+    Frame`) -> (k, height, width) float32 masks in {0, 1}: channel c holds the c-th moving
+    instance in ascending id order, the instances beyond k merged into the last channel;
+    resized by nearest neighbour. Unlabelled pixels count as static."""
+    if k < 1:
+        raise ValueError(f"need k >= 1 channels, got {k}")
+    ids = np.asarray(instance_mask)
+    if ids.ndim != 2:
+        raise ValueError(f"instance_mask must be HxW, got shape {ids.shape}")
+    small = _resize(ids.astype(np.float32), width, height, nearest=True)
+    found = [int(i) for i in np.unique(small) if i > 0]
+    out = np.zeros((k, height, width), np.float32)
+    for c, i in enumerate(found):
+        out[min(c, k - 1)][small == i] = 1.0
+    return out
+
+
 def resize_flow(flow: np.ndarray | None, width: int, height: int) -> np.ndarray:
     """HxWx2 pixels (NaN invalid) -> height x width x 2, vectors scaled with the image."""
     if flow is None:
@@ -112,13 +130,16 @@ class _PairDataset(Dataset):
     def _add(self, img0: np.ndarray, img1: np.ndarray, intr_n: np.ndarray, motion: np.ndarray | None,
              depth: np.ndarray | None, flow: np.ndarray | None,
              right: tuple[np.ndarray | None, np.ndarray | None] | None = None,
-             prev: tuple[np.ndarray | None, np.ndarray | None] | None = None) -> None:
+             prev: tuple[np.ndarray | None, np.ndarray | None] | None = None,
+             masks: np.ndarray | None = None) -> None:
         """``right``: (right image of frame t or None, right_from_left or None) for pairs that
         carry a stereo partner; ``prev``: (image of frame t-1 or None, tm1_from_t or None) for
-        pairs that carry the previous frame (every sample of a dataset has the same keys)."""
+        pairs that carry the previous frame; ``masks``: (K, height, width) moving-object masks of
+        frame t (:func:`instance_channels`) for pairs that carry them (every sample of a
+        dataset has the same keys)."""
         h, w = self.height, self.width
         ih, iw = h * self.upscale, w * self.upscale  # the images' resolution
-        extra = {}
+        extra = {} if masks is None else {"masks_t": masks}
         if prev is not None:
             img_p, motion_p = prev
             extra |= {"image_tm1": resize_image(img_p if img_p is not None else img1, iw, ih),
@@ -152,6 +173,8 @@ class _PairDataset(Dataset):
             extra = {"image_r": torch.from_numpy(s["image_r"]).permute(2, 0, 1).float() / 255.0,
                      "right_from_left": torch.from_numpy(s["right_from_left"]),
                      "stereo_valid": torch.tensor(float(s["stereo_valid"]))}
+        if "masks_t" in s:
+            extra["masks_t"] = torch.from_numpy(s["masks_t"])
         if "image_tm1" in s:
             extra |= {"image_tm1": torch.from_numpy(s["image_tm1"]).permute(2, 0, 1).float() / 255.0,
                       "prev_valid": torch.tensor(float(s["prev_valid"])),
@@ -175,11 +198,13 @@ class SequencePairs(_PairDataset):
     ``with_right``: each pair also carries the right camera's frame t and the rig transform
     (``image_r``, ``right_from_left``, ``stereo_valid``; see the module docstring).
     ``with_prev``: each pair also carries frame t-1 where the recording has it (``image_tm1``,
-    ``prev_valid``, ``tm1_from_t``, ``prev_cam_valid``).
+    ``prev_valid``, ``tm1_from_t``, ``prev_cam_valid``). ``masks_k`` > 0: each pair also carries
+    frame t's moving-object masks ``masks_t`` (K, height, width) from its ``instance_mask``
+    (:func:`instance_channels`), which every frame t must have.
     """
 
     def __init__(self, sequences: SequenceABC[Sequence], height: int, width: int, with_right: bool = False,
-                 with_prev: bool = False, upscale: int = 1):
+                 with_prev: bool = False, upscale: int = 1, masks_k: int = 0):
         super().__init__(height, width, upscale)
         for seq in sequences:
             intr_n = normalized_intrinsics(seq.intrinsics, width, height)
@@ -200,7 +225,16 @@ class SequencePairs(_PairDataset):
                 if with_prev:
                     f_p = seq.frames[predecessor[i]] if i in predecessor else None
                     prev = (None, None) if f_p is None else (f_p.image, relative_pose(f0, f_p))
-                self._add(f0.image, f1.image, intr_n, relative_pose(f0, f1), f0.depth, f0.flow, right, prev)
+                masks = None
+                if masks_k:
+                    if f0.instance_mask is None:
+                        from ...errors import DatasetError
+
+                        raise DatasetError(f"{seq.name}: frame {f0.name} has no instance mask, which object_masks_gt "
+                                           "needs for every frame t of a training pair (the built-in data keep them "
+                                           "in <root>/sfmbench_gt/<sequence>/<frame>.npz, key instance_mask)")
+                    masks = instance_channels(f0.instance_mask, masks_k, width, height)
+                self._add(f0.image, f1.image, intr_n, relative_pose(f0, f1), f0.depth, f0.flow, right, prev, masks)
 
 
 class StereoPairs(_PairDataset):
@@ -240,7 +274,7 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
       principal point ``cx -> w - 1 - cx``; ground-truth depth mirrored, flow mirrored with u negated;
       a right image (``image_r``) mirrored too, its rig transform ``S M S`` (the mirrored
       partner sits at -baseline along x); a previous frame (``image_tm1``) mirrored too, its
-      camera motion (``tm1_from_t``) ``S M S``;
+      camera motion (``tm1_from_t``) ``S M S``; moving-object masks (``masks_t``) mirrored;
     * stereo: the mirrored right image becomes the target and the mirrored left the source, so
       the source still sits at +baseline along x (``right_from_left`` unchanged); the target has
       no ground-truth depth then (zeros).
@@ -268,6 +302,8 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
             if "image_tm1" in sample:
                 out["image_tm1"] = flip(sample["image_tm1"])
                 out["tm1_from_t"] = _MIRROR_X @ sample["tm1_from_t"] @ _MIRROR_X
+            if "masks_t" in sample:
+                out["masks_t"] = flip(sample["masks_t"])
             flow = flip(sample["flow"]).clone()
             flow[0] = -flow[0]
             out["flow"] = flow
@@ -304,19 +340,21 @@ def pooled_images(batch: dict[str, torch.Tensor], factor: int) -> dict[str, torc
 
 def make_dataset(variant: str, sequences: SequenceABC[Sequence], height: int, width: int,
                  with_right: bool = False, with_prev: bool = False, upscale: int = 1,
-                 need_poses: bool = False) -> _PairDataset:
+                 need_poses: bool = False, masks_k: int = 0) -> _PairDataset:
     """Training pairs of ``variant``; ``with_right`` (sequence variants): pairs carry the right
     frame for a stereo loss term, and at least one sequence must have one; ``with_prev``
     (sequence variants): pairs carry frame t-1, and at least one pair must have it; ``upscale``:
     the images at that multiple of ``height`` x ``width`` (module docstring); ``need_poses``
     (the ``camera_motion_gt`` option): every pair, and its frame t-1 where it has one, must have
-    ground-truth poses."""
+    ground-truth poses; ``masks_k`` (the ``object_masks_gt`` option, sequence variants): pairs
+    carry frame t's moving-object masks (:class:`SequencePairs`)."""
     from ...errors import DatasetError
 
     if variant == "stereo":
         ds = StereoPairs(sequences, height, width, upscale=upscale)
     else:
-        ds = SequencePairs(sequences, height, width, with_right=with_right, with_prev=with_prev, upscale=upscale)
+        ds = SequencePairs(sequences, height, width, with_right=with_right, with_prev=with_prev, upscale=upscale,
+                           masks_k=masks_k)
     if len(ds) == 0:
         what = "stereo pairs (sequences with right_frames and baseline_m)" if variant == "stereo" else "consecutive frame pairs"
         raise DatasetError(f"no {what} in the {len(sequences)} training sequences given to SfM-Net ({variant})")

@@ -125,6 +125,9 @@ class _SfMNetMethod(Method):
             # the ground-truth camera motion in the loss (a diagnostic) is camera-motion supervision
             if self.net_config.camera_motion_gt:
                 self.supervision = (self.supervision - {Supervision.NONE}) | {Supervision.EGOMOTION}
+            # so are the ground-truth moving-object masks in the loss (segmentation supervision)
+            if self.net_config.object_masks_gt:
+                self.supervision = (self.supervision - {Supervision.NONE}) | {Supervision.MASKS}
 
     def config(self) -> dict[str, Any]:
         out: dict[str, Any] = {"name": self.name, "code_version": SFMNET_CODE_VERSION, "profile": self.profile, "mode": self.mode, "steps": self.steps,

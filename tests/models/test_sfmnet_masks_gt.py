@@ -1,0 +1,120 @@
+"""The ``object_masks_gt`` diagnostic: frame t's ground-truth moving-object masks replace
+seq_masks' predicted masks in the loss (the channels built from an instance mask, the pairs that
+carry them, their flip, the loss's use of them, the refusals, a short training run)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sfmbench_test_sfmnet as helpers
+import torch
+
+from sfmbench.errors import DatasetError
+from sfmbench.models.sfmnet import losses as L
+from sfmbench.models.sfmnet.config import make_config
+from sfmbench.models.sfmnet.data import SequencePairs, augment_pair, instance_channels
+from sfmbench.models.sfmnet.toy_scene import toy_street
+
+H, W = 32, 96
+
+
+def _with_instances(seq):
+    """The toy street with a made-up moving instance 4 on a block of every frame and instance 9
+    on a smaller one (the street has no instance masks of its own)."""
+    import dataclasses
+
+    def mask(frame):
+        m = np.zeros(frame.image.shape[:2], np.int32)
+        m[8:20, 10:40] = 4
+        m[2:6, 60:70] = 9
+        m[0, :] = -1  # unlabelled
+        return frame.with_(instance_mask=m)
+
+    return dataclasses.replace(seq, frames=[mask(f) for f in seq.frames])
+
+
+@pytest.fixture(scope="module")
+def street():
+    return toy_street(4, H, W, seed=5)
+
+
+def test_instance_channels_known_values():
+    ids = np.array([[0, 3, 3, -1],
+                    [5, 5, 0, 7],
+                    [0, 0, 7, 7]], np.int32)
+    two = instance_channels(ids, 2, 4, 3)
+    np.testing.assert_array_equal(two[0], ids == 3)               # the lowest id first
+    np.testing.assert_array_equal(two[1], (ids == 5) | (ids == 7))  # the rest merged into the last
+    three = instance_channels(ids, 3, 4, 3)
+    np.testing.assert_array_equal(three[2], ids == 7)
+    four = instance_channels(ids, 4, 4, 3)
+    assert four.dtype == np.float32 and four.shape == (4, 3, 4) and not four[3].any()  # no fourth object
+    # nearest-neighbour down-sampling of 2x2 blocks keeps each block's id
+    big = np.kron(ids, np.ones((2, 2), np.int32))
+    np.testing.assert_array_equal(instance_channels(big, 3, 4, 3), three)
+    assert not instance_channels(np.zeros((3, 4), np.int32), 2, 4, 3).any()  # all static
+    with pytest.raises(ValueError, match="k >= 1"):
+        instance_channels(ids, 0, 4, 3)
+    with pytest.raises(ValueError, match="HxW"):
+        instance_channels(ids[None], 2, 4, 3)
+
+
+def test_pairs_carry_frame_t_masks_and_flip_them(street):
+    seq = _with_instances(street)
+    ds = SequencePairs([seq], H, W, masks_k=3)
+    assert len(ds) == len(seq.frames) - 1
+    masks = ds[0]["masks_t"]
+    assert masks.shape == (3, H, W)
+    assert float(masks[0].sum()) == 12 * 30 and float(masks[1].sum()) == 4 * 10 and float(masks[2].sum()) == 0
+    assert "masks_t" not in SequencePairs([seq], H, W)[0]
+    flipped = augment_pair(ds[0], stereo=False, generator=torch.Generator().manual_seed(helpers.flipping_seed()))
+    torch.testing.assert_close(flipped["masks_t"], torch.flip(masks, dims=[-1]), rtol=0, atol=0)
+    with pytest.raises(DatasetError, match="instance mask"):
+        SequencePairs([street], H, W, masks_k=3)
+
+
+def test_the_loss_uses_the_true_masks_and_ignores_the_predicted_ones(street):
+    seq = _with_instances(street)
+    batch = {k: v.unsqueeze(0).double() for k, v in SequencePairs([seq], H, W, masks_k=3)[0].items()}
+    cam = batch["cam1_from_cam0"]
+    predicted = helpers.camera_motion(cam, H, W, k=3)
+    # object 0 (the block) moves 0.3 m sideways: only a mask on it changes the warp
+    trans = torch.zeros(1, 3, 3, dtype=torch.float64)
+    trans[0, 0, 0] = 0.3
+    predicted = type(predicted)(**{**predicted.__dict__, "obj_trans": trans,
+                                   "masks": torch.rand(1, 3, H, W, dtype=torch.float64)})
+    one_source = {"height": H, "width": W, "min_reprojection": False, "multi_scale": False}
+    oracle = make_config("cpu_small", "seq_masks", object_masks_gt=True, **one_source)
+    plain = make_config("cpu_small", "seq_masks", **one_source)
+    depth = [batch["depth_t"]]
+    _, terms, geo = L.sfmnet_losses(oracle, batch, depth, predicted, auto_mask=False)
+    by_hand = type(predicted)(**{**predicted.__dict__, "masks": batch["masks_t"]})
+    _, terms_hand, geo_hand = L.sfmnet_losses(plain, batch, depth, by_hand, auto_mask=False)
+    torch.testing.assert_close(geo.flow, geo_hand.flow, rtol=0, atol=0)
+    assert terms["photometric"] == terms_hand["photometric"]
+    # the block moves, the rest of the image has the camera-only flow
+    camera_only = L.pair_geometry(batch["depth_t"], batch["image_t1"], batch["intr_n"], plain,
+                                  helpers.camera_motion(cam, H, W))
+    block = batch["masks_t"][0, 0] > 0
+    assert float((geo.flow - camera_only.flow)[0, :, ~block].abs().max()) < 1e-12
+    assert float((geo.flow - camera_only.flow)[0, 0, block].abs().min()) > 0.1
+    with pytest.raises(ValueError, match="masks_t"):
+        L.sfmnet_losses(oracle, {k: v for k, v in batch.items() if k != "masks_t"}, depth, predicted)
+
+
+def test_configuration_refusals_and_a_short_run_that_names_the_supervision(street, tmp_path):
+    from sfmbench.models.sfmnet.method import SfMNetSeqMasks
+    from sfmbench.models.sfmnet.train import read_checkpoint, train
+    from sfmbench.types import Supervision
+
+    for variant in ("seq_nomasks", "stereo"):
+        with pytest.raises(ValueError, match="object_masks_gt"):
+            make_config("cpu_small", variant, object_masks_gt=True)
+    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, object_masks_gt=True, batch_size=2,
+                      object_motion_head="mask_pooled")
+    ckpt = read_checkpoint(train(cfg, [_with_instances(street)], tmp_path / "gt", seed=0, steps=2, progress=False))
+    assert '"object_masks_gt": true' in ckpt["config_json"]
+    assert all(np.isfinite(v) for v in ckpt["history"]["photometric"])
+    with pytest.raises(DatasetError, match="instance mask"):
+        train(cfg, [street], tmp_path / "none", seed=0, steps=1, progress=False)
+    method = SfMNetSeqMasks(overrides={"object_masks_gt": True})
+    assert method.supervision == frozenset({Supervision.MASKS})
