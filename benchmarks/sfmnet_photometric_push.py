@@ -9,7 +9,7 @@ auto-masking):
 
 * ``pred`` - the warp with the network's depth and motion (camera, and the object motions
   with their masks for ``seq_masks``; the true camera motion for a checkpoint trained with
-  it, ``camera_motion_gt``);
+  it, ``camera_motion_gt``, and the true masks for one trained with them, ``object_masks_gt``);
 * ``true`` - the same motion with the true depth in place of the predicted one, the true depth
   multiplied per image by the median of predicted over true depth (monocular depth is up to
   scale, and the motion was learned at the prediction's scale);
@@ -32,6 +32,7 @@ that holds pixels still lowers nothing. Usage::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
@@ -102,17 +103,21 @@ def collect(ckpt_path: Path, root: Path, split: str, max_drives: int | None) -> 
     net.load_state_dict(ckpt["model"])
     net.eval()
     seqs = list(load_dataset("kitti_raw", root, split=split))[:max_drives]
+    if cfg.object_masks_gt:  # trained on the true masks: its mask head is untrained, the true masks warp
+        seqs = sfmnet_learning.with_moving_instances(seqs, root)
     acc: dict[str, list] = {k: [] for k in (*ERRORS, "log_ratio", "moving", "counted")}
     for seq in seqs:
         pairs = consecutive_pairs(seq)
         movings, _ = sfmnet_learning._moving_truth(root, seq.name, [f.name for f in seq.frames])
-        ds = SequencePairs([seq], cfg.height, cfg.width)
+        ds = SequencePairs([seq], cfg.height, cfg.width, masks_k=cfg.k if cfg.object_masks_gt else 0)
         if len(ds) != len(pairs):
             raise SystemExit(f"{seq.name}: {len(ds)} training pairs for {len(pairs)} consecutive frame pairs")
         batch = torch.utils.data.default_collate([ds[n] for n in range(len(ds))])
         with torch.no_grad():
             depth = net.structure(batch["image_t"])[0]
             motion = net.motion(torch.cat([batch["image_t"], batch["image_t1"]], 1), batch["intr_n"], cfg.steps)
+            if cfg.object_masks_gt:
+                motion = dataclasses.replace(motion, masks=batch["masks_t"])
             gt = batch["depth_t"]
             has = gt > 0
             scale = torch.stack([torch.median(depth[b][has[b]] / gt[b][has[b]]) if has[b].any() else depth.new_tensor(1.0)

@@ -72,33 +72,40 @@ def test_pairs_carry_frame_t_masks_and_flip_them(street):
         SequencePairs([street], H, W, masks_k=3)
 
 
-def test_the_loss_uses_the_true_masks_and_ignores_the_predicted_ones(street):
-    seq = _with_instances(street)
-    batch = {k: v.unsqueeze(0).double() for k, v in SequencePairs([seq], H, W, masks_k=3)[0].items()}
-    cam = batch["cam1_from_cam0"]
-    predicted = helpers.camera_motion(cam, H, W, k=3)
-    # object 0 (the block) moves 0.3 m sideways: only a mask on it changes the warp
-    trans = torch.zeros(1, 3, 3, dtype=torch.float64)
-    trans[0, 0, 0] = 0.3
-    predicted = type(predicted)(**{**predicted.__dict__, "obj_trans": trans,
-                                   "masks": torch.rand(1, 3, H, W, dtype=torch.float64)})
-    one_source = {"height": H, "width": W, "min_reprojection": False, "multi_scale": False}
-    oracle = make_config("cpu_small", "seq_masks", object_masks_gt=True, **one_source)
-    plain = make_config("cpu_small", "seq_masks", **one_source)
-    depth = [batch["depth_t"]]
-    _, terms, geo = L.sfmnet_losses(oracle, batch, depth, predicted, auto_mask=False)
-    by_hand = type(predicted)(**{**predicted.__dict__, "masks": batch["masks_t"]})
-    _, terms_hand, geo_hand = L.sfmnet_losses(plain, batch, depth, by_hand, auto_mask=False)
-    torch.testing.assert_close(geo.flow, geo_hand.flow, rtol=0, atol=0)
-    assert terms["photometric"] == terms_hand["photometric"]
-    # the block moves, the rest of the image has the camera-only flow
-    camera_only = L.pair_geometry(batch["depth_t"], batch["image_t1"], batch["intr_n"], plain,
-                                  helpers.camera_motion(cam, H, W))
-    block = batch["masks_t"][0, 0] > 0
-    assert float((geo.flow - camera_only.flow)[0, :, ~block].abs().max()) < 1e-12
-    assert float((geo.flow - camera_only.flow)[0, 0, block].abs().min()) > 0.1
-    with pytest.raises(ValueError, match="masks_t"):
-        L.sfmnet_losses(oracle, {k: v for k, v in batch.items() if k != "masks_t"}, depth, predicted)
+def test_the_motion_net_uses_the_given_masks_for_its_output_and_its_pooling(street):
+    from sfmbench.models.sfmnet.networks import SfMNet, mask_pooled
+
+    torch.manual_seed(0)
+    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, object_masks_gt=True,
+                      object_motion_head="mask_pooled")
+    net = SfMNet(cfg).double()
+    torch.nn.init.normal_(net.motion.object_motion_map.weight)  # per-pixel motions that vary over the image
+    batch = {k: v.unsqueeze(0).double() for k, v in SequencePairs([_with_instances(street)], H, W, masks_k=3)[0].items()}
+    pair = torch.cat([batch["image_t"], batch["image_t1"]], dim=1)
+    given = batch["masks_t"]
+    out = net.motion(pair, batch["intr_n"], 0, given)
+    torch.testing.assert_close(out.masks, given, rtol=0, atol=0)
+    # the object translations are the per-pixel estimates pooled under the given masks
+    _, feats = net.motion.trunk(pair - 0.5)
+    per_pixel = net.motion.object_motion_map(feats[0]).view(1, 3, 7, H, W)
+    expected = cfg.object_translation_scale * mask_pooled(per_pixel, given)[..., 3:6]
+    torch.testing.assert_close(out.obj_trans, expected, rtol=1e-9, atol=1e-12)
+    assert not torch.allclose(net.motion(pair, batch["intr_n"], 0).obj_trans, out.obj_trans)  # the predicted masks pool otherwise
+    # every parameter stays in the graph of the loss (DistributedDataParallel needs a gradient for
+    # each), the mask head's too
+    train_cfg = make_config("cpu_small", "seq_masks", height=H, width=W, object_masks_gt=True,
+                            object_motion_head="mask_pooled", min_reprojection=False)
+    depths, motion, _, _ = net(batch["image_t"], batch["image_t1"], batch["intr_n"], 0, masks_t=given)
+    torch.testing.assert_close(motion.masks, given, rtol=0, atol=0)
+    total, _, _ = L.sfmnet_losses(train_cfg, batch, depths, motion)
+    total.backward()
+    assert [n for n, p in net.named_parameters() if p.grad is None] == []
+    # the pair (t-1, t) in time order keeps its own masks (on frame t-1's pixels)
+    _, _, _, motion_prev = net(batch["image_t"], batch["image_t1"], batch["intr_n"], 0, image_tm1=batch["image_t"],
+                               masks_t=given)
+    assert not torch.equal(motion_prev.masks, given)
+    with pytest.raises(ValueError, match="masks must be"):
+        net.motion(pair, batch["intr_n"], 0, given[:, :2])
 
 
 def test_configuration_refusals_and_a_short_run_that_names_the_supervision(street, tmp_path):

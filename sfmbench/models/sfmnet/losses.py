@@ -5,8 +5,6 @@ flow (B, 2, H, W) pixels (gt: NaN = invalid); transforms (B, 4, 4).
 """
 from __future__ import annotations
 
-import dataclasses
-
 from dataclasses import dataclass
 
 import torch
@@ -277,19 +275,6 @@ def min_reprojection_error(errors: list[torch.Tensor], valids: list[torch.Tensor
     return torch.where(any_valid, best, torch.zeros_like(best)), any_valid.to(errors[0].dtype)
 
 
-def _with_ground_truth_masks(batch: dict, motion):
-    """``object_masks_gt``: ``motion`` with the batch's ``masks_t`` (B, K, H, W) in place of its
-    predicted masks (the same shape)."""
-    if "masks_t" not in batch:
-        raise ValueError("object_masks_gt needs the ground-truth masks masks_t in the batch (a dataset built with "
-                         "masks_k=K)")
-    masks = batch["masks_t"].to(motion.masks.dtype)
-    if masks.shape != motion.masks.shape:
-        raise ValueError(f"object_masks_gt: batch masks_t {tuple(masks.shape)} should match the predicted masks "
-                         f"{tuple(motion.masks.shape)}")
-    return dataclasses.replace(motion, masks=masks)
-
-
 def _ground_truth_cameras(cfg: SfMNetConfig, batch: dict) -> tuple[torch.Tensor, torch.Tensor | None]:
     """``camera_motion_gt``: the batch's cam1_from_cam0 (B, 4, 4) and, with ``min_reprojection``,
     its tm1_from_t (B, 4, 4) (else None), after checking that every pair that counts has them."""
@@ -338,9 +323,8 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     With ``cfg.camera_motion_gt`` the batch's ground-truth camera motions replace the predicted
     ones: ``cam1_from_cam0`` for frame t+1, ``tm1_from_t`` for frame t-1 (``min_reprojection``),
     after the predicted object motions where the source has them; every pair needs them
-    (``cam_valid``, and ``prev_cam_valid`` where ``prev_valid``). With ``cfg.object_masks_gt``
-    the batch's ground-truth masks ``masks_t`` (B, K, H, W) replace the predicted ones (of the
-    pair (t, t+1), and of (t, t-1) with ``prev_pair_reversed``).
+    (``cam_valid``, and ``prev_cam_valid`` where ``prev_valid``). (``cfg.object_masks_gt``: the
+    training loop has the motion network use the batch's ``masks_t``, so ``motion`` carries them.)
 
     ``object_motion_sparsity`` and ``object_motion_smooth`` (seq_masks) regularise the full-
     resolution object displacement field of the t+1 source (``ScaleResult.object_displacement``)
@@ -374,10 +358,6 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         raise ValueError("min_reprojection needs image_tm1 and prev_valid in the batch (a dataset built with "
                          "with_prev=True) and the motion of the pair (t-1, t)")
     reversed_prev = with_prev and cfg.prev_pair_reversed
-    if cfg.object_masks_gt:
-        motion = _with_ground_truth_masks(batch, motion)
-        if reversed_prev:  # the pair (t, t-1) has its masks on frame t's pixels too
-            motion_prev = _with_ground_truth_masks(batch, motion_prev)
     use_auto_mask = cfg.auto_mask if auto_mask is None else auto_mask
     gt_next, gt_prev = _ground_truth_cameras(cfg, batch) if cfg.camera_motion_gt else (None, None)
     tm1_from_t = None

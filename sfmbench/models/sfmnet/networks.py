@@ -347,10 +347,15 @@ class MotionNet(nn.Module):
     def mask_logit_factor(self, step: int) -> float:
         return min(self.cfg.mask_logit_max, 1.0 + self.cfg.mask_logit_growth * float(step))
 
-    def forward(self, pair: torch.Tensor, intr_n: torch.Tensor, step: int = 0) -> MotionOutput:
+    def forward(self, pair: torch.Tensor, intr_n: torch.Tensor, step: int = 0,
+                masks: torch.Tensor | None = None) -> MotionOutput:
+        """``masks`` (B, K, H, W): used in place of the predicted masks, in the output and for
+        the mask pooling of ``object_motion_head="mask_pooled"`` (``object_masks_gt``)."""
         b, c, h, w = pair.shape
         if c != 6:
             raise ValueError(f"pair must be (B, 6, H, W), got {tuple(pair.shape)}")
+        if masks is not None and tuple(masks.shape) != (b, self.k, h, w):
+            raise ValueError(f"masks must be (B, K, H, W) = {(b, self.k, h, w)}, got {tuple(masks.shape)}")
         cfg = self.cfg
         bottom, feats = self.trunk(pair - 0.5) if self.trunk is not None else (None, None)
         if self.pose_encoder is not None:
@@ -359,8 +364,13 @@ class MotionNet(nn.Module):
             raw = self.motion_head(enc).mean(dim=(2, 3)).view(b, self.n_motions, 7)
         else:
             raw = self.motion_head(self.fc(bottom.mean(dim=(2, 3)))).view(b, self.n_motions, 7)
-        masks = (torch.sigmoid(self.mask_head(feats[0]) * self.mask_logit_factor(step)) if self.k
-                 else pair.new_zeros(b, 0, h, w))
+        predicted = (torch.sigmoid(self.mask_head(feats[0]) * self.mask_logit_factor(step)) if self.k
+                     else pair.new_zeros(b, 0, h, w))
+        if masks is None:
+            masks = predicted
+        else:
+            # the mask head stays in the graph (times zero), as DistributedDataParallel requires
+            masks = masks.to(pair.dtype) + 0.0 * predicted
         if self.object_motion_map is not None and cfg.object_motion_head == "mask_pooled":
             per_pixel = self.object_motion_map(feats[0]).view(b, self.k, 7, h, w)
             raw = torch.cat([raw[:, :1], mask_pooled(per_pixel, masks)], dim=1)
@@ -409,23 +419,27 @@ class SfMNet(nn.Module):
         self.motion = MotionNet(cfg) if cfg.variant.value != "stereo" else None
 
     def forward(self, image_t: torch.Tensor, image_t1: torch.Tensor | None, intr_n: torch.Tensor, step: int = 0,
-                depth_of_t1: bool = False, image_tm1: torch.Tensor | None = None):
+                depth_of_t1: bool = False, image_tm1: torch.Tensor | None = None,
+                masks_t: torch.Tensor | None = None):
         """Returns (depths of t per scale, motion output or None, depths of t+1 per scale or None,
         motion output of the previous pair or None: of (t-1, t) in time order, or of (t, t-1)
         with ``prev_pair_reversed``).
 
         ``image_tm1`` (B, 3, H, W): frame t-1, for the ``min_reprojection`` option (sequence
         variants); its pair goes through the same motion network here so that
-        DistributedDataParallel sees every use of the weights.
+        DistributedDataParallel sees every use of the weights. ``masks_t`` (B, K, H, W): masks on
+        frame t's pixels used in place of the predicted ones (``object_masks_gt``) by the pair
+        (t, t+1) and, with ``prev_pair_reversed``, by (t, t-1).
         """
         depths = self.structure(image_t)
         motion = motion_prev = None
         depths_t1 = None
         if self.motion is not None and image_t1 is not None:
-            motion = self.motion(torch.cat([image_t, image_t1], dim=1), intr_n, step)
+            motion = self.motion(torch.cat([image_t, image_t1], dim=1), intr_n, step, masks_t)
         if self.motion is not None and image_tm1 is not None:
             pair = [image_t, image_tm1] if self.cfg.prev_pair_reversed else [image_tm1, image_t]
-            motion_prev = self.motion(torch.cat(pair, dim=1), intr_n, step)
+            motion_prev = self.motion(torch.cat(pair, dim=1), intr_n, step,
+                                      masks_t if self.cfg.prev_pair_reversed else None)
         if depth_of_t1 and image_t1 is not None:
             depths_t1 = self.structure(image_t1)
         return depths, motion, depths_t1, motion_prev

@@ -265,7 +265,8 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
             batch = collate(samples, device)
             inputs = pooled_images(batch, config.photometric_upscale)  # the networks' resolution
             depths, motion, depths_t1, motion_prev = net(inputs["image_t"], inputs["image_t1"], batch["intr_n"], step,
-                                                         want_t1_depth, inputs.get("image_tm1"))
+                                                         want_t1_depth, inputs.get("image_tm1"),
+                                                         batch["masks_t"] if config.object_masks_gt else None)
             loss, terms, _ = sfmnet_losses(config, batch, depths, motion, depths_t1, motion_prev,
                                            auto_mask=auto_mask_on(config, step))
             if not math.isfinite(float(loss.detach())):
