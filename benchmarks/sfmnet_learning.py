@@ -184,6 +184,10 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_masks_gtmasks_objpool": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True,
                                                                     "object_motion_head": "mask_pooled"}},
                                   "ground-truth moving-object masks in the loss; object motions mask-pooled"),
+    "seq_masks_gtmasks_camframe_objpool": (
+        "sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True, "object_motion_head": "mask_pooled",
+                                           "object_motion_frame": "camera"}},
+        "ground-truth moving-object masks in the loss; object motions mask-pooled and relative to the camera"),
     "seq_masks_gtmasks_global": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True}},
                                  "ground-truth moving-object masks in the loss"),
     # object motions relative to the camera (zero output: the object rides along with the

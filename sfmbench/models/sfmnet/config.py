@@ -304,7 +304,11 @@ class SfMNetConfig:
     #: predicted ones, so the object motions learn on the true segmentation and the mask head gets
     #: no training signal (the test masks are untrained). It answers whether SfM-Net's object
     #: motions and depth can use a segmentation at all, apart from finding one. It is supervision
-    #: (the method names Supervision.MASKS); every training frame t needs an instance mask
+    #: (the method names Supervision.MASKS); every training frame t needs an instance mask.
+    #: Measured on the built-in streets (1500 steps, seed 0, no motion prior): with the global
+    #: head the object motions were learned (the lead vehicle's cancelling the camera's, the
+    #: oncoming ones towards the camera) and the moving pixels' photometric error fell from 0.22
+    #: to 0.13, but their depth only from 0.402 (seq_nomasks) to 0.370, still too far (+0.25)
     object_masks_gt: bool = False
     #: ``min_reprojection``'s t-1 source: False - the motion net runs on (t-1, t) in time order
     #: and the inverse of its camera motion warps frame t-1 (no object motions: its masks sit
