@@ -305,10 +305,12 @@ class SfMNetConfig:
     #: no training signal (the test masks are untrained). It answers whether SfM-Net's object
     #: motions and depth can use a segmentation at all, apart from finding one. It is supervision
     #: (the method names Supervision.MASKS); every training frame t needs an instance mask.
-    #: Measured on the built-in streets (1500 steps, seed 0, no motion prior): with the global
+    #: Measured on the built-in streets (1500 steps, seeds 0-2, no motion prior): with the global
     #: head the object motions were learned (the lead vehicle's cancelling the camera's, the
     #: oncoming ones towards the camera) and the moving pixels' photometric error fell from 0.22
-    #: to 0.13, but their depth only from 0.402 (seq_nomasks) to 0.370, still too far (+0.25)
+    #: to 0.13-0.15, but their depth scored 0.370 / 0.427 / 0.439 against seq_nomasks' 0.400-0.402,
+    #: still too far (log bias +0.25 / +0.32 / +0.32): a freely moving object's depth scale is
+    #: not observable from two frames
     object_masks_gt: bool = False
     #: ``min_reprojection``'s t-1 source: False - the motion net runs on (t-1, t) in time order
     #: and the inverse of its camera motion warps frame t-1 (no object motions: its masks sit
