@@ -179,8 +179,8 @@ RUNS: dict[str, tuple[str, dict, str]] = {
         **{**_DENSE_OVERRIDES, "weights": {"object_motion_sparsity": 0.1, "object_motion_smooth": 1e-2}}),
     "seq_masks_gtcam_plain_dense": _gtcam("seq_masks", f"{_PLAIN}; {_DENSE}", _GTCAM_PLAIN, **_DENSE_OVERRIDES),
     # the true moving-object masks in the loss (a diagnostic: can the object motions and the depth
-    # use a segmentation at all?), with each object's motion pooled under its mask, and also
-    # relative to the camera with the L1 of the object translations
+    # use a segmentation at all?): the mask-pooled head (each object's motion pooled under its
+    # mask), that head relative to the camera, and the preset's global head
     "seq_masks_gtmasks_objpool": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True,
                                                                     "object_motion_head": "mask_pooled"}},
                                   "ground-truth moving-object masks in the loss; object motions mask-pooled"),
