@@ -242,18 +242,18 @@ def mask_stats(masks: list[np.ndarray | None], movings: list[np.ndarray | None])
 
 
 def _moving_instances(root: Path, seq_name: str, frame_name: str) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """From sfmbench_gt (Nones where the frame has no file): the frame's instance ids (H, W)
-    int32 with those of bodies that do not move set to 0, and the magnitude of the true flow to
+    """From sfmbench_gt (Nones where the frame has no file): the frame's moving-object instance
+    ids (H, W) int32 (the generator's ``instance_mask``: k > 0 on moving body k only, 0 for static
+    surfaces, :func:`sfmbench.data.synth.gt.instance_mask`), and the magnitude of the true flow to
     the next frame (H, W) in pixels (None where the file has no flow)."""
-    path = root / "sfmbench_gt" / seq_name / f"{frame_name}.npz"
+    from sfmbench.runner.scoring import SYNTH_GT_FOLDER
+
+    path = root / SYNTH_GT_FOLDER / seq_name / f"{frame_name}.npz"
     if not path.is_file():
         return None, None
     with np.load(path) as z:
         inst = z["instance_mask"].astype(np.int32)
-        moving = z["moving"] if "moving" in z else None
         flow = np.linalg.norm(z["flow"], axis=-1) if "flow" in z else None
-    if moving is not None:
-        inst = np.where(np.isin(inst, [i for i, m in enumerate(moving) if m]) & (inst > 0), inst, 0)
     return inst, flow
 
 
@@ -274,20 +274,14 @@ def with_moving_instances(sequences: list, root: Path) -> list:
     without a file keeps none)."""
     from dataclasses import replace
 
-    from sfmbench.types import LazyFrames
+    from sfmbench.runner.data import map_frames
 
     def wrap(seq):
-        frames = seq.frames
+        def attach(frame):
+            inst, _ = _moving_instances(root, seq.name, frame.name)
+            return frame if inst is None else frame.with_(instance_mask=inst)
 
-        def loader(i):
-            def load():
-                frame = frames[i]
-                inst, _ = _moving_instances(root, seq.name, frame.name)
-                return frame if inst is None else frame.with_(instance_mask=inst)
-            return load
-
-        names = frames.names if isinstance(frames, LazyFrames) else [f.name for f in frames]
-        return replace(seq, frames=LazyFrames([loader(i) for i in range(len(frames))], names))
+        return replace(seq, frames=map_frames(seq.frames, attach))
 
     return [wrap(seq) for seq in sequences]
 

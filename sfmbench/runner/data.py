@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -221,13 +221,18 @@ def _strip_frame(frame: Frame, keep: frozenset[str]) -> Frame:
     return frame.with_(**changes) if changes else frame
 
 
-def _wrap(frames: SequenceABC[Frame], keep: frozenset[str]) -> LazyFrames:
+def map_frames(frames: SequenceABC[Frame], fn: Callable[[Frame], Frame]) -> LazyFrames:
+    """``fn`` applied to each frame as it loads (nothing is loaded here; the names carry over)."""
     names = frames.names if isinstance(frames, LazyFrames) else [f.name for f in frames]
 
     def loader(i: int):
-        return lambda: _strip_frame(frames[i], keep)
+        return lambda: fn(frames[i])
 
     return LazyFrames([loader(i) for i in range(len(frames))], names)
+
+
+def _wrap(frames: SequenceABC[Frame], keep: frozenset[str]) -> LazyFrames:
+    return map_frames(frames, lambda frame: _strip_frame(frame, keep))
 
 
 def _view(seq: Sequence, keep: frozenset[str], stereo: bool) -> Sequence:

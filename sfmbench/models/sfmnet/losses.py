@@ -425,15 +425,15 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         terms["smooth_mask"] = torch.stack([smoothness_first_order(m) for m in masks_t]).mean()
     if w.mask_sparsity and masks_t:
         terms["mask_sparsity"] = torch.stack([m.mean() for m in masks_t]).mean()
-    if motion is not None and motion.masks.shape[1]:
+    if motion is not None and motion.masks.shape[1] and (w.object_translation_l1 or w.object_motion_sparsity
+                                                         or w.object_motion_smooth):
         # the norm of the pair's camera translation (B,), the unit of the object-motion terms
         cam_norm = (gt_next[:, :3, 3] if gt_next is not None else motion.cam_trans).detach().norm(dim=1) \
             .clamp_min(MIN_CAMERA_TRANSLATION_M)
         if w.object_translation_l1:
             l1 = motion.obj_trans.abs().sum(dim=2).flatten(1).mean(dim=1)  # (B,): mean over objects (and pixels)
             terms["object_translation_l1"] = (l1 / cam_norm).mean()
-    if (w.object_motion_sparsity or w.object_motion_smooth) and full.object_displacement is not None:
-        field = full.object_displacement / cam_norm.view(-1, 1, 1, 1)
+        field = full.object_displacement / cam_norm.view(-1, 1, 1, 1)  # in camera translations
         if w.object_motion_sparsity:
             terms["object_motion_sparsity"] = sqrt_sparsity(field)
         if w.object_motion_smooth:
