@@ -215,6 +215,13 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_masks_camframe_l1x10": _ablation("seq_masks", f"{_CAMFRAME}; masks start at 0.12; object translation L1 0.1",
                                           object_motion_frame="camera", mask_init_logit=-2.0,
                                           weights={"object_translation_l1": 0.1}),
+    # a trimmed photometric term: each image's highest-error pixels drop out of the photometric
+    # term (meant for the moving vehicles', whose depth the loss pushes too far)
+    "seq_nomasks_trim10": _ablation("seq_nomasks", "photometric term trimmed by 10 %", photometric_trim=0.1),
+    "seq_nomasks_trim20": _ablation("seq_nomasks", "photometric term trimmed by 20 %", photometric_trim=0.2),
+    # monodepth2's multi-scale rule: every scale's depth upsampled to the input images
+    "seq_nomasks_fullres": _ablation("seq_nomasks", "every scale's photometric term at the input resolution",
+                                     multi_scale_full_res=True),
 }
 
 

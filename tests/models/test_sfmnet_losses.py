@@ -564,3 +564,89 @@ def test_sfmnet_runs_the_previous_pair_in_the_order_asked():
             direct = net.motion(torch.cat([images[pair[0]], images[pair[1]]], dim=1), intr, 0)
         torch.testing.assert_close(prev.masks, direct.masks)
         torch.testing.assert_close(prev.cam_rot, direct.cam_rot)
+
+
+def test_trimmed_mask_drops_each_images_highest_errors_by_hand():
+    err = torch.arange(10, dtype=torch.float64).view(1, 1, 2, 5)
+    err = torch.cat([err, err.flip(-1)])  # image 1: the same values, mirrored
+    mask = torch.ones_like(err)
+    mask[0, 0, 0, 0] = 0.0  # image 0 counts 1..9 only
+    out = L.trimmed_mask(err, mask, 0.2)
+    # image 0: n = 9, keep ceil(0.8 * 9) = 8 pixels, the errors 1..8; image 1: n = 10, keep 0..7
+    np.testing.assert_array_equal(out[0, 0].numpy(), [[0, 1, 1, 1, 1], [1, 1, 1, 1, 0]])
+    np.testing.assert_array_equal(out[1].flatten().numpy(), (err[1].flatten() <= 7).numpy())
+    assert out.dtype == mask.dtype
+    # weights other than 1 pass through; trim 0 is the identity; at least one pixel stays
+    half = mask * 0.5
+    assert torch.equal(L.trimmed_mask(err, half, 0.2), out * 0.5)
+    assert L.trimmed_mask(err, mask, 0.0) is mask
+    one = torch.zeros_like(mask)
+    one[1, 0, 1, 3] = 1.0
+    assert torch.equal(L.trimmed_mask(err, one, 0.9), one)
+    # ties with the threshold stay; an image with nothing counted keeps its zero mask
+    flat = torch.ones_like(err)
+    assert torch.equal(L.trimmed_mask(flat, mask, 0.5), mask)
+    empty = torch.zeros_like(mask)
+    assert torch.equal(L.trimmed_mask(err, empty, 0.3), empty)
+    with pytest.raises(ValueError, match="trim"):
+        L.trimmed_mask(err, mask, 1.0)
+    with pytest.raises(ValueError, match="same shape"):
+        L.trimmed_mask(err, mask[:, :, :1], 0.1)
+
+
+def test_photometric_trim_drops_a_region_the_warp_cannot_explain(street):
+    """A region of frame t+1 replaced by noise (a moving object under camera-only motion): with the
+    true depth and camera the rest of the image sits at the floor; trimming by more than the
+    region's share (1/8) drops it and the term falls below the floor, trimming by less keeps part of it."""
+    import dataclasses
+
+    from sfmbench.models.sfmnet.config import make_config
+
+    ds = SequencePairs([street], H, W)
+    batch = _batch(ds, 1)
+    cam = _camera_motion(batch["cam1_from_cam0"])
+    opts = dict(height=H, width=W, multi_scale=False, augment=False, ssim=False, min_reprojection=False,
+                auto_mask=False, weights={"smooth_disp_edge": 0.0})
+    plain = make_config("cpu_small", "seq_nomasks", **opts)
+    depth = [batch["depth_t"]]
+    floor = L.sfmnet_losses(plain, batch, depth, cam)[1]["photometric"]
+    hit = dict(batch)
+    hit["image_t1"] = batch["image_t1"].clone()
+    gen = torch.Generator().manual_seed(0)
+    hit["image_t1"][..., H // 2:, : W // 4] = torch.rand(1, 3, H - H // 2, W // 4, generator=gen, dtype=torch.float64)
+    hurt = L.sfmnet_losses(plain, hit, depth, cam)[1]["photometric"]
+    trimmed = L.sfmnet_losses(dataclasses.replace(plain, photometric_trim=0.25), hit, depth, cam)[1]["photometric"]
+    light = L.sfmnet_losses(dataclasses.replace(plain, photometric_trim=0.01), hit, depth, cam)[1]["photometric"]
+    assert hurt > 2 * floor and trimmed < floor and trimmed < light < hurt, (floor, hurt, light, trimmed)
+    with pytest.raises(ValueError, match="photometric_trim"):
+        make_config("cpu_small", "seq_nomasks", photometric_trim=1.0)
+
+
+def test_multi_scale_full_res_warps_the_input_images_with_each_scales_depth_upsampled(street):
+    """With two scales the term is the mean of the finest scale's and of the coarse depth map,
+    upsampled by 2 in disparity, warping the input images; the pooled rule differs."""
+    import dataclasses
+
+    from sfmbench.models.sfmnet.config import make_config
+
+    batch = _batch(SequencePairs([street], H, W), 1)
+    cam = _camera_motion(batch["cam1_from_cam0"])
+    opts = dict(height=H, width=W, augment=False, min_reprojection=False, auto_mask=False,
+                weights={"smooth_disp_edge": 0.0})
+    one = make_config("cpu_small", "seq_nomasks", num_scales=1, **opts)
+    two = make_config("cpu_small", "seq_nomasks", num_scales=2, **opts)
+    full = dataclasses.replace(two, multi_scale_full_res=True)
+    d0 = batch["depth_t"]
+    d1 = 1.0 / torch.nn.functional.avg_pool2d(1.0 / d0, 2)
+    p0 = L.sfmnet_losses(one, batch, [d0], cam)[1]["photometric"]
+    p1 = L.sfmnet_losses(one, batch, [L.upsample_depth(d1, 2)], cam)[1]["photometric"]
+    got = L.sfmnet_losses(full, batch, [d0, d1], cam)[1]["photometric"]
+    assert got == pytest.approx((p0 + p1) / 2, rel=1e-12)
+    pooled = L.sfmnet_losses(two, batch, [d0, d1], cam)[1]["photometric"]
+    assert abs(pooled - got) > 1e-4
+    # the smoothness terms stay on each scale's own map and image
+    sm = {"smooth_disp_edge": 1e-3}
+    assert L.sfmnet_losses(dataclasses.replace(full, weights=dataclasses.replace(full.weights, **sm)), batch, [d0, d1],
+                           cam)[1]["smooth_disp_edge"] == pytest.approx(L.sfmnet_losses(dataclasses.replace(
+                               two, weights=dataclasses.replace(two.weights, **sm)), batch, [d0, d1], cam)[1]
+                               ["smooth_disp_edge"], rel=1e-12)

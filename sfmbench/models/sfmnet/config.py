@@ -260,6 +260,14 @@ class SfMNetConfig:
     #: 0.438 / 0.456 / 0.412 against 0.402 / 0.400 / 0.400); the far scene's bias stayed
     #: (-0.46..-0.55); the seq_masks fits took about 1.8 x as long
     photometric_upscale: int = 1
+    #: monodepth2's multi-scale rule: every scale's photometric term warps the finest images (the
+    #: input's, or ``photometric_upscale`` x it) with that scale's depth map upsampled bilinearly
+    #: in disparity (:func:`~.losses.upsample_depth`), in place of the images average-pooled to
+    #: the scale's own resolution; the smoothness terms stay per scale. Godard et al. 2019 found
+    #: it removes the coarse scales' texture-copy holes. Off in the presets: fully self-supervised
+    #: seq_nomasks on the built-in streets (1500 steps) scored 0.291 / 0.390 on seeds 0 / 1 against
+    #: 0.262 / 0.271 (static scene 0.256 / 0.356 against 0.237 / 0.249), at 1.8 x the fit time
+    multi_scale_full_res: bool = False
     #: monodepth2's auto-masking: a pixel counts in the photometric term only where the warped
     #: source explains it better than the unwarped one (the minimum over both neighbours with
     #: ``min_reprojection``), which drops what moves with the camera (the street scenes' lead
@@ -281,6 +289,20 @@ class SfMNetConfig:
     #: 0-2 against 0.262 / 0.271 / 0.276 (moving objects 0.370 / 0.460 / 0.386 against 0.400-0.402,
     #: the static scene worse in every seed: 0.247 / 0.271 / 0.262 against 0.237 / 0.249 / 0.254)
     auto_mask_margin: float = 0.0
+    #: a trimmed photometric term: per image and scale, the fraction ``photometric_trim`` of the
+    #: pixels left in the term (after min-reprojection and auto-masking) with the highest error
+    #: drops out (:func:`~.losses.trimmed_mask`). On the built-in streets the moving vehicles'
+    #: pixels keep about three times the static scene's error under the learned warp
+    #: (benchmarks/sfmnet_photometric_push.py: 0.22 against 0.075), and there the loss prefers a
+    #: too-far depth to the true one; a trimmed term stops them training the depth, which
+    #: then comes from what the network learned on the parked cars and the road. In [0, 1); 0 = off.
+    #: Off in the presets: fully self-supervised seq_nomasks on the built-in streets (1500 steps,
+    #: seed 0) scored 0.292 (10 %) and 0.312 (20 %) against 0.262, the moving objects worse
+    #: (0.492 / 0.480 against 0.402, bias unchanged at +0.36) and the static scene too (0.256 /
+    #: 0.278 against 0.237, its depth range more compressed): the 10 % run's top tenth held 29 %
+    #: of the moving pixels (on 10 training drives), those the too-far depth explains worst; the
+    #: rest, which it explains well, still pushed the vehicles away
+    photometric_trim: float = 0.0
     #: sequence variants: frame t-1 as a second source beside t+1 and the per-pixel minimum of
     #: the two photometric errors (monodepth2): a pixel occluded or out of view in one neighbour
     #: is scored against the other. The motion of the pair (t-1, t) comes from the same motion
@@ -406,6 +428,8 @@ class SfMNetConfig:
             raise ValueError(f"need an integer auto_mask_from_step >= 0, got {self.auto_mask_from_step!r}")
         if not 0.0 <= self.auto_mask_margin < 1.0:
             raise ValueError(f"need 0 <= auto_mask_margin < 1, got {self.auto_mask_margin!r}")
+        if not 0.0 <= self.photometric_trim < 1.0:
+            raise ValueError(f"need 0 <= photometric_trim < 1, got {self.photometric_trim!r}")
         if not 0.0 <= self.lr_decay_at < 1.0 or not 0.0 < self.lr_decay_factor <= 1.0:
             raise ValueError("need 0 <= lr_decay_at < 1 and 0 < lr_decay_factor <= 1")
         if not 0 < self.min_depth_m < self.init_depth_m < self.max_depth_m:

@@ -260,6 +260,32 @@ def upsample_depth(depth: torch.Tensor, factor: int) -> torch.Tensor:
     return 1.0 / F.interpolate(1.0 / depth, scale_factor=factor, mode="bilinear", align_corners=False)
 
 
+def trimmed_mask(err: torch.Tensor, mask: torch.Tensor, trim: float) -> torch.Tensor:
+    """Drop each image's ``trim`` fraction of highest-error pixels from ``mask``.
+
+    ``err``: (B, 1, H, W) per-pixel error (any unit, no gradient needed); ``mask``: (B, 1, H, W)
+    with 1 where a pixel counts (any value > 0 counts). Returns the mask (same dtype) times 1
+    where ``err`` is at most the image's threshold, the k-th smallest error of its n counted
+    pixels with k = max(1, ceil((1 - trim) n)), else 0: at least k pixels stay (more only on ties
+    with the threshold). An image with no counted pixel keeps its all-zero mask. ``trim`` in
+    [0, 1); 0 returns ``mask`` unchanged.
+    """
+    if err.dim() != 4 or err.shape[1] != 1 or mask.shape != err.shape:
+        raise ValueError(f"need err and mask of the same shape (B, 1, H, W), got {tuple(err.shape)} and "
+                         f"{tuple(mask.shape)}")
+    if not 0.0 <= trim < 1.0:
+        raise ValueError(f"need 0 <= trim < 1, got {trim!r}")
+    if trim == 0.0:
+        return mask
+    counted = (mask > 0).flatten(1)  # (B, HW)
+    vals = torch.where(counted, err.detach().flatten(1), torch.full_like(err.flatten(1), float("inf")))
+    n = counted.sum(dim=1)  # (B,)
+    k = torch.ceil((1.0 - trim) * n.to(torch.float64)).long().clamp_min(1)
+    thr = vals.sort(dim=1).values.gather(1, (k - 1).view(-1, 1))  # (B, 1); inf where n == 0
+    keep = (err.detach().flatten(1) <= thr).view_as(mask)
+    return mask * keep.to(mask.dtype)
+
+
 def min_reprojection_error(errors: list[torch.Tensor], valids: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
     """Per-pixel minimum of photometric errors over the sources where each is valid.
 
@@ -338,7 +364,12 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     resolution (a dataset built with ``upscale=u``): the finest photometric term warps them at
     that resolution with ``depths[0]`` upsampled (:func:`upsample_depth`), the term of scale s >= 1
     uses them pooled by u 2^s, the smoothness terms the images pooled to each depth map's
-    resolution; the returned geometry is then the upsampled one's.
+    resolution; the returned geometry is then the upsampled one's. With
+    ``cfg.multi_scale_full_res`` every scale's photometric terms warp the finest images with that
+    scale's depth upsampled to them (by u 2^s).
+
+    ``cfg.photometric_trim`` drops each image's highest-error pixels from the photometric term of
+    every scale, after min-reprojection and auto-masking (:func:`trimmed_mask`).
     """
     w = cfg.weights
     img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]
@@ -368,10 +399,11 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     full = None
     for s in range(cfg.scales):
         f = 2 ** s  # the depth map's down-sampling
-        fi = 1 if s == 0 else up * f  # the images' pooling for this scale's photometric terms
+        # the images' pooling for this scale's photometric terms, and the depth map's upsampling to them
+        fi = 1 if s == 0 or cfg.multi_scale_full_res else up * f
         t_s = F.avg_pool2d(img_t, fi) if fi > 1 else img_t
         t1_s = F.avg_pool2d(img_t1, fi) if fi > 1 else img_t1
-        d = upsample_depth(depths[0], up) if s == 0 else depths[s]
+        d = upsample_depth(depths[s], up * f // fi) if s == 0 or cfg.multi_scale_full_res else depths[s]
         if d.shape[-2:] != t_s.shape[-2:]:
             raise ValueError(f"scale {s}: depth {tuple(d.shape)} does not match image {tuple(t_s.shape)}")
         intr_s = G.rescale_normalized_intrinsics(intr, (h, wd), tuple(t_s.shape[-2:])) if d.shape[-2:] != (h, wd) else intr
@@ -392,6 +424,8 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
                     ident_p = photometric_error(t_s, tm1_s, cfg.ssim, cfg.ssim_alpha)
                     ident = torch.where(prev_ok > 0, torch.minimum(ident, ident_p), ident)
                 mask = mask * (err.detach() < (1.0 - cfg.auto_mask_margin) * ident + AUTO_MASK_TIE_BREAK).to(mask.dtype)
+        if cfg.photometric_trim:
+            mask = trimmed_mask(err, mask, cfg.photometric_trim)
         photo.append(masked_mean(err, mask))
         if with_right:
             r_s = F.avg_pool2d(batch["image_r"], fi) if fi > 1 else batch["image_r"]
@@ -399,7 +433,7 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
             err_r = photometric_error(t_s, geo_r.warped, cfg.ssim, cfg.ssim_alpha)
             photo_r.append(masked_mean(err_r, geo_r.valid * batch["stereo_valid"].view(-1, 1, 1, 1).to(err_r.dtype)))
         # smoothness on the depth map of this scale, edges from the image pooled to it
-        d_net, t_net = depths[s], (F.avg_pool2d(t_s, up) if s == 0 and up > 1 else t_s)
+        d_net, t_net = depths[s], (F.avg_pool2d(img_t, up * f) if up * f > 1 else img_t)
         if w.smooth_disp_edge:
             smooth_e.append(smoothness_edge_aware(1.0 / d_net, t_net) / f)
         if w.smooth_disp2_edge:
