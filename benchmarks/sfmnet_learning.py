@@ -19,6 +19,10 @@ against the ``const_depth`` and ``layout_prior`` floors:
 * ``static_log_slope`` and ``static_depth_bins`` (:func:`static_depth_bins`): the static
   pixels' error by true depth (its bias, RMS and share of the squared error per bin) and the
   slope of centred log prediction on centred log truth (below 1: the depth range is compressed).
+* ``si_log_if_right`` (:func:`si_log_if_right`): ``si_log`` with the moving objects, the far
+  static scene (>= 40 m true depth) or both set to the truth at the image's scale: how far the
+  parts that two frames leave open (a freely moving object's depth, the far scene near the
+  focus of expansion) stand between a run and the target.
 * ``moving_by_image_motion`` (:func:`moving_by_image_motion`): the moving-object pixels split by
   their true image motion (``sfmbench_gt`` flow, pixels a frame at the recorded resolution):
   below 2 px (little image motion, as of a vehicle driving ahead at the camera's speed, which
@@ -331,6 +335,42 @@ def score(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarr
             "moving_log_bias": float(np.mean(bias)) if bias else math.nan, "n_images": len(si), "n_moving_pixels": n_mov}
 
 
+#: static pixels at least this far (true depth, metres) count as "far" in :func:`si_log_if_right`
+FAR_M = 40.0
+
+
+def si_log_if_right(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarray | None],
+                    far_m: float = FAR_M) -> dict[str, float]:
+    """What ``si_log`` would be were some pixels right: the parts no two-frame cue fixes.
+
+    preds, gts: per image (H, W) depth in metres; movings: per image (H, W) bool or None (no
+    moving pixel). Per image the prediction on a set of valid pixels is replaced by the truth
+    times the image's own scale, exp(mean log(pred / gt)) over its other valid pixels (the
+    set then has zero residual after the scale-invariant mean removal only if the rest is
+    right too), then ``si_log`` of :func:`score`. Sets: ``moving`` (the moving objects, whose
+    depth scale a free object motion leaves open), ``far`` (static pixels with true depth >=
+    ``far_m``: near the focus of expansion a forward-moving camera sees no parallax) and
+    ``moving_and_far``. An image whose valid pixels all lie in the set is scored 0.
+    """
+    if far_m <= 0:
+        raise ValueError(f"need far_m > 0, got {far_m!r}")
+    out = {}
+    for name in ("moving", "far", "moving_and_far"):
+        fixed = []
+        for pred, gt, moving in zip(preds, gts, movings):
+            if pred.shape != gt.shape:
+                raise ValueError(f"prediction {pred.shape} vs ground truth {gt.shape}")
+            valid = _valid(pred, gt)
+            mv = moving if moving is not None else np.zeros(gt.shape, bool)
+            far = valid & ~mv & (gt >= far_m)
+            sel = valid & {"moving": mv, "far": far, "moving_and_far": mv | far}[name]
+            rest = valid & ~sel
+            scale = np.exp(np.mean(np.log(pred[rest]) - np.log(gt[rest]))) if rest.any() else 1.0
+            fixed.append(np.where(sel, gt * scale, pred))
+        out[name] = score(fixed, gts, movings)["si_log"]
+    return out
+
+
 #: edges (metres) of the true-depth bins of :func:`static_depth_bins`
 DEPTH_BINS_M = (0.0, 3.0, 5.0, 10.0, 20.0, 40.0, MAX_DEPTH_M)
 
@@ -552,6 +592,7 @@ def main(argv: list[str] | None = None) -> int:
         row = {"method": label, "uses": uses, "seed": seed, **score([p.depth for p in outs], gts, movings),
                "static_log_slope": bins["log_slope"], "static_depth_bins": bins["bins"],
                "moving_by_image_motion": moving_by_image_motion([p.depth for p in outs], gts, movings, flows),
+               "si_log_if_right": si_log_if_right([p.depth for p in outs], gts, movings),
                **pose_diagnosis(test, per_seq), "fit_s": round(fit_s, 1)}
         row |= mask_stats([p.masks for p in outs], movings)
         rows.append(row)

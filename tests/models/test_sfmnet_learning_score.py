@@ -218,3 +218,26 @@ def test_mask_stats_measure_coverage_spread_and_where_the_masks_sit(bench):
     assert bench.mask_stats([None, None], [mv1, None]) == {}
     alone = bench.mask_stats([m2], [None])
     assert math.isnan(alone["mask_on_moving"]) and alone["mask_spatial_sd"] == pytest.approx(0.0)
+
+
+def test_si_log_if_right_scores_the_scene_with_the_open_parts_set_right(bench):
+    # four pixels: moving (pixel 0, 8 x too far), far static (pixel 1, 50 m, 2 x too near) and
+    # two static at 10 m predicted 2 x too far (the image's scale, 2)
+    gt = np.array([[10.0, 50.0, 10.0, 10.0]])
+    pred = np.array([[80.0, 25.0, 20.0, 20.0]])
+    moving = np.array([[True, False, False, False]])
+    out = bench.si_log_if_right([pred], [gt], [moving])
+    # moving set right at the scale of the rest: exp(mean(log 2 (-1, 1, 1))) = 2^(1/3) -> log
+    # ratios (1/3, -1, 1, 1) log 2, whose population SD is what si_log gives
+    lr = np.array([1 / 3, -1, 1, 1]) * math.log(2)
+    assert out["moving"] == pytest.approx(float(np.std(lr)))
+    lr_far = np.array([3, 5 / 3, 1, 1]) * math.log(2)  # far set to the scale of (3, 1, 1) log 2
+    assert out["far"] == pytest.approx(float(np.std(lr_far)))
+    assert out["moving_and_far"] == pytest.approx(0.0, abs=1e-12)  # the rest is right up to scale
+    # no moving pixels and nothing far: unchanged; an image that is all "set" scores 0
+    plain = bench.si_log_if_right([pred[:, 2:] * [[1.0, 1.5]]], [gt[:, 2:]], [None])
+    assert plain["moving"] == plain["far"] == pytest.approx(bench.score([pred[:, 2:] * [[1.0, 1.5]]], [gt[:, 2:]],
+                                                                         [None])["si_log"])
+    assert bench.si_log_if_right([pred[:, :1]], [gt[:, :1]], [moving[:, :1]])["moving"] == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError, match="far_m"):
+        bench.si_log_if_right([pred], [gt], [moving], far_m=0.0)
