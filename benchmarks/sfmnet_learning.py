@@ -335,8 +335,11 @@ def score(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarr
             "moving_log_bias": float(np.mean(bias)) if bias else math.nan, "n_images": len(si), "n_moving_pixels": n_mov}
 
 
-#: static pixels at least this far (true depth, metres) count as "far" in :func:`si_log_if_right`
-FAR_M = 40.0
+#: edges (metres) of the true-depth bins of :func:`static_depth_bins`
+DEPTH_BINS_M = (0.0, 3.0, 5.0, 10.0, 20.0, 40.0, MAX_DEPTH_M)
+#: static pixels at least this far (true depth, metres) count as "far" in :func:`si_log_if_right`:
+#: the last depth bin's, whose bias the table rows quote as the 40-80 m bias
+FAR_M = DEPTH_BINS_M[-2]
 
 
 def si_log_if_right(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarray | None],
@@ -354,25 +357,20 @@ def si_log_if_right(preds: list[np.ndarray], gts: list[np.ndarray], movings: lis
     """
     if far_m <= 0:
         raise ValueError(f"need far_m > 0, got {far_m!r}")
-    out = {}
-    for name in ("moving", "far", "moving_and_far"):
-        fixed = []
-        for pred, gt, moving in zip(preds, gts, movings):
-            if pred.shape != gt.shape:
-                raise ValueError(f"prediction {pred.shape} vs ground truth {gt.shape}")
-            valid = _valid(pred, gt)
-            mv = moving if moving is not None else np.zeros(gt.shape, bool)
-            far = valid & ~mv & (gt >= far_m)
-            sel = valid & {"moving": mv, "far": far, "moving_and_far": mv | far}[name]
+    fixed: dict[str, list[np.ndarray]] = {"moving": [], "far": [], "moving_and_far": []}
+    for pred, gt, moving in zip(preds, gts, movings):
+        if pred.shape != gt.shape:
+            raise ValueError(f"prediction {pred.shape} vs ground truth {gt.shape}")
+        valid = _valid(pred, gt)
+        mv = valid & moving if moving is not None else np.zeros(gt.shape, bool)
+        far = valid & ~mv & (gt >= far_m)
+        for name, sel in (("moving", mv), ("far", far), ("moving_and_far", mv | far)):
             rest = valid & ~sel
             scale = np.exp(np.mean(np.log(pred[rest]) - np.log(gt[rest]))) if rest.any() else 1.0
-            fixed.append(np.where(sel, gt * scale, pred))
-        out[name] = score(fixed, gts, movings)["si_log"]
-    return out
+            fixed[name].append(np.where(sel, gt * scale, pred))
+    return {name: score(f, gts, movings)["si_log"] for name, f in fixed.items()}
 
 
-#: edges (metres) of the true-depth bins of :func:`static_depth_bins`
-DEPTH_BINS_M = (0.0, 3.0, 5.0, 10.0, 20.0, 40.0, MAX_DEPTH_M)
 
 
 def static_depth_bins(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarray | None],

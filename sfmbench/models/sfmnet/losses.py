@@ -277,12 +277,11 @@ def trimmed_mask(err: torch.Tensor, mask: torch.Tensor, trim: float) -> torch.Te
         raise ValueError(f"need 0 <= trim < 1, got {trim!r}")
     if trim == 0.0:
         return mask
-    counted = (mask > 0).flatten(1)  # (B, HW)
-    vals = torch.where(counted, err.detach().flatten(1), torch.full_like(err.flatten(1), float("inf")))
-    n = counted.sum(dim=1)  # (B,)
-    k = torch.ceil((1.0 - trim) * n.to(torch.float64)).long().clamp_min(1)
-    thr = vals.sort(dim=1).values.gather(1, (k - 1).view(-1, 1))  # (B, 1); inf where n == 0
-    keep = (err.detach().flatten(1) <= thr).view_as(mask)
+    e = err.detach().flatten(1)  # (B, HW)
+    counted = (mask > 0).flatten(1)
+    k = torch.ceil((1.0 - trim) * counted.sum(dim=1).to(torch.float64)).long().clamp_min(1)  # (B,)
+    thr = e.masked_fill(~counted, float("inf")).sort(dim=1).values.gather(1, (k - 1).view(-1, 1))  # inf if none
+    keep = (e <= thr).view_as(mask)
     return mask * keep.to(mask.dtype)
 
 
@@ -403,7 +402,7 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         fi = 1 if s == 0 or cfg.multi_scale_full_res else up * f
         t_s = F.avg_pool2d(img_t, fi) if fi > 1 else img_t
         t1_s = F.avg_pool2d(img_t1, fi) if fi > 1 else img_t1
-        d = upsample_depth(depths[s], up * f // fi) if s == 0 or cfg.multi_scale_full_res else depths[s]
+        d = upsample_depth(depths[s], up * f // fi)  # factor 1 (itself) where the images are pooled to it
         if d.shape[-2:] != t_s.shape[-2:]:
             raise ValueError(f"scale {s}: depth {tuple(d.shape)} does not match image {tuple(t_s.shape)}")
         intr_s = G.rescale_normalized_intrinsics(intr, (h, wd), tuple(t_s.shape[-2:])) if d.shape[-2:] != (h, wd) else intr
