@@ -21,7 +21,10 @@ warps stay in view), it prints each error's mean, the share of pixels where one 
 another, and the mean of log(pred / true depth): where ``pred`` is below ``true`` the loss
 holds (or pushes) the predicted depth away from the truth, which on vehicles that drive ahead
 at about the camera's speed means "far away"; where ``ident`` is not below ``pred`` a mask
-that holds pixels still lowers nothing. Usage::
+that holds pixels still lowers nothing. The static pixels are summarised again by true depth
+(the learning benchmark's bins): where ``true`` is below ``pred`` in a bin, the loss under the
+learned motion prefers the true depth there, so the bin's error is short of the loss's optimum
+(more optimisation could close it) rather than unseen by two frames. Usage::
 
     python benchmarks/sfmnet_photometric_push.py CHECKPOINT --data-root DIR [--split train]
         [--max-drives N] [--threads 1]
@@ -83,8 +86,9 @@ def _checkpoint(path: Path) -> Path:
 
 
 def collect(ckpt_path: Path, root: Path, split: str, max_drives: int | None) -> tuple[dict, np.ndarray, np.ndarray,
-                                                                                       np.ndarray, str]:
-    """Per-pixel errors, log ratio, moving and counted flags over the split's pairs (see module)."""
+                                                                                       np.ndarray, np.ndarray, str]:
+    """Per-pixel errors, log ratio, moving and counted flags, and true depth in metres (0 where
+    none) over the split's pairs (see module)."""
     import torch
     import torch.nn.functional as F
 
@@ -105,7 +109,7 @@ def collect(ckpt_path: Path, root: Path, split: str, max_drives: int | None) -> 
     seqs = list(load_dataset("kitti_raw", root, split=split))[:max_drives]
     if cfg.object_masks_gt:  # trained on the true masks: its mask head is untrained, the true masks warp
         seqs = sfmnet_learning.with_moving_instances(seqs, root)
-    acc: dict[str, list] = {k: [] for k in (*ERRORS, "log_ratio", "moving", "counted")}
+    acc: dict[str, list] = {k: [] for k in (*ERRORS, "log_ratio", "moving", "counted", "gt")}
     for seq in seqs:
         pairs = consecutive_pairs(seq)
         movings, _ = sfmnet_learning._moving_truth(root, seq.name, [f.name for f in seq.frames])
@@ -143,11 +147,28 @@ def collect(ckpt_path: Path, root: Path, split: str, max_drives: int | None) -> 
             acc["log_ratio"].append(log_ratio[b, 0].numpy().ravel())
             acc["moving"].append(mv.numpy().ravel())
             acc["counted"].append(valid[b, 0].numpy().ravel())
+            acc["gt"].append(gt[b, 0].numpy().ravel())
     if not acc["moving"]:
         raise SystemExit(f"{root}: no frame of split {split!r} has moving-object ground truth (sfmbench_gt)")
     cat = {k: np.concatenate(v) for k, v in acc.items()}
-    return ({e: cat[e] for e in ERRORS}, cat["log_ratio"], cat["moving"], cat["counted"],
+    return ({e: cat[e] for e in ERRORS}, cat["log_ratio"], cat["moving"], cat["counted"], cat["gt"],
             f"{cfg.variant.value}, {len(seqs)} drives, {len(acc['moving'])} pairs")
+
+
+def push_by_depth(errors: dict[str, np.ndarray], log_ratio: np.ndarray, moving: np.ndarray, counted: np.ndarray,
+                  gt: np.ndarray, edges: tuple[float, ...] = sfmnet_learning.DEPTH_BINS_M) -> list[dict[str, float]]:
+    """The static pixels' :func:`push_stats` per bin of true depth.
+
+    gt (N,) true depth in metres (0 where none); edges: increasing bin edges in metres, a pixel
+    in (lo, hi]. Returns one dict per bin: ``lo_m``, ``hi_m`` and the static group's summaries
+    (``n`` 0 and NaNs for an empty bin).
+    """
+    if gt.shape != moving.shape:
+        raise ValueError(f"gt: expected shape {moving.shape} like `moving`, got {gt.shape}")
+    if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:])):
+        raise ValueError(f"edges must be at least two increasing depths, got {edges}")
+    return [{"lo_m": lo, "hi_m": hi, **push_stats(errors, log_ratio, moving, counted & (gt > lo) & (gt <= hi))["static"]}
+            for lo, hi in zip(edges, edges[1:])]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -163,7 +184,7 @@ def main(argv: list[str] | None = None) -> None:
 
     torch.set_num_threads(args.threads)
     root = args.data_root
-    errors, log_ratio, moving, counted, what = collect(_checkpoint(args.checkpoint), root, args.split, args.max_drives)
+    errors, log_ratio, moving, counted, gt, what = collect(_checkpoint(args.checkpoint), root, args.split, args.max_drives)
     stats = push_stats(errors, log_ratio, moving, counted)
     print(f"{args.checkpoint} | {what} | split {args.split} of {root}")
     print("pixels  |      n | err pred | err true | err ident | pred<true | ident<pred | ident<true | log(pred/true)")
@@ -171,6 +192,11 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{group:7s} | {s['n']:6d} | {s['err_pred']:8.4f} | {s['err_true']:8.4f} | {s['err_ident']:9.4f} | "
               f"{s['pred_below_true']:9.2f} | {s['ident_below_pred']:10.2f} | {s['ident_below_true']:10.2f} | "
               f"{s['log_ratio']:+.3f}")
+    print("static pixels by true depth")
+    print("depth m |      n | err pred | err true | err ident | pred<true | log(pred/true)")
+    for b in push_by_depth(errors, log_ratio, moving, counted, gt):
+        print(f"{b['lo_m']:g}-{b['hi_m']:g}".ljust(7) + f" | {b['n']:6d} | {b['err_pred']:8.4f} | {b['err_true']:8.4f} | "
+              f"{b['err_ident']:9.4f} | {b['pred_below_true']:9.2f} | {b['log_ratio']:+.3f}")
 
 
 if __name__ == "__main__":

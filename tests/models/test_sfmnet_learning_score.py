@@ -162,6 +162,17 @@ def test_photometric_push_summaries_known_values():
         push.push_stats(errors, log_ratio[:-1], moving, counted)
     with pytest.raises(ValueError, match="exactly"):
         push.push_stats({"pred": errors["pred"]}, log_ratio, moving, counted)
+    # static pixels 3 (4 m) and 4 (30 m) in bins (0, 5] and (20, 40]; pixel 5 (4 m) is not counted
+    gt = np.array([4.0, 4.0, 4.0, 4.0, 30.0, 4.0])
+    bins = push.push_by_depth(errors, log_ratio, moving, counted, gt, edges=(0.0, 5.0, 20.0, 40.0))
+    assert [(b["lo_m"], b["hi_m"], b["n"]) for b in bins] == [(0.0, 5.0, 1), (5.0, 20.0, 0), (20.0, 40.0, 1)]
+    assert bins[0]["err_true"] == pytest.approx(0.05) and bins[0]["pred_below_true"] == 0.0
+    assert bins[2]["err_pred"] == pytest.approx(0.2) and bins[2]["pred_below_true"] == 1.0
+    assert bins[0]["log_ratio"] == pytest.approx(-0.2) and math.isnan(bins[1]["err_pred"])
+    with pytest.raises(ValueError, match="gt"):
+        push.push_by_depth(errors, log_ratio, moving, counted, gt[:-1])
+    with pytest.raises(ValueError, match="increasing"):
+        push.push_by_depth(errors, log_ratio, moving, counted, gt, edges=(5.0, 5.0))
 
 
 def test_pose_benchmark_trains_without_the_sequence_presets_extras():
