@@ -226,6 +226,16 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     # monodepth2's multi-scale rule: every scale's depth upsampled to the input images
     "seq_nomasks_fullres": _ablation("seq_nomasks", "every scale's photometric term at the input resolution",
                                      multi_scale_full_res=True),
+    # the true masks with the stereo term, which makes a moving object's depth observable: can
+    # seq_masks then beat seq_nomasks_stereo_loss on the moving pixels, given the segmentation?
+    "seq_masks_stereo_loss_gtmasks": ("sfmnet_seq_masks", {"overrides": {**_STEREO_LOSS, "object_masks_gt": True}},
+                                      f"{_STEREO_LOSS_USES}; ground-truth moving-object masks in the loss"),
+    # the photometric gradient of depth boosted where the warp's parallax is small (far, near the
+    # focus of expansion), up to 4 x
+    "seq_nomasks_parallax4": _ablation("seq_nomasks", "depth gradient boosted up to 4 x where parallax is small",
+                                       parallax_grad_boost=4.0),
+    # a constant learning rate (the preset decays it x 0.1 for the last 30 %, chosen on stereo)
+    "seq_nomasks_no_lr_decay": _ablation("seq_nomasks", "constant learning rate", lr_decay_at=0.0),
 }
 
 

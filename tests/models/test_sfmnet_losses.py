@@ -650,3 +650,96 @@ def test_multi_scale_full_res_warps_the_input_images_with_each_scales_depth_upsa
                            cam)[1]["smooth_disp_edge"] == pytest.approx(L.sfmnet_losses(dataclasses.replace(
                                two, weights=dataclasses.replace(two.weights, **sm)), batch, [d0, d1], cam)[1]
                                ["smooth_disp_edge"], rel=1e-12)
+
+
+def test_warp_parallax_of_a_forward_translation_and_a_rotation_by_hand():
+    """Camera moving forward by tz: a point (x_n Z, y_n Z, Z) lands at u = fx w x_n Z / (Z - tz) +
+    cx w, so |du / dlog Z| = fx w |x_n| tz Z / (Z - tz)^2 (and v alike); a rotation's flow does
+    not depend on depth (parallax 0)."""
+    from sfmbench.models.sfmnet import geometry as G
+    from sfmbench.models.sfmnet.config import make_config
+
+    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W)
+    depth = 5.0 + 20.0 * torch.rand(2, 1, H, W, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+    intr = torch.tensor([[0.5, 0.5, 1.1, 3.4]] * 2, dtype=torch.float64)
+    tz = 0.8
+    fwd = torch.eye(4, dtype=torch.float64).repeat(2, 1, 1)
+    fwd[:, 2, 3] = -tz
+    got = L.warp_parallax(depth, intr, cfg, known_cam1_from_cam0=fwd)
+    grid = G.pixel_grid(H, W, dtype=torch.float64)
+    xn, yn = (grid[0] / W - 0.5) / 1.1, (grid[1] / H - 0.5) / 3.4
+    z = depth[:, 0]
+    k = tz * z / (z - tz) ** 2
+    want = torch.sqrt((1.1 * W * xn * k) ** 2 + (3.4 * H * yn * k) ** 2)
+    torch.testing.assert_close(got[:, 0], want, rtol=1e-10, atol=1e-10)
+    rot = torch.eye(4, dtype=torch.float64).repeat(2, 1, 1)
+    rot[:, :3, :3] = G.euler_sines_to_rotmat(torch.tensor([[0.01, -0.02, 0.005]] * 2, dtype=torch.float64))
+    assert float(L.warp_parallax(depth, intr, cfg, known_cam1_from_cam0=rot).max()) < 1e-9
+    # the predicted motion's form gives the same as the matrix it stands for
+    cam = _camera_motion(fwd)
+    torch.testing.assert_close(L.warp_parallax(depth, intr, cfg, cam), got, rtol=1e-10, atol=1e-10)
+    # with a camera pivot and a half mask moving an object about its pivot: the finite difference
+    import dataclasses
+
+    masked = make_config("cpu_small", "seq_masks", height=H, width=W)
+    mot = helpers.camera_motion(fwd @ rot, H, W, k=1)
+    mot = dataclasses.replace(mot, masks=torch.full((2, 1, H, W), 0.5, dtype=torch.float64),
+                              cam_pivot=torch.tensor([[0.3, -0.2, 4.0]] * 2, dtype=torch.float64),
+                              obj_rot=rot[:, None, :3, :3].transpose(-1, -2).contiguous(),
+                              obj_trans=torch.tensor([[[0.4, 0.1, 1.2]]] * 2, dtype=torch.float64),
+                              obj_pivot=torch.tensor([[[1.0, 0.5, 9.0]]] * 2, dtype=torch.float64))
+    eps = 1e-6
+    up, down = (L.pair_geometry(depth * math.exp(e), torch.zeros(2, 3, H, W, dtype=torch.float64), intr, masked,
+                                mot).coords for e in (eps, -eps))
+    fd = ((up - down) / (2 * eps)).norm(dim=1, keepdim=True)
+    torch.testing.assert_close(L.warp_parallax(depth, intr, masked, mot), fd, rtol=1e-6, atol=1e-7)
+
+
+def test_parallax_gradient_scale_and_scale_gradient_by_hand():
+    par = torch.tensor([[[[0.0, 0.5, 1.0], [2.0, 4.0, 1.0]]]], dtype=torch.float64)  # median (lower) 1.0
+    got = L.parallax_gradient_scale(par, 4.0)
+    torch.testing.assert_close(got, torch.tensor([[[[4.0, 2.0, 1.0], [1.0, 1.0, 1.0]]]], dtype=torch.float64))
+    assert torch.equal(L.parallax_gradient_scale(par, 1.0), torch.ones_like(par))
+    with pytest.raises(ValueError, match="max_boost"):
+        L.parallax_gradient_scale(par, 0.5)
+    with pytest.raises(ValueError, match=">= 0"):
+        L.parallax_gradient_scale(-par, 2.0)
+    x = torch.tensor([1.5, -2.0, 3.0], dtype=torch.float64, requires_grad=True)
+    y = L.scale_gradient(x, torch.tensor([1.0, 2.0, 0.5], dtype=torch.float64))
+    assert torch.equal(y, x.detach())
+    (y * torch.tensor([1.0, 1.0, 4.0], dtype=torch.float64)).sum().backward()
+    torch.testing.assert_close(x.grad, torch.tensor([1.0, 2.0, 2.0], dtype=torch.float64))
+
+
+def test_parallax_grad_boost_scales_the_photometric_gradient_of_depth_only(street):
+    """With one scale and the photometric term alone (two sources), the loss is unchanged and the
+    gradient of depth is the plain one times the per-pixel factor; the motion's gradient is unchanged."""
+    import dataclasses
+
+    from sfmbench.models.sfmnet import geometry as G
+    from sfmbench.models.sfmnet.config import make_config
+
+    ds = SequencePairs([street], H, W, with_prev=True)
+    batch = _batch(ds, 1)
+    opts = dict(height=H, width=W, multi_scale=False, augment=False, auto_mask=False, weights={"smooth_disp_edge": 0.0})
+    plain = make_config("cpu_small", "seq_nomasks", **opts)
+    boosted = dataclasses.replace(plain, parallax_grad_boost=3.0)
+    prev = _camera_motion(G.invert_motion(batch["tm1_from_t"]))  # the pair (t-1, t) in time order
+    out = {}
+    for name, cfg in (("plain", plain), ("boosted", boosted)):
+        depth = (batch["depth_t"] * 1.2).requires_grad_(True)
+        trans = batch["cam1_from_cam0"].clone().requires_grad_(True)
+        cam = _camera_motion(trans)
+        total, _, _ = L.sfmnet_losses(cfg, batch, [depth], cam, motion_prev=prev)
+        total.backward()
+        out[name] = (float(total.detach()), depth.grad.clone(), trans.grad.clone())
+    factor = L.parallax_gradient_scale(L.warp_parallax(batch["depth_t"] * 1.2, batch["intr_n"], plain,
+                                                       _camera_motion(batch["cam1_from_cam0"])), 3.0)
+    assert out["boosted"][0] == out["plain"][0]
+    assert float((factor > 1.5).double().mean()) > 0.1   # some pixels boosted
+    torch.testing.assert_close(out["boosted"][1], out["plain"][1] * factor, rtol=1e-9, atol=1e-15)
+    torch.testing.assert_close(out["boosted"][2], out["plain"][2], rtol=1e-12, atol=1e-15)
+    with pytest.raises(ValueError, match="parallax_grad_boost"):
+        make_config("cpu_small", "seq_nomasks", parallax_grad_boost=0.5)
+    with pytest.raises(ValueError, match="parallax_grad_boost"):
+        make_config("cpu_small", "seq_nomasks", parallax_grad_boost=2.0, weights={"fb_consistency": 0.1})

@@ -303,6 +303,22 @@ class SfMNetConfig:
     #: of the moving pixels (on 10 training drives), those the too-far depth explains worst; the
     #: rest, which it explains well, still pushed the vehicles away
     photometric_trim: float = 0.0
+    #: precondition the photometric gradient of depth by parallax: per scale, the gradient the
+    #: ``photometric`` term sends to a pixel's depth is multiplied by median / its parallax, the
+    #: image's median |d warp / d log depth| over the pixel's (:func:`~.losses.warp_parallax`,
+    #: :func:`~.losses.parallax_gradient_scale`), at least 1 and at most this value (1 = off). The
+    #: loss itself is unchanged. Meant for the far static scene near the focus of expansion, whose
+    #: flow under a forward-moving camera is a fraction of a pixel: on the built-in streets' training
+    #: pairs the loss under the learned motion prefers the true depth there to fully
+    #: self-supervised seq_nomasks' (benchmarks/sfmnet_photometric_push.py, 40-80 m: error 0.079
+    #: against 0.088, the prediction 0.64 x the truth), yet the photometric gradient of log depth
+    #: scales with that parallax, so those pixels learn slowest. Refused with the terms that reuse
+    #: the finest geometry (flow supervision, flow smoothness, forward-backward consistency). Off in
+    #: the presets: with 4, seq_nomasks seed 0 scored 0.290 against 0.262 (moving objects 0.516
+    #: against 0.402, pushed farther: log bias +0.34 against +0.26; the 40-80 m bias -0.39 against
+    #: -0.48). On the training pairs the far scene then sat where the loss is flat: error 0.094
+    #: under the learned motion against 0.092 with the true depth, still 0.70 x the truth
+    parallax_grad_boost: float = 1.0
     #: sequence variants: frame t-1 as a second source beside t+1 and the per-pixel minimum of
     #: the two photometric errors (monodepth2): a pixel occluded or out of view in one neighbour
     #: is scored against the other. The motion of the pair (t-1, t) comes from the same motion
@@ -428,6 +444,11 @@ class SfMNetConfig:
             raise ValueError(f"need an integer auto_mask_from_step >= 0, got {self.auto_mask_from_step!r}")
         if not 0.0 <= self.auto_mask_margin < 1.0:
             raise ValueError(f"need 0 <= auto_mask_margin < 1, got {self.auto_mask_margin!r}")
+        if not self.parallax_grad_boost >= 1.0:
+            raise ValueError(f"need parallax_grad_boost >= 1 (1 = off), got {self.parallax_grad_boost!r}")
+        if self.parallax_grad_boost > 1.0 and at_input:
+            raise ValueError(f"parallax_grad_boost scales the gradient through the finest geometry, which {at_input} "
+                             "use too; set parallax_grad_boost=1 or those weights to 0")
         if not 0.0 <= self.photometric_trim < 1.0:
             raise ValueError(f"need 0 <= photometric_trim < 1, got {self.photometric_trim!r}")
         if not 0.0 <= self.lr_decay_at < 1.0 or not 0.0 < self.lr_decay_factor <= 1.0:

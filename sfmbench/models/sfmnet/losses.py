@@ -190,6 +190,43 @@ class ScaleResult:
     object_displacement: torch.Tensor | None = None
 
 
+def _moved_points(depth: torch.Tensor, intr_n: torch.Tensor, cfg: SfMNetConfig, motion,
+                  known_cam1_from_cam0: torch.Tensor | None, camera_cam1_from_cam0: torch.Tensor | None
+                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """Frame t's points (B, 3, h, w) metres, the same points moved into frame t+1's camera, and
+    the object displacement X' - X (or None); arguments as in :func:`pair_geometry`."""
+    pts = G.backproject(depth, intr_n)
+    displacement = None  # X' - X: what the object motions add before the camera motion
+    if known_cam1_from_cam0 is not None:
+        return pts, G.transform_points(known_cam1_from_cam0, pts), None
+
+    def camera(points: torch.Tensor) -> torch.Tensor:
+        if camera_cam1_from_cam0 is not None:
+            return G.transform_points(camera_cam1_from_cam0, points)
+        return G.rigid_transform(points, motion.cam_rot, motion.cam_trans, motion.cam_pivot, cfg.pivot_mode)
+
+    if not motion.masks.shape[1]:
+        return pts, camera(pts), None
+    masks = _to_resolution(motion.masks, depth.shape[-2:])
+    trans = motion.obj_trans
+    if trans.dim() == 5:  # a translation per pixel, resized like the masks
+        b, k = trans.shape[:2]
+        trans = _to_resolution(trans.flatten(1, 2), depth.shape[-2:]).view(b, k, 3, *depth.shape[-2:])
+    if cfg.object_motion_frame == "camera":
+        # X'' = C(X) + sum_k m_k (M_k(X) - C(X)): the same as the scene frame's form with
+        # the object motions C^-1 M_k (C is affine), so X' - X = R_c^T (X'' - C(X))
+        cam_only = camera(pts)
+        moved = G.apply_object_motions(pts, masks, motion.obj_rot, trans, motion.obj_pivot, cfg.pivot_mode,
+                                       base=cam_only)
+        rot_c = camera_cam1_from_cam0[:, :3, :3] if camera_cam1_from_cam0 is not None else motion.cam_rot
+        displacement = torch.einsum("bji,bjhw->bihw", rot_c, moved - cam_only)
+    else:
+        pts_obj = G.apply_object_motions(pts, masks, motion.obj_rot, trans, motion.obj_pivot, cfg.pivot_mode)
+        moved = camera(pts_obj)
+        displacement = pts_obj - pts
+    return pts, moved, displacement
+
+
 def pair_geometry(depth: torch.Tensor, source: torch.Tensor, intr_n: torch.Tensor, cfg: SfMNetConfig, motion=None,
                   known_cam1_from_cam0: torch.Tensor | None = None,
                   camera_cam1_from_cam0: torch.Tensor | None = None) -> ScaleResult:
@@ -200,42 +237,63 @@ def pair_geometry(depth: torch.Tensor, source: torch.Tensor, intr_n: torch.Tenso
     replaces the whole motion (no object motions); ``camera_cam1_from_cam0`` (B, 4, 4) only
     the predicted camera motion, after the predicted object motions (``camera_motion_gt``).
     """
-    pts = G.backproject(depth, intr_n)
-    displacement = None  # X' - X: what the object motions add before the camera motion
-    if known_cam1_from_cam0 is not None:
-        moved = G.transform_points(known_cam1_from_cam0, pts)
-    else:
-        def camera(points: torch.Tensor) -> torch.Tensor:
-            if camera_cam1_from_cam0 is not None:
-                return G.transform_points(camera_cam1_from_cam0, points)
-            return G.rigid_transform(points, motion.cam_rot, motion.cam_trans, motion.cam_pivot, cfg.pivot_mode)
-
-        if not motion.masks.shape[1]:
-            moved = camera(pts)
-        else:
-            masks = _to_resolution(motion.masks, depth.shape[-2:])
-            trans = motion.obj_trans
-            if trans.dim() == 5:  # a translation per pixel, resized like the masks
-                b, k = trans.shape[:2]
-                trans = _to_resolution(trans.flatten(1, 2), depth.shape[-2:]).view(b, k, 3, *depth.shape[-2:])
-            if cfg.object_motion_frame == "camera":
-                # X'' = C(X) + sum_k m_k (M_k(X) - C(X)): the same as the scene frame's form with
-                # the object motions C^-1 M_k (C is affine), so X' - X = R_c^T (X'' - C(X))
-                cam_only = camera(pts)
-                moved = G.apply_object_motions(pts, masks, motion.obj_rot, trans, motion.obj_pivot, cfg.pivot_mode,
-                                               base=cam_only)
-                rot_c = camera_cam1_from_cam0[:, :3, :3] if camera_cam1_from_cam0 is not None else motion.cam_rot
-                displacement = torch.einsum("bji,bjhw->bihw", rot_c, moved - cam_only)
-            else:
-                pts_obj = G.apply_object_motions(pts, masks, motion.obj_rot, trans, motion.obj_pivot, cfg.pivot_mode)
-                moved = camera(pts_obj)
-                displacement = pts_obj - pts
+    pts, moved, displacement = _moved_points(depth, intr_n, cfg, motion, known_cam1_from_cam0, camera_cam1_from_cam0)
     flow, coords, w_z, in_front = G.flow_from_points(moved, pts, intr_n)
     warped, inside = G.warp_backward(source, coords)
     in_front = in_front.to(inside.dtype)
     valid = inside * in_front if cfg.mask_out_of_view else in_front
     return ScaleResult(flow=flow, coords=coords, w_z=w_z, valid=valid, warped=warped,
                        object_displacement=displacement)
+
+
+def warp_parallax(depth: torch.Tensor, intr_n: torch.Tensor, cfg: SfMNetConfig, motion=None,
+                  known_cam1_from_cam0: torch.Tensor | None = None,
+                  camera_cam1_from_cam0: torch.Tensor | None = None) -> torch.Tensor:
+    """How far each pixel's warp moves per unit of log depth: |d coords / d log Z| (B, 1, h, w)
+    in pixels of this scale, exact, no gradient. Arguments as in :func:`pair_geometry`.
+
+    Every motion here (the camera's rigid motion about its pivot, the masked object motions) maps
+    a pixel's point X = Z r affinely, X'' = A X + c with A, c independent of depth, so
+    dX'' / dlog Z = A X = X'' - c, where c is the point moved from depth 0; the projection's
+    derivative then gives d(u, v) = (fx w, fy h) (dX'' z'' - X'' dz'') / z''^2 (per component).
+    For a camera motion alone it is the part of the flow that the translation makes (a rotation's
+    flow does not depend on depth): near the focus of expansion of a forward-moving camera, and
+    far away, it is a fraction of a pixel, and so is the photometric gradient there.
+    """
+    _check_img("depth", depth)
+    with torch.no_grad():
+        d = depth.detach()
+        _, moved, _ = _moved_points(d, intr_n, cfg, motion, known_cam1_from_cam0, camera_cam1_from_cam0)
+        _, origin, _ = _moved_points(torch.zeros_like(d), intr_n, cfg, motion, known_cam1_from_cam0,
+                                     camera_cam1_from_cam0)
+        dm = moved - origin
+        h, w = d.shape[-2:]
+        z = moved[:, 2].clamp(min=G.MIN_PROJECTION_DEPTH)
+        fx, fy = intr_n[:, 2].view(-1, 1, 1) * w, intr_n[:, 3].view(-1, 1, 1) * h
+        du = fx * (dm[:, 0] * z - moved[:, 0] * dm[:, 2]) / z ** 2
+        dv = fy * (dm[:, 1] * z - moved[:, 1] * dm[:, 2]) / z ** 2
+        return torch.sqrt(du ** 2 + dv ** 2).unsqueeze(1)
+
+
+def parallax_gradient_scale(parallax: torch.Tensor, max_boost: float) -> torch.Tensor:
+    """Per-pixel factor (B, 1, h, w) in [1, max_boost] for the photometric gradient of depth:
+    each image's median of ``parallax`` (B, 1, h, w) >= 0, pixels per log depth, divided by the
+    pixel's, at least 1 and at most ``max_boost`` (>= 1). A pixel of the median's parallax or more
+    keeps its gradient; one of a quarter of it gets 4 x (at most ``max_boost``); zero parallax
+    gets ``max_boost``."""
+    _check_img("parallax", parallax)
+    if not max_boost >= 1.0:
+        raise ValueError(f"max_boost must be >= 1, got {max_boost!r}")
+    if (parallax < 0).any() or not torch.isfinite(parallax).all():
+        raise ValueError("parallax must be finite and >= 0")
+    med = parallax.flatten(1).median(dim=1).values.view(-1, 1, 1, 1)
+    return (med / parallax.clamp_min(1e-12)).clamp(1.0, max_boost)
+
+
+def scale_gradient(x: torch.Tensor, factor: torch.Tensor) -> torch.Tensor:
+    """``x`` unchanged (exactly) in the forward pass; its gradient multiplied by ``factor``
+    (broadcast to x, no gradient) in the backward pass."""
+    return x.detach() + (x - x.detach()) * factor.detach()
 
 
 def _to_resolution(maps: torch.Tensor, hw: tuple[int, int]) -> torch.Tensor:
@@ -369,6 +427,11 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
 
     ``cfg.photometric_trim`` drops each image's highest-error pixels from the photometric term of
     every scale, after min-reprojection and auto-masking (:func:`trimmed_mask`).
+
+    ``cfg.parallax_grad_boost`` > 1 multiplies, per scale, the gradient that the ``photometric``
+    term (both sources) sends to each pixel's depth by :func:`parallax_gradient_scale` of the
+    t+1 warp's :func:`warp_parallax`; the loss's value, the stereo and smoothness terms and the
+    motion's gradient are unchanged.
     """
     w = cfg.weights
     img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]
@@ -406,14 +469,18 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         if d.shape[-2:] != t_s.shape[-2:]:
             raise ValueError(f"scale {s}: depth {tuple(d.shape)} does not match image {tuple(t_s.shape)}")
         intr_s = G.rescale_normalized_intrinsics(intr, (h, wd), tuple(t_s.shape[-2:])) if d.shape[-2:] != (h, wd) else intr
-        geo = pair_geometry(d, t1_s, intr_s, cfg, motion, known, camera_cam1_from_cam0=gt_next)
+        d_photo = d  # the depth that warps the temporal sources, its gradient boosted where parallax is small
+        if cfg.parallax_grad_boost > 1.0:
+            parallax = warp_parallax(d, intr_s, cfg, motion, known, camera_cam1_from_cam0=gt_next)
+            d_photo = scale_gradient(d, parallax_gradient_scale(parallax, cfg.parallax_grad_boost))
+        geo = pair_geometry(d_photo, t1_s, intr_s, cfg, motion, known, camera_cam1_from_cam0=gt_next)
         err = photometric_error(t_s, geo.warped, cfg.ssim, cfg.ssim_alpha)
         mask = geo.valid
         if with_prev:
             tm1_s = F.avg_pool2d(batch["image_tm1"], fi) if fi > 1 else batch["image_tm1"]
             prev_ok = batch["prev_valid"].view(-1, 1, 1, 1).to(err.dtype)
-            geo_p = (pair_geometry(d, tm1_s, intr_s, cfg, motion_prev, camera_cam1_from_cam0=gt_prev) if reversed_prev
-                     else pair_geometry(d, tm1_s, intr_s, cfg, known_cam1_from_cam0=tm1_from_t))
+            geo_p = (pair_geometry(d_photo, tm1_s, intr_s, cfg, motion_prev, camera_cam1_from_cam0=gt_prev)
+                     if reversed_prev else pair_geometry(d_photo, tm1_s, intr_s, cfg, known_cam1_from_cam0=tm1_from_t))
             err_p = photometric_error(t_s, geo_p.warped, cfg.ssim, cfg.ssim_alpha)
             err, mask = min_reprojection_error([err, err_p], [mask, geo_p.valid * prev_ok])
         if use_auto_mask:
