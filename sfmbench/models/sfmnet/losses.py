@@ -196,7 +196,6 @@ def _moved_points(depth: torch.Tensor, intr_n: torch.Tensor, cfg: SfMNetConfig, 
     """Frame t's points (B, 3, h, w) metres, the same points moved into frame t+1's camera, and
     the object displacement X' - X (or None); arguments as in :func:`pair_geometry`."""
     pts = G.backproject(depth, intr_n)
-    displacement = None  # X' - X: what the object motions add before the camera motion
     if known_cam1_from_cam0 is not None:
         return pts, G.transform_points(known_cam1_from_cam0, pts), None
 
