@@ -23,8 +23,9 @@ holds (or pushes) the predicted depth away from the truth, which on vehicles tha
 at about the camera's speed means "far away"; where ``ident`` is not below ``pred`` a mask
 that holds pixels still lowers nothing. The static pixels are summarised again by true depth
 (the learning benchmark's bins): where ``true`` is below ``pred`` in a bin, the loss under the
-learned motion prefers the true depth there, so the bin's error is short of the loss's optimum
-(more optimisation could close it) rather than unseen by two frames. Usage::
+learned motion prefers the true depth there, so the prediction is short of what the loss asks
+for rather than unseen by two frames; where the two are about equal while the log ratio is far
+from 0, the loss is flat between them. Usage::
 
     python benchmarks/sfmnet_photometric_push.py CHECKPOINT --data-root DIR [--split train]
         [--max-drives N] [--threads 1]
