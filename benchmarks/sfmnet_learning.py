@@ -236,6 +236,7 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                                        parallax_grad_boost=4.0),
     # a constant learning rate (the preset decays it x 0.1 for the last 30 %, chosen on stereo)
     "seq_nomasks_no_lr_decay": _ablation("seq_nomasks", "constant learning rate", lr_decay_at=0.0),
+    "seq_masks_no_lr_decay": _ablation("seq_masks", "constant learning rate", lr_decay_at=0.0),
 }
 
 
