@@ -382,8 +382,6 @@ def si_log_if_right(preds: list[np.ndarray], gts: list[np.ndarray], movings: lis
     return {name: score(f, gts, movings)["si_log"] for name, f in fixed.items()}
 
 
-
-
 def static_depth_bins(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarray | None],
                       edges: tuple[float, ...] = DEPTH_BINS_M) -> dict:
     """Where the static scene's error sits, by true depth.

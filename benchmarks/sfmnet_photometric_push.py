@@ -160,15 +160,16 @@ def push_by_depth(errors: dict[str, np.ndarray], log_ratio: np.ndarray, moving: 
                   gt: np.ndarray, edges: tuple[float, ...] = sfmnet_learning.DEPTH_BINS_M) -> list[dict[str, float]]:
     """The static pixels' :func:`push_stats` per bin of true depth.
 
-    gt (N,) true depth in metres (0 where none); edges: increasing bin edges in metres, a pixel
-    in (lo, hi]. Returns one dict per bin: ``lo_m``, ``hi_m`` and the static group's summaries
-    (``n`` 0 and NaNs for an empty bin).
+    gt (N,) true depth in metres (0 where none: in no bin); edges: increasing bin edges in
+    metres, a pixel in [lo, hi) as in the learning benchmark's :func:`static_depth_bins`.
+    Returns one dict per bin: ``lo_m``, ``hi_m`` and the static group's summaries (``n`` 0 and
+    NaNs for an empty bin).
     """
     if gt.shape != moving.shape:
         raise ValueError(f"gt: expected shape {moving.shape} like `moving`, got {gt.shape}")
     if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:])):
         raise ValueError(f"edges must be at least two increasing depths, got {edges}")
-    return [{"lo_m": lo, "hi_m": hi, **push_stats(errors, log_ratio, moving, counted & (gt > lo) & (gt <= hi))["static"]}
+    return [{"lo_m": lo, "hi_m": hi, **push_stats(errors, log_ratio, moving, counted & (gt > 0) & (gt >= lo) & (gt < hi))["static"]}
             for lo, hi in zip(edges, edges[1:])]
 
 
