@@ -237,6 +237,8 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     # a constant learning rate (the preset decays it x 0.1 for the last 30 %, chosen on stereo)
     "seq_nomasks_no_lr_decay": _ablation("seq_nomasks", "constant learning rate", lr_decay_at=0.0),
     "seq_masks_no_lr_decay": _ablation("seq_masks", "constant learning rate", lr_decay_at=0.0),
+    "seq_nomasks_stride2": _ablation("seq_nomasks", "pairs of frames 2 apart", frame_stride=2),
+    "seq_masks_stride2": _ablation("seq_masks", "pairs of frames 2 apart", frame_stride=2),
 }
 
 

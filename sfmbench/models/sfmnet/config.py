@@ -327,6 +327,13 @@ class SfMNetConfig:
     #: in the t+1 source only. Measured on the built-in streets: with it the masks collapse (at
     #: most 2 % of the test pixels above 0.5 after 1500 steps, every seed)
     min_reprojection: bool = False
+    #: sequence variants: training pairs of frames recorded this many apart, (t, t+s) and with
+    #: ``min_reprojection`` the source t-s, so every learned motion spans s frame intervals and
+    #: a far point's parallax is s times larger (1 = consecutive frames, the paper's pairs).
+    #: Only frames loaded s apart pair up (a split's frames with their neighbours s away). The
+    #: depth is still predicted from one frame; the camera motion predicted for a test pair of
+    #: consecutive frames is then outside the training range (s x smaller motions)
+    frame_stride: int = 1
     #: a diagnostic, not a self-supervised recipe: the ground-truth camera motion of each
     #: training pair (``cam1_from_cam0``, and ``tm1_from_t`` for ``min_reprojection``'s t-1
     #: source) replaces the predicted camera motion in the photometric terms (seq_masks' object
@@ -458,6 +465,11 @@ class SfMNetConfig:
         negative = [f.name for f in dataclasses.fields(self.weights) if getattr(self.weights, f.name) < 0]
         if negative:
             raise ValueError(f"loss weights must be >= 0, got negative {negative}")
+        if isinstance(self.frame_stride, bool) or not isinstance(self.frame_stride, int) or self.frame_stride < 1:
+            raise ValueError(f"need an integer frame_stride >= 1, got {self.frame_stride!r}")
+        if self.variant is Variant.STEREO and self.frame_stride != 1:
+            raise ValueError("frame_stride applies to the sequence variants (a stereo pair is the left and right "
+                             "image of one frame)")
         if self.variant is Variant.STEREO and self.min_reprojection:
             raise ValueError("min_reprojection applies to the sequence variants (a stereo pair has one source)")
         if self.prev_pair_reversed and not self.min_reprojection:

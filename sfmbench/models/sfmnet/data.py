@@ -100,17 +100,20 @@ def normalized_intrinsics(intr: Intrinsics, width: int, height: int) -> np.ndarr
     return np.asarray(intr.scaled(width, height).to_normalized(), np.float32)
 
 
-def consecutive_pairs(seq: Sequence) -> list[tuple[int, int]]:
-    """Index pairs (i, i+1) of frames that are consecutive in the recording.
+def consecutive_pairs(seq: Sequence, stride: int = 1) -> list[tuple[int, int]]:
+    """Index pairs (i, j) of frames recorded ``stride`` frames apart (j after i), in order of i.
 
     Loaders that select frames by a split record the original indices in
-    ``meta["frame_indices"]``; a pair is kept only where those differ by one.
+    ``meta["frame_indices"]``; a pair is kept only where those differ by ``stride`` (without
+    them the list positions count as the recording's indices).
     """
+    if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
+        raise ValueError(f"stride must be an integer >= 1, got {stride!r}")
     n = len(seq.frames)
     idx = seq.meta.get("frame_indices") if isinstance(seq.meta, dict) or hasattr(seq.meta, "get") else None
-    if idx is not None and len(idx) == n:
-        return [(i, i + 1) for i in range(n - 1) if int(idx[i + 1]) == int(idx[i]) + 1]
-    return [(i, i + 1) for i in range(n - 1)]
+    recorded = [int(v) for v in idx] if idx is not None and len(idx) == n else list(range(n))
+    position = {r: i for i, r in enumerate(recorded)}
+    return [(i, position[r + stride]) for i, r in enumerate(recorded) if r + stride in position]
 
 
 def relative_pose(f0: Frame, f1: Frame) -> np.ndarray | None:
@@ -193,7 +196,9 @@ class _PairDataset(Dataset):
 
 
 class SequencePairs(_PairDataset):
-    """Consecutive frame pairs (t, t+1) of every sequence, resized to ``height`` x ``width``.
+    """Frame pairs (t, t+1) of every sequence, resized to ``height`` x ``width``; with
+    ``stride`` s > 1 the pairs (t, t+s) and the previous frame t-s instead (frames recorded s
+    apart, :func:`consecutive_pairs`), so every motion spans s frame intervals.
 
     ``with_right``: each pair also carries the right camera's frame t and the rig transform
     (``image_r``, ``right_from_left``, ``stereo_valid``; see the module docstring).
@@ -204,12 +209,12 @@ class SequencePairs(_PairDataset):
     """
 
     def __init__(self, sequences: SequenceABC[Sequence], height: int, width: int, with_right: bool = False,
-                 with_prev: bool = False, upscale: int = 1, masks_k: int = 0):
+                 with_prev: bool = False, upscale: int = 1, masks_k: int = 0, stride: int = 1):
         super().__init__(height, width, upscale)
         for seq in sequences:
             intr_n = normalized_intrinsics(seq.intrinsics, width, height)
-            pairs = consecutive_pairs(seq)
-            predecessor = {j: i for i, j in pairs}  # frame -> the frame recorded just before it
+            pairs = consecutive_pairs(seq, stride)
+            predecessor = {j: i for i, j in pairs}  # frame -> the frame recorded stride frames before it
             rights = seq.right_frames if with_right and seq.baseline_m is not None else None
             if rights is not None and len(rights) != len(seq.frames):
                 raise ValueError(f"{seq.name}: {len(rights)} right frames for {len(seq.frames)} left frames")
@@ -340,31 +345,35 @@ def pooled_images(batch: dict[str, torch.Tensor], factor: int) -> dict[str, torc
 
 def make_dataset(variant: str, sequences: SequenceABC[Sequence], height: int, width: int,
                  with_right: bool = False, with_prev: bool = False, upscale: int = 1,
-                 need_poses: bool = False, masks_k: int = 0) -> _PairDataset:
+                 need_poses: bool = False, masks_k: int = 0, stride: int = 1) -> _PairDataset:
     """Training pairs of ``variant``; ``with_right`` (sequence variants): pairs carry the right
     frame for a stereo loss term, and at least one sequence must have one; ``with_prev``
     (sequence variants): pairs carry frame t-1, and at least one pair must have it; ``upscale``:
     the images at that multiple of ``height`` x ``width`` (module docstring); ``need_poses``
     (the ``camera_motion_gt`` option): every pair, and its frame t-1 where it has one, must have
     ground-truth poses; ``masks_k`` (the ``object_masks_gt`` option, sequence variants): pairs
-    carry frame t's moving-object masks (:class:`SequencePairs`)."""
+    carry frame t's moving-object masks; ``stride`` (the ``frame_stride`` option, sequence
+    variants): pairs of frames recorded that many apart (:class:`SequencePairs`)."""
     from ...errors import DatasetError
 
     if variant == "stereo":
         ds = StereoPairs(sequences, height, width, upscale=upscale)
     else:
         ds = SequencePairs(sequences, height, width, with_right=with_right, with_prev=with_prev, upscale=upscale,
-                           masks_k=masks_k)
+                           masks_k=masks_k, stride=stride)
     if len(ds) == 0:
-        what = "stereo pairs (sequences with right_frames and baseline_m)" if variant == "stereo" else "consecutive frame pairs"
+        what = ("stereo pairs (sequences with right_frames and baseline_m)" if variant == "stereo" else
+                "consecutive frame pairs" if stride == 1 else f"frame pairs recorded {stride} frames apart")
         raise DatasetError(f"no {what} in the {len(sequences)} training sequences given to SfM-Net ({variant})")
     if with_right and variant != "stereo" and not any(float(s["stereo_valid"]) for s in ds.samples):
         raise DatasetError(f"a stereo loss term needs right frames, but none of the {len(sequences)} training "
                            "sequences has right_frames and baseline_m (KITTI raw: image_03/data)")
     if with_prev and variant != "stereo" and not any(float(s["prev_valid"]) for s in ds.samples):
-        raise DatasetError(f"min_reprojection needs frame t-1 of some training pair, but none of the {len(ds)} pairs "
-                           f"in the {len(sequences)} training sequences has a recorded predecessor (three consecutive "
-                           "frames); load frame t-1 too (kitti_raw: with_prev=True) or set min_reprojection=False")
+        prev = "t-1" if stride == 1 else f"t-{stride}"
+        raise DatasetError(f"min_reprojection needs frame {prev} of some training pair, but none of the {len(ds)} pairs "
+                           f"in the {len(sequences)} training sequences has a recorded predecessor (frames {prev}, t "
+                           f"and t+{stride}); load frame {prev} too (kitti_raw: with_prev=True adds t-1) or set "
+                           "min_reprojection=False")
     if need_poses:
         unposed = sum(float(s["cam_valid"]) <= 0 or (float(s.get("prev_valid", 0)) > 0 and float(s["prev_cam_valid"]) <= 0)
                       for s in ds.samples)
