@@ -7,6 +7,7 @@ Modules, one job each:
   :class:`.geometry.PivotMode`), projection, flow, backward warping.
 * :mod:`.networks` - structure and motion networks (:class:`.networks.SfMNet`).
 * :mod:`.losses` - every loss term and the weighted total :func:`.losses.sfmnet_losses`.
+* :mod:`.ground` - the flat-ground bound on depth (the ``ground_bound`` term, off in the presets).
 * :mod:`.config` - :class:`.config.SfMNetConfig`, presets ``cpu_small`` / ``paper``, modes
   ``self`` / ``depth`` / ``egomotion``.
 * :mod:`.data` - torch datasets of frame pairs / stereo pairs from :class:`sfmbench.types.Sequence`.

@@ -90,6 +90,11 @@ class LossWeights:
     #: translations at 0.000 m (fully self-supervised seq_masks, built-in streets, 1500 steps,
     #: seed 0: 0.260) but the masks stayed even (0.04); 0.1 scored 0.316 (heading 4.9 deg off)
     object_translation_l1: float = 0.0
+    #: a flat-ground bound (:func:`~.ground.ground_bound`): the finest disparity map's pixels in
+    #: the image's lower rows that lie farther than the ground of their row (a line fitted to
+    #: the prediction's own row quantiles, no gradient) are pulled to it; scale-free, no label,
+    #: for forward-looking street cameras without roll; off in the presets
+    ground_bound: float = 0.0
     #: forward-backward depth consistency |d_t + W_t - d_t+1(x + U, y + V)| (metres)
     fb_consistency: float = 0.0
     depth_sup: float = 0.0
@@ -332,7 +337,11 @@ class SfMNetConfig:
     #: a far point's parallax is s times larger (1 = consecutive frames, the paper's pairs).
     #: Only frames loaded s apart pair up (a split's frames with their neighbours s away). The
     #: depth is still predicted from one frame; the camera motion predicted for a test pair of
-    #: consecutive frames is then outside the training range (s x smaller motions)
+    #: consecutive frames is then outside the training range (s x smaller motions). Measured on
+    #: the built-in streets (fully self-supervised, 1500 steps, seed 0), 2 lost: seq_nomasks
+    #: 0.405 against 0.262 (the far bias -0.58 against -0.48, the 0-3 m pixels +1.20 against
+    #: +0.97: twice the motion is harder to learn, near as well as far), seq_masks 0.330
+    #: against 0.271
     frame_stride: int = 1
     #: a diagnostic, not a self-supervised recipe: the ground-truth camera motion of each
     #: training pair (``cam1_from_cam0``, and ``tm1_from_t`` for ``min_reprojection``'s t-1

@@ -12,6 +12,7 @@ import torch.nn.functional as F
 
 from . import geometry as G
 from .config import SfMNetConfig, Variant
+from .ground import ground_bound
 
 SSIM_C1 = 0.01 ** 2
 SSIM_C2 = 0.03 ** 2
@@ -431,6 +432,8 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     term (both sources) sends to each pixel's depth by :func:`parallax_gradient_scale` of the
     t+1 warp's :func:`warp_parallax`; the loss's value, the stereo and smoothness terms and the
     motion's gradient are unchanged.
+
+    ``ground_bound`` is :func:`~.ground.ground_bound` of the finest disparity ``1 / depths[0]``.
     """
     w = cfg.weights
     img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]
@@ -537,6 +540,8 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
             terms["object_motion_sparsity"] = sqrt_sparsity(field)
         if w.object_motion_smooth:
             terms["object_motion_smooth"] = smoothness_l2_gradient(field)
+    if w.ground_bound:
+        terms["ground_bound"] = ground_bound(1.0 / depths[0])
     if w.fb_consistency and depths_t1 is not None:
         terms["fb_consistency"] = fb_depth_consistency(depths[0], full.w_z, depths_t1[0], full.coords, full.valid)
     if w.depth_sup and batch.get("depth_t") is not None:

@@ -1,0 +1,96 @@
+"""A flat-ground bound on depth (the ``ground_bound`` loss term, off in the presets).
+
+Geometry. A pinhole camera without roll over a flat ground plane, at height h and pitch theta:
+the ray through image row v (normalised row coordinate r = (v / H - c_y) / f_y) meets the
+ground at depth (camera z) Z_g = h / (r cos theta + sin theta), the same for every column of
+the row. So the ground's disparity 1 / Z_g is *linear in the row* (a r + b), and anything
+seen in that row in front of the ground (a vehicle, a facade, a pole standing on it) is
+nearer along its ray, with a larger disparity: below the horizon the ground is the
+smallest disparity of its row. A depth network that pushes a vehicle too far (the street
+scenes' failure for objects that move with the camera, and for textureless ones close by)
+puts its lower part under the ground.
+
+The bound. :func:`ground_disparity_fit` estimates the ground line from the prediction itself,
+without gradient: in each of the image's lowest ``GROUND_ROWS_FRAC`` rows the
+``GROUND_QUANTILE`` quantile of the row's disparities (the road covers most of a street
+scene's lower rows; a low quantile sits on it while a minority of the row is too far), then a
+least-squares line in the row index over those rows. :func:`ground_bound` is the mean over
+those rows' pixels of relu(1 - disp / ((1 - GROUND_MARGIN) g(v))): zero wherever a pixel is
+at most 1 / (1 - margin) times farther than the ground of its row, and pulling the
+disparity of a pixel that lies farther up to the line. It is scale-free (a common factor
+on every disparity leaves it unchanged), so it does not fix the metric scale, and it uses
+no label: a geometric prior like the smoothness terms, which a table row still names.
+
+It assumes a forward-looking camera without roll whose lower rows see mostly flat ground
+(KITTI, the built-in streets); it is wrong for indoor or hand-held recordings.
+"""
+from __future__ import annotations
+
+import torch
+
+#: the bound and the fit take the image's lowest 40 % of rows (below the horizon in street scenes)
+GROUND_ROWS_FRAC = 0.4
+#: each row's ground disparity is estimated as this quantile of its disparities
+GROUND_QUANTILE = 0.3
+#: a pixel counts as under the ground only when it is more than 1 / (1 - margin) times farther
+GROUND_MARGIN = 0.1
+
+
+def _check_disp(disp: torch.Tensor) -> None:
+    if disp.dim() != 4 or disp.shape[1] != 1:
+        raise ValueError(f"disparity must be (B, 1, H, W), got shape {tuple(disp.shape)}")
+    if disp.shape[2] < 2:
+        raise ValueError(f"the ground fit needs at least 2 image rows, got {disp.shape[2]}")
+
+
+def ground_rows(height: int, frac: float = GROUND_ROWS_FRAC) -> int:
+    """How many of an image's lowest rows the ground fit and bound use: round(frac H), at least 2."""
+    if not 0.0 < frac <= 1.0:
+        raise ValueError(f"need 0 < frac <= 1, got {frac!r}")
+    return min(height, max(2, round(frac * height)))
+
+
+def ground_disparity_fit(disp: torch.Tensor, rows: int, quantile: float = GROUND_QUANTILE) -> torch.Tensor:
+    """The ground's disparity in the image's lowest ``rows`` rows, fitted, without gradient.
+
+    ``disp``: (B, 1, H, W) disparity (1 / depth, any unit). Per image, the ``quantile`` of each
+    of the lowest ``rows`` rows over its W pixels, then the least-squares line a v + b through
+    those (row index v, quantile) points. Returns (B, rows): the line at those rows, top to
+    bottom (row H - rows first), in the unit of ``disp``; it may be <= 0 where the line crosses
+    the horizon.
+    """
+    _check_disp(disp)
+    h = disp.shape[2]
+    if not 2 <= rows <= h:
+        raise ValueError(f"need 2 <= rows <= {h} (the image's height), got {rows}")
+    if not 0.0 <= quantile <= 1.0:
+        raise ValueError(f"need 0 <= quantile <= 1, got {quantile!r}")
+    with torch.no_grad():
+        q = torch.quantile(disp.detach()[:, 0, h - rows:, :], quantile, dim=-1)  # (B, rows)
+        v = torch.arange(h - rows, h, dtype=disp.dtype, device=disp.device)
+        vc = v - v.mean()
+        slope = (q * vc).sum(dim=1, keepdim=True) / (vc * vc).sum()
+        return q.mean(dim=1, keepdim=True) + slope * vc
+
+
+def ground_bound(disp: torch.Tensor, rows_frac: float = GROUND_ROWS_FRAC, quantile: float = GROUND_QUANTILE,
+                 margin: float = GROUND_MARGIN) -> torch.Tensor:
+    """Scalar: mean over the lowest :func:`ground_rows` rows' pixels (of rows whose fitted
+    ground disparity g is positive: the line's value at the rows' centre is their mean
+    quantile, > 0, so half of them at least) of relu(1 - disp / ((1 - margin) g)).
+
+    ``disp``: (B, 1, H, W) positive finite disparity (1 / depth, any unit); the fit
+    (:func:`ground_disparity_fit`) has no gradient, so the gradient reaches only the pixels
+    under the ground, raising their disparity.
+    """
+    _check_disp(disp)
+    if not 0.0 <= margin < 1.0:
+        raise ValueError(f"need 0 <= margin < 1, got {margin!r}")
+    if not bool(torch.isfinite(disp).all()) or not bool((disp > 0).all()):
+        raise ValueError("disparity must be positive and finite everywhere")
+    h = disp.shape[2]
+    rows = ground_rows(h, rows_frac)
+    g = ground_disparity_fit(disp, rows, quantile)[:, None, :, None]  # (B, 1, rows, 1)
+    above = (g > 0).to(disp.dtype).expand(-1, 1, -1, disp.shape[3])
+    shortfall = torch.relu(1.0 - disp[:, :, h - rows:, :] / ((1.0 - margin) * g.clamp_min(1e-12)))
+    return (shortfall * above).sum() / above.sum()
