@@ -241,6 +241,7 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_masks_stride2": _ablation("seq_masks", "pairs of frames 2 apart", frame_stride=2),
     "seq_nomasks_ground": _ablation("seq_nomasks", "flat-ground bound 1", weights={"ground_bound": 1.0}),
     "seq_nomasks_ground10": _ablation("seq_nomasks", "flat-ground bound 10", weights={"ground_bound": 10.0}),
+    "seq_nomasks_reflect": _ablation("seq_nomasks", "structure net padded by reflection", structure_padding="reflect"),
 }
 
 

@@ -247,6 +247,35 @@ def test_structure_coords_feed_the_row_as_a_fourth_channel():
     assert StructureNet(make_config("cpu_small", "seq_nomasks", height=H, width=W)).trunk.enc_same[0][0].in_channels == 3
 
 
+@pytest.mark.parametrize("padding", ["reflect", "replicate"])
+def test_structure_padding_pads_every_3x3_conv_of_the_structure_net_only(padding):
+    plain = SfMNet(make_config("cpu_small", "seq_nomasks", height=H, width=W))
+    padded = SfMNet(make_config("cpu_small", "seq_nomasks", height=H, width=W, structure_padding=padding))
+    convs = [m for m in padded.structure.trunk.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert convs and all(m.padding_mode == padding for m in convs)
+    assert all(m.padding_mode == "zeros" for m in plain.structure.trunk.modules() if isinstance(m, torch.nn.Conv2d))
+    assert all(m.padding_mode == "zeros" for m in padded.motion.modules() if isinstance(m, torch.nn.Conv2d))
+    # the same weights: the same output inside, a different one at the border
+    padded.structure.load_state_dict(plain.structure.state_dict())
+    conv = plain.structure.trunk.enc_same[0][0]
+    x = torch.rand(1, 3, H, W)
+    with torch.no_grad():
+        a, b = conv(x - 0.5), padded.structure.trunk.enc_same[0][0](x - 0.5)
+    torch.testing.assert_close(a[..., 1:-1, 1:-1], b[..., 1:-1, 1:-1])
+    assert float((a[..., 0, :] - b[..., 0, :]).abs().max()) > 1e-4
+    # one padding mode's checkpoint does not warm-start the other's structure net
+    from sfmbench.models.sfmnet.config import STRUCTURE_SHAPE_FIELDS
+
+    assert "structure_padding" in STRUCTURE_SHAPE_FIELDS
+
+
+def test_structure_padding_refuses_an_unknown_mode():
+    with pytest.raises(ValueError, match="unknown structure_padding 'circular'"):
+        make_config("cpu_small", "seq_nomasks", structure_padding="circular")
+    assert config_from_dict(config_to_dict(make_config("cpu_small", "stereo", structure_padding="reflect"))
+                            ).structure_padding == "reflect"
+
+
 def test_test_flip_average_is_the_mean_disparity_of_the_image_and_its_mirror():
     torch.manual_seed(0)
     on = make_config("cpu_small", "stereo", height=H, width=W)

@@ -41,8 +41,10 @@ MODES = ("self", "depth", "egomotion")
 #: The fields that fix the structure network's weights' shapes and meaning: a warm start
 #: (``train(init_structure_from=...)``) needs them equal in both configurations.
 STRUCTURE_SHAPE_FIELDS = ("height", "width", "structure_widths", "depth_head", "num_scales", "multi_scale",
-                          "min_depth_m", "max_depth_m", "structure_coords")
+                          "min_depth_m", "max_depth_m", "structure_coords", "structure_padding")
 POSE_NETS = ("unet_fc", "conv_encoder", "corr_encoder")
+#: torch's padding modes for the structure net's 3x3 convolutions
+PADDINGS = ("zeros", "reflect", "replicate")
 OBJECT_MOTION_HEADS = ("global", "mask_pooled", "dense_translation")
 OBJECT_MOTION_FRAMES = ("scene", "camera")
 
@@ -93,7 +95,11 @@ class LossWeights:
     #: a flat-ground bound (:func:`~.ground.ground_bound`): the finest disparity map's pixels in
     #: the image's lower rows that lie farther than the ground of their row (a line fitted to
     #: the prediction's own row quantiles, no gradient) are pulled to it; scale-free, no label,
-    #: for forward-looking street cameras without roll; off in the presets
+    #: for forward-looking street cameras without roll; off in the presets: on the built-in
+    #: streets the trained seq_nomasks (seed 0) put only 5 % of its moving objects' lower-row
+    #: pixels under that line (too far, but still in front of the ground), and the term lost
+    #: (fully self-supervised, 1500 steps, seed 0: weight 1 0.274, 10 0.293, against 0.262;
+    #: moving 0.445 / 0.459 against 0.402)
     ground_bound: float = 0.0
     #: forward-backward depth consistency |d_t + W_t - d_t+1(x + U, y + V)| (metres)
     fb_consistency: float = 0.0
@@ -145,6 +151,9 @@ class SfMNetConfig:
     #: 0.560) and stereo (0.234 against 0.222-0.227) on seed 0 (plain prediction, one source);
     #: with the CPU preset as it is now, fully self-supervised seq_nomasks seed 0: 0.315 against 0.262
     structure_coords: bool = False
+    #: the structure net's 3x3 convolutions pad with zeros (the CPU and paper presets) or by
+    #: reflection (monodepth2's choice, against border artefacts) or replication of the border
+    structure_padding: str = "zeros"
     #: batch norm in the motion network (the paper: yes; the working CPU recipe: no)
     motion_batchnorm: bool = False
     #: activation of the motion network: "leaky_relu" (CPU preset: with ReLU and no batch norm
@@ -460,6 +469,8 @@ class SfMNetConfig:
             raise ValueError(f"need an integer auto_mask_from_step >= 0, got {self.auto_mask_from_step!r}")
         if not 0.0 <= self.auto_mask_margin < 1.0:
             raise ValueError(f"need 0 <= auto_mask_margin < 1, got {self.auto_mask_margin!r}")
+        if self.structure_padding not in PADDINGS:
+            raise ValueError(f"unknown structure_padding {self.structure_padding!r}; expected one of {PADDINGS}")
         if not self.parallax_grad_boost >= 1.0:
             raise ValueError(f"need parallax_grad_boost >= 1 (1 = off), got {self.parallax_grad_boost!r}")
         if self.parallax_grad_boost > 1.0 and at_input:

@@ -23,6 +23,10 @@ no label: a geometric prior like the smoothness terms, which a table row still n
 
 It assumes a forward-looking camera without roll whose lower rows see mostly flat ground
 (KITTI, the built-in streets); it is wrong for indoor or hand-held recordings.
+
+Measured (the ``seq_nomasks_ground`` runs of benchmarks/sfmnet_learning.py): it did not help.
+The vehicles that fully self-supervised training puts too far stay in front of the ground
+(5 % of their lower-row pixels under the fitted line), so the bound barely touches them.
 """
 from __future__ import annotations
 

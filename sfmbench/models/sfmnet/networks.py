@@ -50,8 +50,10 @@ def _activation(kind: str) -> nn.Module:
     raise ValueError(f"unknown activation {kind!r}; expected relu or leaky_relu")
 
 
-def conv_block(cin: int, cout: int, stride: int, norm: bool, act: str = "relu") -> nn.Sequential:
-    layers: list[nn.Module] = [nn.Conv2d(cin, cout, 3, stride=stride, padding=1, bias=not norm)]
+def conv_block(cin: int, cout: int, stride: int, norm: bool, act: str = "relu", padding: str = "zeros") -> nn.Sequential:
+    """3x3 conv (``padding``: torch's padding_mode), batch norm when ``norm``, activation."""
+    layers: list[nn.Module] = [nn.Conv2d(cin, cout, 3, stride=stride, padding=1, bias=not norm,
+                                         padding_mode=padding)]
     if norm:
         layers.append(nn.BatchNorm2d(cout))
     layers.append(_activation(act))
@@ -60,9 +62,11 @@ def conv_block(cin: int, cout: int, stride: int, norm: bool, act: str = "relu") 
 
 class UNet(nn.Module):
     """Conv/deconv trunk: (B, Cin, H, W) -> (bottom (B, w[-1], H/2^L, W/2^L), [decoder features
-    at scales 0..L-1, scale s of shape (B, w[s], H/2^s, W/2^s)])."""
+    at scales 0..L-1, scale s of shape (B, w[s], H/2^s, W/2^s)]); ``padding``: the 3x3
+    convolutions' padding_mode."""
 
-    def __init__(self, in_channels: int, widths: tuple[int, ...], norm: bool, act: str = "relu"):
+    def __init__(self, in_channels: int, widths: tuple[int, ...], norm: bool, act: str = "relu",
+                 padding: str = "zeros"):
         super().__init__()
         self.widths = tuple(widths)
         levels = len(widths) - 1
@@ -70,14 +74,14 @@ class UNet(nn.Module):
         self.enc_down = nn.ModuleList()
         cin = in_channels
         for i in range(levels):
-            self.enc_same.append(conv_block(cin, widths[i], 1, norm, act))
-            self.enc_down.append(conv_block(widths[i], widths[i + 1], 2, norm, act))
+            self.enc_same.append(conv_block(cin, widths[i], 1, norm, act, padding))
+            self.enc_down.append(conv_block(widths[i], widths[i + 1], 2, norm, act, padding))
             cin = widths[i + 1]
-        self.bottom = conv_block(widths[-1], widths[-1], 1, norm, act)
+        self.bottom = conv_block(widths[-1], widths[-1], 1, norm, act, padding)
         self.dec = nn.ModuleList()
         for i in reversed(range(levels)):
             cin = widths[i + 1] // (UPSAMPLE * UPSAMPLE) + widths[i]
-            self.dec.append(conv_block(cin, widths[i], 1, norm, act))
+            self.dec.append(conv_block(cin, widths[i], 1, norm, act, padding))
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
         skips = []
@@ -125,7 +129,7 @@ class StructureNet(nn.Module):
     def __init__(self, cfg: SfMNetConfig):
         super().__init__()
         self.coords = cfg.structure_coords
-        self.trunk = UNet(4 if self.coords else 3, cfg.structure_widths, norm=True)
+        self.trunk = UNet(4 if self.coords else 3, cfg.structure_widths, norm=True, padding=cfg.structure_padding)
         self.heads = nn.ModuleList(DepthOutput(cfg.structure_widths[s], cfg) for s in range(cfg.scales))
         self.normalize = cfg.normalize_disparity
         self.init_depth = cfg.init_depth_m
