@@ -152,7 +152,10 @@ class SfMNetConfig:
     #: with the CPU preset as it is now, fully self-supervised seq_nomasks seed 0: 0.315 against 0.262
     structure_coords: bool = False
     #: the structure net's 3x3 convolutions pad with zeros (the CPU and paper presets) or by
-    #: reflection (monodepth2's choice, against border artefacts) or replication of the border
+    #: reflection (monodepth2's choice, against border artefacts) or replication of the border.
+    #: Reflection lost on the built-in streets (fully self-supervised seq_nomasks, 1500 steps,
+    #: seeds 0 / 1: 0.279 / 0.304 against 0.262 / 0.271), the border's 0-3 m pixels included
+    #: (log bias +1.18 / +1.14 against +0.97 / +1.00)
     structure_padding: str = "zeros"
     #: batch norm in the motion network (the paper: yes; the working CPU recipe: no)
     motion_batchnorm: bool = False

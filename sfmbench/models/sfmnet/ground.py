@@ -7,8 +7,8 @@ the row. So the ground's disparity 1 / Z_g is *linear in the row* (a r + b), and
 seen in that row in front of the ground (a vehicle, a facade, a pole standing on it) is
 nearer along its ray, with a larger disparity: below the horizon the ground is the
 smallest disparity of its row. A depth network that pushes a vehicle too far (the street
-scenes' failure for objects that move with the camera, and for textureless ones close by)
-puts its lower part under the ground.
+scenes' failure for objects that move with the camera) puts its lower part under the ground
+once it is farther than the ground of those rows.
 
 The bound. :func:`ground_disparity_fit` estimates the ground line from the prediction itself,
 without gradient: in each of the image's lowest ``GROUND_ROWS_FRAC`` rows the
