@@ -242,6 +242,8 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_nomasks_ground": _ablation("seq_nomasks", "flat-ground bound 1", weights={"ground_bound": 1.0}),
     "seq_nomasks_ground10": _ablation("seq_nomasks", "flat-ground bound 10", weights={"ground_bound": 10.0}),
     "seq_nomasks_reflect": _ablation("seq_nomasks", "structure net padded by reflection", structure_padding="reflect"),
+    "seq_nomasks_batch8_no_lr_decay": _ablation("seq_nomasks", "batch 8; constant learning rate", batch_size=8,
+                                                lr_decay_at=0.0),
 }
 
 
