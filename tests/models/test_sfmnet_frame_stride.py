@@ -16,6 +16,11 @@ from sfmbench.models.sfmnet.train import train
 H, W = 32, 96
 
 
+def _tensor(image) -> torch.Tensor:
+    """A frame's image as the datasets give it: (3, H, W) float in [0, 1] at H x W."""
+    return torch.from_numpy(resize_image(image, W, H)).permute(2, 0, 1).float() / 255
+
+
 def _seq(n: int, frame_indices=None):
     return SimpleNamespace(frames=[None] * n, meta={} if frame_indices is None else {"frame_indices": frame_indices})
 
@@ -50,17 +55,14 @@ def test_samples_of_stride_two_pair_frames_two_apart():
     assert len(ds) == 3  # (0, 2), (1, 3), (2, 4)
     for n, (i, j) in enumerate([(0, 2), (1, 3), (2, 4)]):
         s = ds[n]
-        expected_t = torch.from_numpy(resize_image(street.frames[i].image, W, H)).permute(2, 0, 1).float() / 255
-        expected_t1 = torch.from_numpy(resize_image(street.frames[j].image, W, H)).permute(2, 0, 1).float() / 255
-        torch.testing.assert_close(s["image_t"], expected_t)
-        torch.testing.assert_close(s["image_t1"], expected_t1)
+        torch.testing.assert_close(s["image_t"], _tensor(street.frames[i].image))
+        torch.testing.assert_close(s["image_t1"], _tensor(street.frames[j].image))
         # the toy camera drives 0.6 m forward a frame: the scene comes 1.2 m nearer over two
         assert abs(float(s["cam1_from_cam0"][2, 3]) + 1.2) < 1e-5
         torch.testing.assert_close(s["cam1_from_cam0"][:3, :3], torch.eye(3), atol=1e-6, rtol=0)
     # frame t-2 exists only for t = 2 (frame 0), 1.2 m behind it
     assert [float(ds[n]["prev_valid"]) for n in range(3)] == [0.0, 0.0, 1.0]
-    prev = torch.from_numpy(resize_image(street.frames[0].image, W, H)).permute(2, 0, 1).float() / 255
-    torch.testing.assert_close(ds[2]["image_tm1"], prev)
+    torch.testing.assert_close(ds[2]["image_tm1"], _tensor(street.frames[0].image))
     assert abs(float(ds[2]["tm1_from_t"][2, 3]) - 1.2) < 1e-5
     # stride 1 is the consecutive pairing (unchanged)
     one = SequencePairs([street], H, W, with_prev=True)
