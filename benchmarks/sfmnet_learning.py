@@ -49,10 +49,11 @@ Usage::
 
     python benchmarks/sfmnet_learning.py [--data-root DIR] [--profile default] [--steps N]
         [--runs stereo,seq_nomasks,seq_masks,seq_masks_stereo_loss,...] [--seed 0 | --seeds 0,1,2] [--work DIR]
-        [--json OUT.json]
+        [--json OUT.json] [--data-preset default|more_train]
 
-Without ``--data-root`` the built-in scenes (preset ``default``, seed 0) are written to
-``--work``/data. Runs (name -> variant, overrides, what the table row must say) are listed in
+Without ``--data-root`` the built-in scenes (``--data-preset``, ``default`` unless told, seed 0)
+are written to ``--work``/data (``--work``/data_PRESET for another preset). ``more_train`` has
+the same test frames and four times the training drives. Runs (name -> variant, overrides, what the table row must say) are listed in
 :data:`RUNS`.
 """
 from __future__ import annotations
@@ -552,6 +553,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data-root", default=None, help="kitti_raw root with splits/train.txt and test.txt")
     ap.add_argument("--work", default="runs/sfmnet_learning", help="work folder (checkpoints, built-in data)")
+    ap.add_argument("--data-preset", default="default",
+                    help="built-in scene preset written when --data-root is not given (more_train: the "
+                         "default's test frames with 4 x the training drives)")
     ap.add_argument("--profile", default="default", choices=("smoke", "default", "paper"))
     ap.add_argument("--steps", type=int, default=None, help="override the profile's steps")
     ap.add_argument("--runs", default="stereo,seq_nomasks,seq_masks,seq_nomasks_stereo_loss,seq_masks_stereo_loss,"
@@ -575,7 +579,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.data_root is None:
         from sfmbench.data.synth import write_all
 
-        root = write_all(work / "data", preset="default", seed=0, formats=["kitti_raw"])["kitti_raw"]
+        folder = "data" if args.data_preset == "default" else f"data_{args.data_preset}"
+        root = write_all(work / folder, preset=args.data_preset, seed=0, formats=["kitti_raw"])["kitti_raw"]
     else:
         root = Path(args.data_root)
     train_stereo = load_dataset("kitti_raw", root, split="train")

@@ -2,7 +2,7 @@
 built-in scenes in those layouts.
 
     sfmbench data check ROOT --format kitti_raw
-    sfmbench data synth --out DIR [--preset tiny|default] [--seed N] [--formats a,b]
+    sfmbench data synth --out DIR [--preset tiny|default|noisy|more_train|large] [--seed N] [--formats a,b]
 """
 from __future__ import annotations
 
@@ -26,7 +26,8 @@ def register(subparsers) -> None:
 
     synth = sub.add_parser("synth", help="write the built-in scenes in the official layouts")
     synth.add_argument("--out", required=True, metavar="DIR", help="output folder (one root per format)")
-    synth.add_argument("--preset", default=DEFAULT_PRESET, help="scene preset: tiny (tests) or default (benchmark)")
+    synth.add_argument("--preset", default=DEFAULT_PRESET,
+                       help="scene preset: tiny (tests), default (benchmark), noisy, more_train, large")
     synth.add_argument("--seed", type=int, default=0, help="scene seed (each seed is a different scene)")
     synth.add_argument("--formats", default=None, help=f"comma-separated subset of: {', '.join(FORMATS)}")
     synth.set_defaults(func=run_synth)

@@ -164,3 +164,34 @@ def test_write_all_is_idempotent_and_refuses_a_different_dataset(tiny):
         write_all(root.parent, "tiny", seed=1, formats=["moseg"])
     with pytest.raises(InputError):
         write_all(root.parent, "no_such_preset")
+
+
+def test_kitti_raw_test_drives_do_not_depend_on_the_number_of_training_drives(tmp_path):
+    # The `more_train` preset relies on it: its test frames are the default preset's, byte for byte.
+    from dataclasses import replace
+
+    from sfmbench.data.synth import PRESETS
+    from sfmbench.data.synth.writers.kitti import write_kitti_raw
+
+    few, many = replace(PRESETS["tiny"], raw_train_drives=1), replace(PRESETS["tiny"], raw_train_drives=3)
+    write_kitti_raw(tmp_path / "few", few, 5)
+    write_kitti_raw(tmp_path / "many", many, 5)
+
+    def split(root: Path, name: str) -> list[list[str]]:
+        return [line.split() for line in (root / "splits" / f"{name}.txt").read_text().split("\n") if line]
+
+    def drive(root: Path, line: list[str]) -> dict[str, str]:
+        return _digest(root / line[0])
+
+    few_test, many_test = split(tmp_path / "few", "test"), split(tmp_path / "many", "test")
+    assert len(few_test) == len(many_test) > 0
+    for a, b in zip(few_test, many_test):
+        assert a[1:] == b[1:]
+        assert drive(tmp_path / "few", a) == drive(tmp_path / "many", b)
+    # ...while the first training drive is shared and the others are new layouts.
+    few_train, many_train = split(tmp_path / "few", "train"), split(tmp_path / "many", "train")
+    assert drive(tmp_path / "few", few_train[0]) == drive(tmp_path / "many", many_train[0])
+    assert len({line[0] for line in many_train}) == 3
+    assert PRESETS["more_train"].raw_test_drives == PRESETS["default"].raw_test_drives
+    assert replace(PRESETS["more_train"], name="default", raw_train_drives=PRESETS["default"].raw_train_drives) \
+        == PRESETS["default"]

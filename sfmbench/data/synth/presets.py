@@ -51,6 +51,14 @@ PRESETS: dict[str, Preset] = {
         odometry_sequences=2, odometry_frames=16, tum_frames=16, moseg_sequences=3, moseg_frames=16,
         moseg_label_every=5, noise_sigma=1.5, lighting_change=0.06,
     ),
+    # The default's scenes and test drives with four times the KITTI raw training drives (160;
+    # about 8 minutes of one core for kitti_raw): a data-scaling check for learned methods, scored
+    # on exactly the default's test frames (a drive's layout depends on its split and index only).
+    "more_train": Preset(
+        name="more_train", raw_train_drives=160, raw_test_drives=6, raw_frames=8, stereo_pairs=8,
+        odometry_sequences=2, odometry_frames=16, tum_frames=16, moseg_sequences=3, moseg_frames=16,
+        moseg_label_every=5,
+    ),
     # More training data for learned methods (minutes).
     "large": Preset(
         name="large", raw_train_drives=40, raw_test_drives=8, raw_frames=20, stereo_pairs=40,
