@@ -53,8 +53,8 @@ Usage::
 
 Without ``--data-root`` the built-in scenes (``--data-preset``, ``default`` unless told, seed 0)
 are written to ``--work``/data (``--work``/data_PRESET for another preset). ``more_train`` has
-the same test frames and four times the training drives. Runs (name -> variant, overrides, what the table row must say) are listed in
-:data:`RUNS`.
+the same test frames and four times the training drives. Runs (name -> variant, overrides,
+what the table row must say) are listed in :data:`RUNS`.
 """
 from __future__ import annotations
 

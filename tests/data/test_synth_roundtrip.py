@@ -177,21 +177,20 @@ def test_kitti_raw_test_drives_do_not_depend_on_the_number_of_training_drives(tm
     write_kitti_raw(tmp_path / "few", few, 5)
     write_kitti_raw(tmp_path / "many", many, 5)
 
-    def split(root: Path, name: str) -> list[list[str]]:
-        return [line.split() for line in (root / "splits" / f"{name}.txt").read_text().split("\n") if line]
+    def drives(root: Path, name: str) -> list[str]:
+        lines = (root / "splits" / f"{name}.txt").read_text().split("\n")
+        return list(dict.fromkeys(line.split()[0] for line in lines if line))
 
-    def drive(root: Path, line: list[str]) -> dict[str, str]:
-        return _digest(root / line[0])
-
-    few_test, many_test = split(tmp_path / "few", "test"), split(tmp_path / "many", "test")
-    assert len(few_test) == len(many_test) > 0
+    few_test, many_test = drives(tmp_path / "few", "test"), drives(tmp_path / "many", "test")
+    assert len(few_test) == len(many_test) == PRESETS["tiny"].raw_test_drives
     for a, b in zip(few_test, many_test):
-        assert a[1:] == b[1:]
-        assert drive(tmp_path / "few", a) == drive(tmp_path / "many", b)
-    # ...while the first training drive is shared and the others are new layouts.
-    few_train, many_train = split(tmp_path / "few", "train"), split(tmp_path / "many", "train")
-    assert drive(tmp_path / "few", few_train[0]) == drive(tmp_path / "many", many_train[0])
-    assert len({line[0] for line in many_train}) == 3
-    assert PRESETS["more_train"].raw_test_drives == PRESETS["default"].raw_test_drives
+        assert a != b  # the drives are numbered after the training drives...
+        assert _digest(tmp_path / "few" / a) == _digest(tmp_path / "many" / b)  # ...with the same bytes
+    # The first training drive is shared, and the other two are new layouts.
+    few_train, many_train = drives(tmp_path / "few", "train"), drives(tmp_path / "many", "train")
+    assert _digest(tmp_path / "few" / few_train[0]) == _digest(tmp_path / "many" / many_train[0])
+    train_digests = [_digest(tmp_path / "many" / d) for d in many_train]
+    assert len(train_digests) == 3
+    assert all(x != y for i, x in enumerate(train_digests) for y in train_digests[i + 1:])
     assert replace(PRESETS["more_train"], name="default", raw_train_drives=PRESETS["default"].raw_train_drives) \
         == PRESETS["default"]
