@@ -581,6 +581,8 @@ def main(argv: list[str] | None = None) -> int:
 
         folder = "data" if args.data_preset == "default" else f"data_{args.data_preset}"
         root = write_all(work / folder, preset=args.data_preset, seed=0, formats=["kitti_raw"])["kitti_raw"]
+    elif args.data_preset != "default":
+        raise SystemExit("--data-preset chooses the built-in scenes; it cannot apply to --data-root")
     else:
         root = Path(args.data_root)
     train_stereo = load_dataset("kitti_raw", root, split="train")

@@ -2,7 +2,7 @@
 benchmarks/synth_speed.py for what each costs."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 
 @dataclass(frozen=True)
@@ -51,14 +51,6 @@ PRESETS: dict[str, Preset] = {
         odometry_sequences=2, odometry_frames=16, tum_frames=16, moseg_sequences=3, moseg_frames=16,
         moseg_label_every=5, noise_sigma=1.5, lighting_change=0.06,
     ),
-    # The default's scenes and test drives with four times the KITTI raw training drives (160;
-    # about 8 minutes of one core for kitti_raw): a data-scaling check for learned methods, scored
-    # on exactly the default's test frames (a drive's layout depends on its split and index only).
-    "more_train": Preset(
-        name="more_train", raw_train_drives=160, raw_test_drives=6, raw_frames=8, stereo_pairs=8,
-        odometry_sequences=2, odometry_frames=16, tum_frames=16, moseg_sequences=3, moseg_frames=16,
-        moseg_label_every=5,
-    ),
     # More training data for learned methods (minutes).
     "large": Preset(
         name="large", raw_train_drives=40, raw_test_drives=8, raw_frames=20, stereo_pairs=40,
@@ -66,6 +58,10 @@ PRESETS: dict[str, Preset] = {
         moseg_label_every=5,
     ),
 }
+# The default's scenes and test drives with four times the KITTI raw training drives (160;
+# about 8 minutes of one core for kitti_raw): a data-scaling check for learned methods, scored
+# on exactly the default's test frames (a drive's layout depends on its split and index only).
+PRESETS["more_train"] = replace(PRESETS["default"], name="more_train", raw_train_drives=160)
 
 KITTI_WIDTH, KITTI_HEIGHT = 416, 128
 KITTI_F = 241.5          # ~0.58 * width, as KITTI's 721.5 / 1242
