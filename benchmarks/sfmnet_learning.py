@@ -245,6 +245,14 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_nomasks_reflect": _ablation("seq_nomasks", "structure net padded by reflection", structure_padding="reflect"),
     "seq_nomasks_batch8_no_lr_decay": _ablation("seq_nomasks", "batch 8; constant learning rate", batch_size=8,
                                                 lr_decay_at=0.0),
+    # the ground-contact prior (sfmbench/models/sfmnet/contact.py): on the components of the pixels
+    # that auto-masking drops, and (a diagnostic) on the true moving objects
+    "seq_nomasks_contact": _ablation("seq_nomasks", "ground-contact prior 0.1 on the unexplained pixels",
+                                     weights={"contact_prior": 0.1}),
+    "seq_masks_gtmasks_contact": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True,
+                                                                    "contact_regions": "object_masks",
+                                                                    "weights": {"contact_prior": 0.1}}},
+                                  "ground-truth moving-object masks in the loss; ground-contact prior 0.1 on them"),
 }
 
 

@@ -8,6 +8,8 @@ Modules, one job each:
 * :mod:`.networks` - structure and motion networks (:class:`.networks.SfMNet`).
 * :mod:`.losses` - every loss term and the weighted total :func:`.losses.sfmnet_losses`.
 * :mod:`.ground` - the flat-ground bound on depth (the ``ground_bound`` term, off in the presets).
+* :mod:`.contact` - the ground-contact prior on objects' depth (the ``contact_prior`` term, off
+  in the presets) and the regions it applies to.
 * :mod:`.config` - :class:`.config.SfMNetConfig`, presets ``cpu_small`` / ``paper``, modes
   ``self`` / ``depth`` / ``egomotion``.
 * :mod:`.data` - torch datasets of frame pairs / stereo pairs from :class:`sfmbench.types.Sequence`.

@@ -23,6 +23,7 @@ import json
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from .contact import CONTACT_REGIONS
 from .geometry import PivotMode
 
 
@@ -101,6 +102,17 @@ class LossWeights:
     #: (fully self-supervised, 1500 steps, seed 0: weight 1 0.274, 10 0.293, against 0.262;
     #: moving 0.445 / 0.459 against 0.402)
     ground_bound: float = 0.0
+    #: a ground-contact prior (:func:`~.contact.contact_prior`): each region of frame t
+    #: (``SfMNetConfig.contact_regions``) has its mean log disparity pulled to the ground's at
+    #: its lowest row (the line of :mod:`.ground`, fitted to the prediction, no gradient);
+    #: scale-free, no label, for forward-looking street cameras without roll; off in the presets:
+    #: on the unexplained pixels (fully self-supervised seq_nomasks, 1500 steps, seed 0, weight
+    #: 0.1) the moving objects came right (0.367, log bias +0.02 against 0.402 / +0.26) but the
+    #: static scene collapsed (0.470, slope 0.37, 40-80 m bias -1.40; whole image 0.464 against
+    #: 0.262): most unexplained regions are static (a third of their pixels lie on the moving
+    #: objects), and a line fitted to the prediction itself lets the network meet the term by
+    #: flattening the ground as well as by moving the objects
+    contact_prior: float = 0.0
     #: forward-backward depth consistency |d_t + W_t - d_t+1(x + U, y + V)| (metres)
     fb_consistency: float = 0.0
     depth_sup: float = 0.0
@@ -388,6 +400,11 @@ class SfMNetConfig:
     #: more than the moving objects (9 %), took over the camera motion (heading 33 deg off) and
     #: the depth got worse (SI log RMSE 0.585 against 0.408)
     prev_pair_reversed: bool = False
+    #: where the ``contact_prior`` term's objects come from (:mod:`.contact`): "unexplained" -
+    #: connected components of the finest scale's pixels that the warp explains no better than
+    #: standing still (those auto-masking drops), only while auto-masking is on; "object_masks" -
+    #: seq_masks' masks above 0.5 (with ``object_masks_gt`` the true moving objects)
+    contact_regions: str = "unexplained"
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
     #: lower the loss by pushing hard pixels out of view (near road at the bottom of a forward-
@@ -501,6 +518,19 @@ class SfMNetConfig:
         if self.camera_motion_gt and self.variant is Variant.STEREO:
             raise ValueError("camera_motion_gt applies to the sequence variants (the stereo variant's camera motion "
                              "is the known baseline already)")
+        if self.contact_regions not in CONTACT_REGIONS:
+            raise ValueError(f"contact_regions must be one of {CONTACT_REGIONS}, got {self.contact_regions!r}")
+        if self.weights.contact_prior and self.variant is Variant.STEREO:
+            raise ValueError("weights.contact_prior applies to the sequence variants (its regions come from the "
+                             "temporal warp or the motion masks)")
+        if self.weights.contact_prior and self.contact_regions == "unexplained" and not self.auto_mask:
+            raise ValueError("contact_regions='unexplained' takes the pixels that auto-masking drops; set "
+                             "auto_mask=True or contact_regions='object_masks'")
+        if self.weights.contact_prior and self.contact_regions == "unexplained" and self.photometric_upscale > 1:
+            raise ValueError("contact_regions='unexplained' labels the photometric error's pixels at the networks' "
+                             "resolution; set photometric_upscale=1")
+        if self.weights.contact_prior and self.contact_regions == "object_masks" and self.variant is not Variant.SEQ_MASKS:
+            raise ValueError(f"contact_regions='object_masks' takes seq_masks' masks; variant {self.variant.value} has none")
         if self.object_masks_gt and self.variant is not Variant.SEQ_MASKS:
             raise ValueError(f"object_masks_gt replaces seq_masks' predicted masks; variant {self.variant.value} has none")
         if self.camera_motion_gt and self.weights.egomotion_sup:

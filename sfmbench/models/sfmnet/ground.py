@@ -54,14 +54,13 @@ def ground_rows(height: int, frac: float = GROUND_ROWS_FRAC) -> int:
     return min(height, max(2, round(frac * height)))
 
 
-def ground_disparity_fit(disp: torch.Tensor, rows: int, quantile: float = GROUND_QUANTILE) -> torch.Tensor:
-    """The ground's disparity in the image's lowest ``rows`` rows, fitted, without gradient.
+def ground_line(disp: torch.Tensor, rows: int, quantile: float = GROUND_QUANTILE) -> torch.Tensor:
+    """The ground's disparity line fitted to the image's lowest ``rows`` rows, without gradient.
 
     ``disp``: (B, 1, H, W) disparity (1 / depth, any unit). Per image, the ``quantile`` of each
-    of the lowest ``rows`` rows over its W pixels, then the least-squares line a v + b through
-    those (row index v, quantile) points. Returns (B, rows): the line at those rows, top to
-    bottom (row H - rows first), in the unit of ``disp``; it may be <= 0 where the line crosses
-    the horizon.
+    of the lowest ``rows`` rows over its W pixels, then the least-squares line g(v) = a v + b
+    through those (row index v, pixel centres 0..H-1, quantile) points. Returns (B, 2): (a, b)
+    per image, in the unit of ``disp`` per row and in that unit; g(v) <= 0 above the horizon.
     """
     _check_disp(disp)
     h = disp.shape[2]
@@ -73,8 +72,21 @@ def ground_disparity_fit(disp: torch.Tensor, rows: int, quantile: float = GROUND
         q = torch.quantile(disp.detach()[:, 0, h - rows:, :], quantile, dim=-1)  # (B, rows)
         v = torch.arange(h - rows, h, dtype=disp.dtype, device=disp.device)
         vc = v - v.mean()
-        slope = (q * vc).sum(dim=1, keepdim=True) / (vc * vc).sum()
-        return q.mean(dim=1, keepdim=True) + slope * vc
+        slope = (q * vc).sum(dim=1) / (vc * vc).sum()
+        return torch.stack([slope, q.mean(dim=1) - slope * v.mean()], dim=1)
+
+
+def ground_disparity_fit(disp: torch.Tensor, rows: int, quantile: float = GROUND_QUANTILE) -> torch.Tensor:
+    """The ground's disparity in the image's lowest ``rows`` rows, fitted, without gradient.
+
+    ``disp``: (B, 1, H, W) disparity (1 / depth, any unit); the line of :func:`ground_line`.
+    Returns (B, rows): the line at those rows, top to bottom (row H - rows first), in the unit
+    of ``disp``; it may be <= 0 where the line crosses the horizon.
+    """
+    line = ground_line(disp, rows, quantile)
+    h = disp.shape[2]
+    v = torch.arange(h - rows, h, dtype=disp.dtype, device=disp.device)
+    return line[:, :1] * v + line[:, 1:]
 
 
 def ground_bound(disp: torch.Tensor, rows_frac: float = GROUND_ROWS_FRAC, quantile: float = GROUND_QUANTILE,

@@ -12,6 +12,7 @@ import torch.nn.functional as F
 
 from . import geometry as G
 from .config import SfMNetConfig, Variant
+from .contact import connected_regions, contact_prior, mask_regions, unexplained_pixels
 from .ground import ground_bound
 
 SSIM_C1 = 0.01 ** 2
@@ -434,6 +435,12 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     motion's gradient are unchanged.
 
     ``ground_bound`` is :func:`~.ground.ground_bound` of the finest disparity ``1 / depths[0]``.
+
+    ``contact_prior`` is :func:`~.contact.contact_prior` of the finest disparity over the regions
+    of ``cfg.contact_regions``: "unexplained" - :func:`~.contact.connected_regions` of the
+    input scale's :func:`~.contact.unexplained_pixels` (after min-reprojection, against the
+    identity error of the same neighbours; only while auto-masking is on in this call, else
+    the term is 0), "object_masks" - :func:`~.contact.mask_regions` of ``motion.masks``.
     """
     w = cfg.weights
     img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]
@@ -461,6 +468,7 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     terms: dict[str, torch.Tensor] = {}
     photo, photo_r, smooth_e, smooth_e2, smooth_2 = [], [], [], [], []
     full = None
+    regions = None  # the contact prior's objects on frame t at the networks' resolution
     for s in range(cfg.scales):
         f = 2 ** s  # the depth map's down-sampling
         # the images' pooling for this scale's photometric terms, and the depth map's upsampling to them
@@ -491,6 +499,8 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
                 if with_prev:
                     ident_p = photometric_error(t_s, tm1_s, cfg.ssim, cfg.ssim_alpha)
                     ident = torch.where(prev_ok > 0, torch.minimum(ident, ident_p), ident)
+                if w.contact_prior and cfg.contact_regions == "unexplained" and s == 0:
+                    regions = connected_regions(unexplained_pixels(err.detach(), ident, mask))
                 mask = mask * (err.detach() < (1.0 - cfg.auto_mask_margin) * ident + AUTO_MASK_TIE_BREAK).to(mask.dtype)
         if cfg.photometric_trim:
             mask = trimmed_mask(err, mask, cfg.photometric_trim)
@@ -542,6 +552,10 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
             terms["object_motion_smooth"] = smoothness_l2_gradient(field)
     if w.ground_bound:
         terms["ground_bound"] = ground_bound(1.0 / depths[0])
+    if w.contact_prior and cfg.contact_regions == "object_masks" and motion is not None and motion.masks.shape[1]:
+        regions = mask_regions(motion.masks)
+    if w.contact_prior:  # 0 while there are no regions (before auto-masking starts)
+        terms["contact_prior"] = contact_prior(1.0 / depths[0], regions) if regions is not None else depths[0].sum() * 0.0
     if w.fb_consistency and depths_t1 is not None:
         terms["fb_consistency"] = fb_depth_consistency(depths[0], full.w_z, depths_t1[0], full.coords, full.valid)
     if w.depth_sup and batch.get("depth_t") is not None:

@@ -1,0 +1,133 @@
+"""A ground-contact prior on depth (the ``contact_prior`` loss term, off in the presets).
+
+Geometry. An object standing on flat ground (a vehicle, a pole, a facade) touches it at its
+lowest visible image row v_c, where its depth is the ground's: 1 / g(v_c), with g the ground's
+disparity line of :mod:`.ground` (linear in the row for a camera without roll; fitted to the
+prediction's own lower rows, no gradient). A face of the object that looks at the camera is
+vertical, so it keeps that depth up to the object's top. Nothing else in the images fixes the
+depth of an object that moves by itself: its own motion and its distance trade off in the
+warp (a vehicle ahead driving at the camera's speed does not move in the image at any
+distance), so monocular training sets it by what lowers the photometric error, too far on the
+built-in streets. The contact fixes it up to the scene's scale, which the ground line carries.
+
+The term. ``regions`` labels pixels of frame t (0 = none; 1, 2, ... one object each, per
+image). For each region r with at least ``min_pixels`` pixels, lowest row v_r (the largest row
+index among its pixels) and g(v_r) > 0 (its contact lies below the horizon):
+
+    contact_prior = sum_r n_r |mean_{p in r} log disp_p - log g(v_r)| / sum_r n_r
+
+the pixel-weighted mean over those regions of the L1 distance between the region's mean log
+disparity and the ground's log disparity at its contact row; 0 when no region qualifies. The
+mean, not each pixel, is pulled, so the object keeps its own shape (a side face that recedes, a
+roof). It is scale-free (a common factor on every disparity leaves it unchanged) and uses no
+label: a geometric prior, which a table row still names.
+
+Regions (``contact_regions`` in the configuration): ``"unexplained"`` - 8-connected components
+of the pixels that the warp explains no better than standing still (monodepth2's auto-mask
+drops them: the photometric error under the predicted motion is at least the unwarped one's),
+the photometric term's own evidence of independent motion or of no texture;
+``"object_masks"`` - seq_masks' masks above 0.5 (with ``object_masks_gt`` the true moving
+objects: a diagnostic).
+
+It assumes what :mod:`.ground` does (a forward-looking camera without roll over flat ground in
+its lower rows) and that the regions stand on that ground; it is wrong for indoor or hand-held
+recordings.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .ground import GROUND_QUANTILE, GROUND_ROWS_FRAC, ground_line, ground_rows
+
+#: a region counts only with at least this many pixels (at the networks' resolution)
+CONTACT_MIN_PIXELS = 20
+CONTACT_REGIONS = ("unexplained", "object_masks")
+
+
+def _check_regions(disp: torch.Tensor, regions: torch.Tensor) -> None:
+    if disp.dim() != 4 or disp.shape[1] != 1:
+        raise ValueError(f"disparity must be (B, 1, H, W), got shape {tuple(disp.shape)}")
+    if tuple(regions.shape) != (disp.shape[0], *disp.shape[2:]):
+        raise ValueError(f"regions must be (B, H, W) = {(disp.shape[0], *disp.shape[2:])}, got {tuple(regions.shape)}")
+    if regions.dtype.is_floating_point or regions.dtype == torch.bool:
+        raise ValueError(f"regions must be integer labels, got {regions.dtype}")
+    if bool((regions < 0).any()):
+        raise ValueError("region labels must be >= 0 (0 = no region)")
+
+
+def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = GROUND_ROWS_FRAC,
+                  quantile: float = GROUND_QUANTILE, min_pixels: int = CONTACT_MIN_PIXELS) -> torch.Tensor:
+    """Scalar: the ground-contact prior (module docstring) of ``disp`` over ``regions``.
+
+    ``disp``: (B, 1, H, W) positive finite disparity (1 / depth, any unit); ``regions``: (B, H,
+    W) integer labels >= 0, per image (0 = no region). The ground line is
+    :func:`~.ground.ground_line` over the lowest :func:`~.ground.ground_rows` rows (no
+    gradient), so the gradient reaches only the regions' pixels.
+    """
+    _check_regions(disp, regions)
+    if not bool(torch.isfinite(disp).all()) or not bool((disp > 0).all()):
+        raise ValueError("disparity must be positive and finite everywhere")
+    if min_pixels < 1:
+        raise ValueError(f"need min_pixels >= 1, got {min_pixels}")
+    b, _, h, w = disp.shape
+    lab = regions.to(device=disp.device, dtype=torch.long)
+    per_image = int(lab.max()) + 1
+    ids = (lab + per_image * torch.arange(b, device=disp.device).view(b, 1, 1)).flatten()
+    inside = lab.flatten() > 0
+    ids = ids[inside]
+    n_ids = b * per_image
+    log_disp = torch.log(disp[:, 0]).flatten()[inside]
+    rows = torch.arange(h, device=disp.device).view(1, h, 1).expand(b, h, w).flatten()[inside]
+    count = torch.bincount(ids, minlength=n_ids)
+    sum_log = torch.zeros(n_ids, dtype=disp.dtype, device=disp.device).index_add(0, ids, log_disp)
+    lowest = torch.full((n_ids,), -1, dtype=torch.long, device=disp.device).scatter_reduce(0, ids, rows, "amax")
+    line = ground_line(disp, ground_rows(h, rows_frac), quantile)  # (B, 2)
+    image = torch.arange(n_ids, device=disp.device) // per_image
+    g = line[image, 0] * lowest.to(disp.dtype) + line[image, 1]
+    ok = (count >= min_pixels) & (lowest >= 0) & (g > 0)
+    if not bool(ok.any()):
+        return disp.sum() * 0.0
+    n = count[ok].to(disp.dtype)
+    residual = (sum_log[ok] / n - torch.log(g[ok])).abs()
+    return (residual * n).sum() / n.sum()
+
+
+def connected_regions(pixels: torch.Tensor, min_pixels: int = CONTACT_MIN_PIXELS) -> torch.Tensor:
+    """(B, H, W) bool -> (B, H, W) int64 labels of its 8-connected components per image (1, 2,
+    ...), 0 elsewhere and on components of fewer than ``min_pixels`` pixels. No gradient (OpenCV
+    on the CPU)."""
+    import cv2
+
+    if pixels.dim() != 3 or pixels.dtype != torch.bool:
+        raise ValueError(f"pixels must be (B, H, W) bool, got {tuple(pixels.shape)} {pixels.dtype}")
+    out = np.zeros(tuple(pixels.shape), np.int64)
+    for i, img in enumerate(pixels.detach().cpu().numpy().astype(np.uint8)):
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(img, connectivity=8)
+        keep = np.zeros(n, np.int64)
+        big = [j for j in range(1, n) if stats[j, cv2.CC_STAT_AREA] >= min_pixels]
+        keep[big] = np.arange(1, len(big) + 1)
+        out[i] = keep[lab]
+    return torch.from_numpy(out).to(pixels.device)
+
+
+def unexplained_pixels(err: torch.Tensor, ident: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """(B, 1, H, W) photometric error under the predicted motion, unwarped error, validity (0/1)
+    -> (B, H, W) bool: valid pixels whose warped error is at least the unwarped one (those
+    auto-masking drops). No gradient."""
+    if err.shape != ident.shape or err.shape != valid.shape or err.dim() != 4 or err.shape[1] != 1:
+        raise ValueError(f"err, ident and valid must be the same (B, 1, H, W), got {tuple(err.shape)}, "
+                         f"{tuple(ident.shape)}, {tuple(valid.shape)}")
+    with torch.no_grad():
+        return ((valid > 0) & (err >= ident))[:, 0]
+
+
+def mask_regions(masks: torch.Tensor) -> torch.Tensor:
+    """(B, K, H, W) masks in [0, 1] -> (B, H, W) int64 labels: k + 1 where mask k is above 0.5
+    (the lowest such k), 0 where none is. No gradient."""
+    if masks.dim() != 4:
+        raise ValueError(f"masks must be (B, K, H, W), got {tuple(masks.shape)}")
+    with torch.no_grad():
+        on = masks > 0.5
+        first = on.to(torch.int8).argmax(dim=1)
+        return torch.where(on.any(dim=1), first + 1, torch.zeros_like(first)).to(torch.long)

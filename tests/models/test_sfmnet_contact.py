@@ -1,0 +1,210 @@
+"""The ground-contact prior (``contact_prior``): an object standing on a rendered flat ground at
+its contact depth scores 0, one pushed too far scores its log ratio exactly, the gradient, the
+scale invariance, which regions count, the region builders, the refusals, and the loss term."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+import sfmbench_test_sfmnet as helpers
+import torch
+
+from sfmbench.models.sfmnet import losses as L
+from sfmbench.models.sfmnet.config import make_config
+from sfmbench.models.sfmnet.contact import (
+    CONTACT_MIN_PIXELS,
+    connected_regions,
+    contact_prior,
+    mask_regions,
+    unexplained_pixels,
+)
+from sfmbench.models.sfmnet.data import SequencePairs
+from sfmbench.models.sfmnet.ground import ground_disparity_fit, ground_rows
+from sfmbench.models.sfmnet.toy_scene import toy_street
+
+H, W = 32, 96  # the toy street's size (the loss term's test needs a multiple of 16 rows)
+INTR = (0.5, 0.5, 0.6, 1.9)  # cx, cy, fx, fy (normalised)
+
+
+def _ground_disparity(height_m: float = 1.5, pitch_deg: float = 2.0) -> torch.Tensor:
+    """(1, 1, H, W) float64 disparity of a flat ground (1 / Z = (r cos theta + sin theta) / h, r
+    the ray's row coordinate); above the horizon a far sky at 1e-3."""
+    th = math.radians(pitch_deg)
+    v = torch.arange(H, dtype=torch.float64)
+    r = (v / H - INTR[1]) / INTR[3]
+    disp = ((r * math.cos(th) + math.sin(th)) / height_m).clamp_min(1e-3)
+    return disp.view(1, 1, H, 1).expand(1, 1, H, W).clone()
+
+
+def _with_box(disp: torch.Tensor, rows: slice, cols: slice, factor: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """A vertical box face over ``rows`` x ``cols`` standing on the ground: every pixel at the
+    ground's disparity of the box's lowest row, times ``factor`` (< 1: pushed too far). Returns
+    (disparity, regions with the box as label 1)."""
+    out = disp.clone()
+    lowest = rows.stop - 1
+    out[0, 0, rows, cols] = disp[0, 0, lowest, 0] * factor
+    regions = torch.zeros(1, H, W, dtype=torch.long)
+    regions[0, rows, cols] = 1
+    return out, regions
+
+
+def test_the_ground_line_of_a_flat_ground_is_exact_above_the_rows_it_is_fitted_on():
+    # the contact row of a far object lies above the fitted rows: the line extrapolates exactly
+    disp = _ground_disparity()
+    rows = ground_rows(H)
+    fit = ground_disparity_fit(disp, H - 14)[0]  # the line evaluated on rows 14..H-1
+    torch.testing.assert_close(fit, disp[0, 0, 14:, 0], atol=1e-12, rtol=0)
+    assert rows < H - 14
+
+
+def test_an_object_at_its_contact_depth_scores_zero_and_one_pushed_too_far_scores_its_log_ratio():
+    disp = _ground_disparity()
+    # a box standing on the ground at row 27 (below the fitted rows' top, 19) and one at row 20
+    # (above the horizon's row 16, below the 19th: the line is extrapolated there)
+    right, regions = _with_box(disp, slice(18, 28), slice(10, 20))
+    assert float(contact_prior(right, regions)) < 1e-12
+    pushed, regions = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)
+    assert abs(float(contact_prior(pushed, regions)) - math.log(1.3)) < 1e-12
+    # the same for a box whose lowest row lies above the fitted rows
+    pushed_far, regions_far = _with_box(disp, slice(17, 21), slice(40, 50), factor=1 / 1.6)
+    assert abs(float(contact_prior(pushed_far, regions_far)) - math.log(1.6)) < 1e-12
+
+
+def test_regions_are_weighted_by_their_pixels():
+    disp = _ground_disparity()
+    a, ra = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)  # 100 px, log 1.3
+    b, rb = _with_box(a, slice(22, 30), slice(60, 65), factor=1.2)  # 40 px, nearer: log 1.2
+    regions = ra + 2 * rb
+    expected = (100 * math.log(1.3) + 40 * math.log(1.2)) / 140
+    assert abs(float(contact_prior(b, regions)) - expected) < 1e-12
+
+
+def test_the_gradient_reaches_the_region_only_and_moves_its_mean_towards_the_contact():
+    disp = _ground_disparity()
+    pushed, regions = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)
+    pushed.requires_grad_(True)
+    contact_prior(pushed, regions).backward()
+    grad = pushed.grad[0, 0]
+    inside = regions[0] > 0
+    # d/d disp_p of |mean log disp - log g| over the region's 100 pixels: sign / (100 disp_p),
+    # the mean too far (below log g), so the loss falls as disparity rises
+    torch.testing.assert_close(grad[inside], -1.0 / (100 * pushed.detach()[0, 0][inside]), atol=1e-12, rtol=1e-9)
+    assert float(grad[~inside].abs().max()) == 0.0  # nothing through the ground fit
+
+
+def test_the_prior_is_scale_free():
+    disp = _ground_disparity()
+    pushed, regions = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)
+    a = float(contact_prior(pushed, regions))
+    assert abs(float(contact_prior(pushed * 7.3, regions)) - a) < 1e-12
+
+
+def test_regions_above_the_horizon_small_ones_and_none_do_not_count():
+    disp = _ground_disparity()
+    # sky: a region whose lowest row is above the horizon (the line's g <= 0 there)
+    sky = torch.zeros(1, H, W, dtype=torch.long)
+    sky[0, 2:10, 30:60] = 1
+    assert float(contact_prior(disp, sky)) == 0.0
+    # a region below the minimum size
+    small, regions = _with_box(disp, slice(24, 28), slice(10, 14), factor=0.5)  # 16 px
+    assert 16 < CONTACT_MIN_PIXELS and float(contact_prior(small, regions)) == 0.0
+    assert float(contact_prior(small, regions, min_pixels=16)) > 0
+    empty = contact_prior(disp.requires_grad_(True), torch.zeros(1, H, W, dtype=torch.long))
+    assert float(empty.detach()) == 0.0
+    empty.backward()  # a zero with a graph, so that a loss can always sum it
+
+
+def test_labels_are_per_image_in_a_batch():
+    disp = _ground_disparity()
+    a, ra = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)
+    b, rb = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 2.0)
+    both = contact_prior(torch.cat([a, b]), torch.cat([ra, rb]))
+    assert abs(float(both) - (math.log(1.3) + math.log(2.0)) / 2) < 1e-12
+
+
+def test_connected_regions():
+    pixels = torch.zeros(2, H, W, dtype=torch.bool)
+    pixels[0, 2:8, 2:8] = True  # 36 px
+    pixels[0, 20:26, 40:46] = True  # 36 px, apart
+    pixels[0, 8, 8] = True  # touches the first block diagonally: 8-connected, the same region
+    pixels[0, 30, 90:93] = True  # 3 px: dropped
+    pixels[1, 10:15, 10:15] = True  # 25 px
+    lab = connected_regions(pixels)
+    assert lab.dtype == torch.long and tuple(lab.shape) == (2, H, W)
+    assert sorted(int(v) for v in lab[0].unique()) == [0, 1, 2]
+    assert int(lab[0, 8, 8]) == int(lab[0, 2, 2]) != int(lab[0, 20, 40])
+    assert int(lab[0, 30, 91]) == 0
+    assert sorted(int(v) for v in lab[1].unique()) == [0, 1] and int((lab[1] > 0).sum()) == 25
+    assert int((connected_regions(pixels, min_pixels=26)[1] > 0).sum()) == 0
+    with pytest.raises(ValueError, match="bool"):
+        connected_regions(pixels.float())
+
+
+def test_unexplained_pixels_and_mask_regions():
+    err = torch.tensor([[[[0.1, 0.3, 0.2, 0.5]]]])
+    ident = torch.tensor([[[[0.2, 0.3, 0.1, 0.9]]]])
+    valid = torch.tensor([[[[1.0, 1.0, 1.0, 0.0]]]])
+    assert unexplained_pixels(err, ident, valid).tolist() == [[[False, True, True, False]]]
+    with pytest.raises(ValueError, match="same"):
+        unexplained_pixels(err, ident[..., :2], valid)
+    masks = torch.tensor([[[[0.9, 0.2, 0.6, 0.1]], [[0.8, 0.7, 0.1, 0.4]]]])  # (1, 2, 1, 4)
+    assert mask_regions(masks).tolist() == [[[1, 2, 1, 0]]]
+
+
+def test_refusals():
+    disp = _ground_disparity()
+    regions = torch.zeros(1, H, W, dtype=torch.long)
+    with pytest.raises(ValueError, match=r"\(B, H, W\)"):
+        contact_prior(disp, regions[:, :-1])
+    with pytest.raises(ValueError, match="integer"):
+        contact_prior(disp, regions.float())
+    with pytest.raises(ValueError, match=">= 0"):
+        contact_prior(disp, regions - 1)
+    with pytest.raises(ValueError, match="positive and finite"):
+        contact_prior(disp * 0, regions)
+    with pytest.raises(ValueError, match="contact_prior applies to the sequence"):
+        make_config("cpu_small", "stereo", weights={"contact_prior": 0.1})
+    with pytest.raises(ValueError, match="auto_mask=True"):
+        make_config("cpu_small", "seq_nomasks", weights={"contact_prior": 0.1}, auto_mask=False)
+    with pytest.raises(ValueError, match="seq_masks' masks"):
+        make_config("cpu_small", "seq_nomasks", weights={"contact_prior": 0.1}, contact_regions="object_masks")
+    with pytest.raises(ValueError, match="photometric_upscale=1"):
+        make_config("cpu_small", "seq_nomasks", weights={"contact_prior": 0.1}, photometric_upscale=2)
+    with pytest.raises(ValueError, match="contact_regions must be one of"):
+        make_config("cpu_small", "seq_nomasks", contact_regions="boxes")
+
+
+def _toy_batch():
+    street = toy_street(3, H, W, seed=5)
+    return {k: v.unsqueeze(0).double() for k, v in SequencePairs([street], H, W)[0].items()}
+
+
+def test_the_loss_term_on_unexplained_pixels():
+    batch = _toy_batch()
+    depth = (1.0 / _ground_disparity()).clone()
+    # the identity motion: a forward-moving camera's frames are then explained no better than
+    # standing still wherever the scene moves, so the unexplained pixels are a real region set
+    motion = helpers.camera_motion(torch.eye(4, dtype=torch.float64).unsqueeze(0), H, W)
+    off = make_config("cpu_small", "seq_nomasks", height=H, width=W, min_reprojection=False, multi_scale=False)
+    on = dataclasses.replace(off, weights=dataclasses.replace(off.weights, contact_prior=2.0))
+    _, terms_off, _ = L.sfmnet_losses(off, batch, [depth], motion, auto_mask=True)
+    total_on, terms_on, _ = L.sfmnet_losses(on, batch, [depth], motion, auto_mask=True)
+    assert "contact_prior" not in terms_off
+    # by hand: the pixels whose identity-warp error is not below the unwarped one (equal here,
+    # the warp being the identity up to the sampler), in components
+    from sfmbench.models.sfmnet.losses import photometric_error
+
+    img_t, img_t1 = batch["image_t"], batch["image_t1"]
+    geo = L.pair_geometry(depth, img_t1, batch["intr_n"], on, motion)
+    err = photometric_error(img_t, geo.warped, on.ssim, on.ssim_alpha)
+    ident = photometric_error(img_t, img_t1, on.ssim, on.ssim_alpha)
+    regions = connected_regions(unexplained_pixels(err, ident, geo.valid))
+    expected = float(contact_prior(1.0 / depth, regions))
+    assert int(regions.max()) >= 1
+    assert abs(terms_on["contact_prior"] - expected) < 1e-12
+    total_plain, _, _ = L.sfmnet_losses(off, batch, [depth], motion, auto_mask=True)
+    assert abs(float(total_on - total_plain) - 2.0 * expected) < 1e-9
+    # before auto-masking starts there are no regions: the term is 0
+    _, terms_early, _ = L.sfmnet_losses(on, batch, [depth], motion, auto_mask=False)
+    assert terms_early["contact_prior"] == 0.0
