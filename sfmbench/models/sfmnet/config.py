@@ -403,7 +403,9 @@ class SfMNetConfig:
     #: where the ``contact_prior`` term's objects come from (:mod:`.contact`): "unexplained" -
     #: connected components of the finest scale's pixels that the warp explains no better than
     #: standing still (those auto-masking drops), only while auto-masking is on; "object_masks" -
-    #: seq_masks' masks above 0.5 (with ``object_masks_gt`` the true moving objects)
+    #: seq_masks' masks above 0.5 (with ``object_masks_gt`` the true moving objects: with them,
+    #: 1500 steps, seed 0, weight 0.1, the moving pixels scored 0.275, log bias +0.04, against
+    #: 0.370 / +0.25 without the term, but the static scene 0.283 against 0.245: 0.286 in all)
     contact_regions: str = "unexplained"
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
