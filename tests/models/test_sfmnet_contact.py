@@ -20,7 +20,7 @@ from sfmbench.models.sfmnet.contact import (
     unexplained_pixels,
 )
 from sfmbench.models.sfmnet.data import SequencePairs
-from sfmbench.models.sfmnet.ground import ground_disparity_fit, ground_rows
+from sfmbench.models.sfmnet.ground import ground_line, ground_rows
 from sfmbench.models.sfmnet.toy_scene import toy_street
 
 H, W = 32, 96  # the toy street's size (the loss term's test needs a multiple of 16 rows)
@@ -53,9 +53,10 @@ def test_the_ground_line_of_a_flat_ground_is_exact_above_the_rows_it_is_fitted_o
     # the contact row of a far object lies above the fitted rows: the line extrapolates exactly
     disp = _ground_disparity()
     rows = ground_rows(H)
-    fit = ground_disparity_fit(disp, H - 14)[0]  # the line evaluated on rows 14..H-1
-    torch.testing.assert_close(fit, disp[0, 0, 14:, 0], atol=1e-12, rtol=0)
-    assert rows < H - 14
+    a, b = ground_line(disp, rows)[0]
+    v = torch.arange(14, H - rows, dtype=torch.float64)  # below the horizon (row 13.9), above the fit
+    assert len(v) == 5
+    torch.testing.assert_close(a * v + b, disp[0, 0, 14:H - rows, 0], atol=1e-12, rtol=0)
 
 
 def test_an_object_at_its_contact_depth_scores_zero_and_one_pushed_too_far_scores_its_log_ratio():
