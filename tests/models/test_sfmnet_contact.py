@@ -72,6 +72,15 @@ def test_an_object_at_its_contact_depth_scores_zero_and_one_pushed_too_far_score
     assert abs(float(contact_prior(pushed_far, regions_far)) - math.log(1.6)) < 1e-12
 
 
+def test_one_sided_leaves_a_region_in_front_of_its_contact_alone():
+    disp = _ground_disparity()
+    far, regions = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)
+    near, _ = _with_box(disp, slice(18, 28), slice(10, 20), factor=1.3)
+    assert abs(float(contact_prior(far, regions, one_sided=True)) - math.log(1.3)) < 1e-12
+    assert float(contact_prior(near, regions, one_sided=True)) == 0.0
+    assert abs(float(contact_prior(near, regions)) - math.log(1.3)) < 1e-12
+
+
 def test_regions_are_weighted_by_their_pixels():
     disp = _ground_disparity()
     a, ra = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)  # 100 px, log 1.3

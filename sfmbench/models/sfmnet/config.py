@@ -407,6 +407,9 @@ class SfMNetConfig:
     #: 1500 steps, seed 0, weight 0.1, the moving pixels scored 0.275, log bias +0.04, against
     #: 0.370 / +0.25 without the term, but the static scene 0.283 against 0.245: 0.286 in all)
     contact_regions: str = "unexplained"
+    #: the ``contact_prior`` term pulls only regions that lie beyond their contact (nearer ones
+    #: are left alone: :func:`~.contact.contact_prior`'s ``one_sided``)
+    contact_one_sided: bool = False
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
     #: lower the loss by pushing hard pixels out of view (near road at the bottom of a forward-

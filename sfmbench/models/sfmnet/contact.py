@@ -57,8 +57,12 @@ def _check_regions(disp: torch.Tensor, regions: torch.Tensor) -> None:
 
 
 def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = GROUND_ROWS_FRAC,
-                  quantile: float = GROUND_QUANTILE, min_pixels: int = CONTACT_MIN_PIXELS) -> torch.Tensor:
+                  quantile: float = GROUND_QUANTILE, min_pixels: int = CONTACT_MIN_PIXELS,
+                  one_sided: bool = False) -> torch.Tensor:
     """Scalar: the ground-contact prior (module docstring) of ``disp`` over ``regions``.
+
+    ``one_sided``: only a region farther than its contact counts, relu(log g - mean log disp)
+    in place of the absolute difference (a region in front of its contact is left alone).
 
     ``disp``: (B, 1, H, W) positive finite disparity (1 / depth, any unit); ``regions``: (B, H,
     W) integer labels >= 0, per image (0 = no region). The ground line is
@@ -89,7 +93,8 @@ def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = 
     if not bool(ok.any()):
         return disp.sum() * 0.0
     n = count[ok].to(disp.dtype)
-    residual = (sum_log[ok] / n - torch.log(g[ok])).abs()
+    residual = torch.log(g[ok]) - sum_log[ok] / n  # > 0: the region lies beyond its contact
+    residual = torch.relu(residual) if one_sided else residual.abs()
     return (residual * n).sum() / n.sum()
 
 
