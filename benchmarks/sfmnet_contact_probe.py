@@ -6,7 +6,9 @@ object set to its contact depth: 1 / g(v), g the ground's disparity line fitted 
 prediction's own lowest 40 % of rows (sfmbench.models.sfmnet.ground.ground_line, the line the
 ``contact_prior`` term uses) and v the object's lowest row (the 0.95 quantile of its rows, at
 the networks' resolution). It prints the scores of benchmarks/sfmnet_learning.py (SI log RMSE
-over the whole image, the static and the moving pixels, the moving pixels' log bias) for both.
+over the whole image, the static and the moving pixels, the moving pixels' log bias) for both,
+and where the fitted ground line crosses the horizon (its zero row, mean over the frames) against
+the same line fitted to the true depth (resized by nearest neighbour; invalid pixels as 1 km).
 
     python benchmarks/sfmnet_contact_probe.py --data-root runs/sfmnet_learning/data/kitti_raw \\
         --checkpoint runs/sfmnet_learning/checkpoints/sfmnet_seq_nomasks_<hash>/checkpoint.pt
@@ -41,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     root = Path(args.data_root)
     model, cfg, _ = load_model(args.checkpoint)
-    preds, contact, gts, movings = [], [], [], []
+    preds, contact, gts, movings, horizons = [], [], [], [], []
     for seq in load_dataset("kitti_raw", root, split="test"):
         for f in seq.frames:
             x = torch.from_numpy(resize_image(f.image, cfg.width, cfg.height)).permute(2, 0, 1)[None].float() / 255
@@ -49,6 +51,11 @@ def main(argv: list[str] | None = None) -> int:
                 d = model.structure.test_depth(x)
                 a, b = (float(v) for v in ground_line(1.0 / d, ground_rows(cfg.height), GROUND_QUANTILE)[0])
             full_h, full_w = f.depth.shape
+            true = cv2.resize(np.nan_to_num(f.depth, nan=0.0).astype(np.float32), (cfg.width, cfg.height),
+                              interpolation=cv2.INTER_NEAREST)
+            true_disp = torch.from_numpy(np.where(true > 0, 1.0 / np.maximum(true, 1e-6), 1e-3))[None, None].double()
+            ta, tb = (float(v) for v in ground_line(true_disp, ground_rows(cfg.height), GROUND_QUANTILE)[0])
+            horizons.append((-b / a, -tb / ta))
             pred = cv2.resize(d[0, 0].numpy(), (full_w, full_h), interpolation=cv2.INTER_LINEAR)
             fixed = pred.copy()
             inst, _ = _moving_instances(root, seq.name, f.name)
@@ -66,6 +73,9 @@ def main(argv: list[str] | None = None) -> int:
         s = score(maps, gts, movings)
         print(f"{label:40s} si_log {s['si_log']:.3f}  static {s['si_log_static']:.3f}  moving {s['si_log_moving']:.3f}  "
               f"moving bias {s['moving_log_bias']:+.3f}")
+    h = np.asarray(horizons)
+    print(f"ground line's horizon row (0 = top of {cfg.height}): fitted to the prediction {h[:, 0].mean():.1f}, "
+          f"to the true depth {h[:, 1].mean():.1f} (difference sd {np.std(h[:, 0] - h[:, 1]):.1f})")
     return 0
 
 
