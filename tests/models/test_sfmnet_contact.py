@@ -81,6 +81,20 @@ def test_one_sided_leaves_a_region_in_front_of_its_contact_alone():
     assert abs(float(contact_prior(near, regions)) - math.log(1.3)) < 1e-12
 
 
+def test_min_lift_drops_a_patch_of_the_road_and_keeps_a_standing_object():
+    disp = _ground_disparity()
+    # a patch of the road itself (rows 22-29 at the ground's own disparity): lift 0, but its
+    # mean disparity lies below that of its lowest row, so without the filter it is pulled
+    road = torch.zeros(1, H, W, dtype=torch.long)
+    road[0, 22:30, 60:70] = 1
+    assert float(contact_prior(disp, road)) > 0.05
+    assert float(contact_prior(disp, road, min_lift=0.1)) == 0.0
+    # a vehicle 1.3 x too far still stands up from the ground behind its upper rows
+    far, regions = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)
+    assert abs(float(contact_prior(far, regions, min_lift=0.1)) - math.log(1.3)) < 1e-12
+    assert float(contact_prior(far, regions, min_lift=5.0)) == 0.0  # the lift is capped at 1 a pixel
+
+
 def test_regions_are_weighted_by_their_pixels():
     disp = _ground_disparity()
     a, ra = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)  # 100 px, log 1.3

@@ -410,6 +410,9 @@ class SfMNetConfig:
     #: the ``contact_prior`` term pulls only regions that lie beyond their contact (nearer ones
     #: are left alone: :func:`~.contact.contact_prior`'s ``one_sided``)
     contact_one_sided: bool = False
+    #: the ``contact_prior`` term counts only regions that stand up from the fitted ground by more
+    #: than this mean log lift (:func:`~.contact.contact_prior`'s ``min_lift``; None: every region)
+    contact_min_lift: float | None = None
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
     #: lower the loss by pushing hard pixels out of view (near road at the bottom of a forward-

@@ -58,11 +58,16 @@ def _check_regions(disp: torch.Tensor, regions: torch.Tensor) -> None:
 
 def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = GROUND_ROWS_FRAC,
                   quantile: float = GROUND_QUANTILE, min_pixels: int = CONTACT_MIN_PIXELS,
-                  one_sided: bool = False) -> torch.Tensor:
+                  one_sided: bool = False, min_lift: float | None = None) -> torch.Tensor:
     """Scalar: the ground-contact prior (module docstring) of ``disp`` over ``regions``.
 
     ``one_sided``: only a region farther than its contact counts, relu(log g - mean log disp)
     in place of the absolute difference (a region in front of its contact is left alone).
+    ``min_lift``: only a region that stands up from the ground counts: the mean over its
+    pixels of min(log(disp / g(row)), 1) (1 where g(row) <= 0, above the horizon), each
+    pixel against the ground of its own row, must exceed it (no gradient). A patch of the
+    road itself lies on the line (lift 0), a vehicle or a facade in front of the ground behind
+    it (lift > 0); None: every region counts.
 
     ``disp``: (B, 1, H, W) positive finite disparity (1 / depth, any unit); ``regions``: (B, H,
     W) integer labels >= 0, per image (0 = no region). The ground line is
@@ -90,6 +95,15 @@ def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = 
     image = torch.arange(n_ids, device=disp.device) // per_image
     g = line[image, 0] * lowest.to(disp.dtype) + line[image, 1]
     ok = (count >= min_pixels) & (lowest >= 0) & (g > 0)
+    if min_lift is not None:
+        with torch.no_grad():
+            g_row = line[:, :1, None] * torch.arange(h, dtype=disp.dtype, device=disp.device).view(1, h, 1) \
+                + line[:, 1:, None]  # (B, h, 1): the ground of each row
+            lift = torch.where(g_row > 0, torch.log(disp[:, 0] / g_row.clamp_min(1e-12)).clamp(max=1.0),
+                               torch.ones_like(disp[:, 0])).flatten()[inside]
+            mean_lift = torch.zeros(n_ids, dtype=disp.dtype, device=disp.device).index_add(0, ids, lift) \
+                / count.clamp_min(1).to(disp.dtype)
+            ok = ok & (mean_lift > min_lift)
     if not bool(ok.any()):
         return disp.sum() * 0.0
     n = count[ok].to(disp.dtype)
