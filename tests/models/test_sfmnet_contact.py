@@ -95,6 +95,24 @@ def test_min_lift_drops_a_patch_of_the_road_and_keeps_a_standing_object():
     assert float(contact_prior(far, regions, min_lift=5.0)) == 0.0  # the lift is capped at 1 a pixel
 
 
+def test_per_column_fits_a_receding_facade_that_the_region_mean_does_not():
+    # a side facade: each column stands on the ground at its own row (farther columns higher
+    # up) with one depth up the column, the ground's at that row
+    disp = _ground_disparity()
+    facade = disp.clone()
+    regions = torch.zeros(1, H, W, dtype=torch.long)
+    for c in range(10, 31):
+        contact = 28 - (c - 10) // 3  # rows 28 .. 22
+        facade[0, 0, contact - 6:contact + 1, c] = disp[0, 0, contact, 0]
+        regions[0, contact - 6:contact + 1, c] = 1
+    assert float(contact_prior(facade, regions, per_column=True)) < 1e-12
+    assert float(contact_prior(facade, regions)) > 0.05  # the whole facade pulled to its nearest column's contact
+    # a column pushed too far by 1.3 scores log 1.3 weighted by its 7 of the 147 pixels
+    pushed = facade.clone()
+    pushed[0, 0, :, 30] /= 1.3
+    assert abs(float(contact_prior(pushed, regions, per_column=True)) - 7 * math.log(1.3) / 147) < 1e-12
+
+
 def test_regions_are_weighted_by_their_pixels():
     disp = _ground_disparity()
     a, ra = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)  # 100 px, log 1.3

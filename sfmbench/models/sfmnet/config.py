@@ -413,6 +413,9 @@ class SfMNetConfig:
     #: the ``contact_prior`` term counts only regions that stand up from the fitted ground by more
     #: than this mean log lift (:func:`~.contact.contact_prior`'s ``min_lift``; None: every region)
     contact_min_lift: float | None = None
+    #: the ``contact_prior`` term pulls each column of a region to the contact of its own lowest
+    #: pixel (vertical surfaces: :func:`~.contact.contact_prior`'s ``per_column``)
+    contact_per_column: bool = False
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
     #: lower the loss by pushing hard pixels out of view (near road at the bottom of a forward-

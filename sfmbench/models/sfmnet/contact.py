@@ -58,7 +58,7 @@ def _check_regions(disp: torch.Tensor, regions: torch.Tensor) -> None:
 
 def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = GROUND_ROWS_FRAC,
                   quantile: float = GROUND_QUANTILE, min_pixels: int = CONTACT_MIN_PIXELS,
-                  one_sided: bool = False, min_lift: float | None = None) -> torch.Tensor:
+                  one_sided: bool = False, min_lift: float | None = None, per_column: bool = False) -> torch.Tensor:
     """Scalar: the ground-contact prior (module docstring) of ``disp`` over ``regions``.
 
     ``one_sided``: only a region farther than its contact counts, relu(log g - mean log disp)
@@ -67,7 +67,12 @@ def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = 
     pixels of min(log(disp / g(row)), 1) (1 where g(row) <= 0, above the horizon), each
     pixel against the ground of its own row, must exceed it (no gradient). A patch of the
     road itself lies on the line (lift 0), a vehicle or a facade in front of the ground behind
-    it (lift > 0); None: every region counts.
+    it (lift > 0); None: every region counts. ``per_column``: each column of a region is a
+    region of its own (its lowest pixel the contact, its mean log disparity pulled; the size
+    and lift tests stay the whole region's): a vertical surface standing on the ground, seen
+    by a camera without pitch or roll, has one depth per image column (a side facade that
+    recedes along the street, a vehicle's side), where the whole region's mean would pull its
+    far part to the contact of its nearest.
 
     ``disp``: (B, 1, H, W) positive finite disparity (1 / depth, any unit); ``regions``: (B, H,
     W) integer labels >= 0, per image (0 = no region). The ground line is
@@ -82,19 +87,14 @@ def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = 
     b, _, h, w = disp.shape
     lab = regions.to(device=disp.device, dtype=torch.long)
     per_image = int(lab.max()) + 1
-    ids = (lab + per_image * torch.arange(b, device=disp.device).view(b, 1, 1)).flatten()
-    inside = lab.flatten() > 0
-    ids = ids[inside]
     n_ids = b * per_image
+    inside = lab.flatten() > 0
+    ids = (lab + per_image * torch.arange(b, device=disp.device).view(b, 1, 1)).flatten()[inside]
     log_disp = torch.log(disp[:, 0]).flatten()[inside]
     rows = torch.arange(h, device=disp.device).view(1, h, 1).expand(b, h, w).flatten()[inside]
-    count = torch.bincount(ids, minlength=n_ids)
-    sum_log = torch.zeros(n_ids, dtype=disp.dtype, device=disp.device).index_add(0, ids, log_disp)
-    lowest = torch.full((n_ids,), -1, dtype=torch.long, device=disp.device).scatter_reduce(0, ids, rows, "amax")
     line = ground_line(disp, ground_rows(h, rows_frac), quantile)  # (B, 2)
-    image = torch.arange(n_ids, device=disp.device) // per_image
-    g = line[image, 0] * lowest.to(disp.dtype) + line[image, 1]
-    ok = (count >= min_pixels) & (lowest >= 0) & (g > 0)
+    count = torch.bincount(ids, minlength=n_ids)
+    keep = count >= min_pixels  # (n_ids,): the regions that count
     if min_lift is not None:
         with torch.no_grad():
             g_row = line[:, :1, None] * torch.arange(h, dtype=disp.dtype, device=disp.device).view(1, h, 1) \
@@ -103,13 +103,24 @@ def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = 
                                torch.ones_like(disp[:, 0])).flatten()[inside]
             mean_lift = torch.zeros(n_ids, dtype=disp.dtype, device=disp.device).index_add(0, ids, lift) \
                 / count.clamp_min(1).to(disp.dtype)
-            ok = ok & (mean_lift > min_lift)
+            keep = keep & (mean_lift > min_lift)
+    groups, n_groups, image = ids, n_ids, torch.arange(n_ids, device=disp.device) // per_image
+    if per_column:
+        cols = torch.arange(w, device=disp.device).view(1, 1, w).expand(b, h, w).flatten()[inside]
+        groups, n_groups = ids * w + cols, n_ids * w
+        image = torch.arange(n_groups, device=disp.device) // (per_image * w)
+        keep = keep.repeat_interleave(w)
+    n = torch.bincount(groups, minlength=n_groups)
+    sum_log = torch.zeros(n_groups, dtype=disp.dtype, device=disp.device).index_add(0, groups, log_disp)
+    lowest = torch.full((n_groups,), -1, dtype=torch.long, device=disp.device).scatter_reduce(0, groups, rows, "amax")
+    g = line[image, 0] * lowest.to(disp.dtype) + line[image, 1]
+    ok = keep & (n > 0) & (g > 0)
     if not bool(ok.any()):
         return disp.sum() * 0.0
-    n = count[ok].to(disp.dtype)
-    residual = torch.log(g[ok]) - sum_log[ok] / n  # > 0: the region lies beyond its contact
+    n_ok = n[ok].to(disp.dtype)
+    residual = torch.log(g[ok]) - sum_log[ok] / n_ok  # > 0: the group lies beyond its contact
     residual = torch.relu(residual) if one_sided else residual.abs()
-    return (residual * n).sum() / n.sum()
+    return (residual * n_ok).sum() / n_ok.sum()
 
 
 def connected_regions(pixels: torch.Tensor, min_pixels: int = CONTACT_MIN_PIXELS) -> torch.Tensor:
