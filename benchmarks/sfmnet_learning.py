@@ -266,6 +266,15 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                                            "contact_one_sided": True, "contact_per_column": True,
                                            "weights": {"contact_prior": 0.1}}},
         "ground-truth moving-object masks in the loss; one-sided ground-contact prior 0.1 per column of them"),
+    "seq_nomasks_contact_near": _ablation("seq_nomasks", "one-sided ground-contact prior 0.1 on the unexplained "
+                                          "regions whose contact lies in the ground line's rows",
+                                          weights={"contact_prior": 0.1}, contact_one_sided=True,
+                                          contact_fitted_rows_only=True),
+    "seq_masks_gtmasks_contact_near": (
+        "sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True, "contact_regions": "object_masks",
+                                           "contact_fitted_rows_only": True, "weights": {"contact_prior": 0.1}}},
+        "ground-truth moving-object masks in the loss; ground-contact prior 0.1 on those with a contact in the "
+        "ground line's rows"),
     "seq_masks_gtmasks_contact_one_sided": (
         "sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True, "contact_regions": "object_masks",
                                            "contact_one_sided": True, "weights": {"contact_prior": 0.1}}},

@@ -113,6 +113,16 @@ def test_per_column_fits_a_receding_facade_that_the_region_mean_does_not():
     assert abs(float(contact_prior(pushed, regions, per_column=True)) - 7 * math.log(1.3) / 147) < 1e-12
 
 
+def test_fitted_rows_only_skips_a_contact_above_the_fitted_rows():
+    disp = _ground_disparity()
+    near, near_regions = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)  # contact row 27
+    far, far_regions = _with_box(disp, slice(14, 18), slice(40, 50), factor=1 / 1.6)  # contact row 17
+    assert H - ground_rows(H) == 19  # the fitted rows: 19 .. 31
+    assert abs(float(contact_prior(near, near_regions, fitted_rows_only=True)) - math.log(1.3)) < 1e-12
+    assert float(contact_prior(far, far_regions, fitted_rows_only=True)) == 0.0
+    assert abs(float(contact_prior(far, far_regions)) - math.log(1.6)) < 1e-12
+
+
 def test_regions_are_weighted_by_their_pixels():
     disp = _ground_disparity()
     a, ra = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)  # 100 px, log 1.3

@@ -416,6 +416,9 @@ class SfMNetConfig:
     #: the ``contact_prior`` term pulls each column of a region to the contact of its own lowest
     #: pixel (vertical surfaces: :func:`~.contact.contact_prior`'s ``per_column``)
     contact_per_column: bool = False
+    #: the ``contact_prior`` term counts only contacts among the rows the ground line is fitted
+    #: on (:func:`~.contact.contact_prior`'s ``fitted_rows_only``)
+    contact_fitted_rows_only: bool = False
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
     #: lower the loss by pushing hard pixels out of view (near road at the bottom of a forward-

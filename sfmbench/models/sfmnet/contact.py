@@ -58,7 +58,8 @@ def _check_regions(disp: torch.Tensor, regions: torch.Tensor) -> None:
 
 def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = GROUND_ROWS_FRAC,
                   quantile: float = GROUND_QUANTILE, min_pixels: int = CONTACT_MIN_PIXELS,
-                  one_sided: bool = False, min_lift: float | None = None, per_column: bool = False) -> torch.Tensor:
+                  one_sided: bool = False, min_lift: float | None = None, per_column: bool = False,
+                  fitted_rows_only: bool = False) -> torch.Tensor:
     """Scalar: the ground-contact prior (module docstring) of ``disp`` over ``regions``.
 
     ``one_sided``: only a region farther than its contact counts, relu(log g - mean log disp)
@@ -72,7 +73,9 @@ def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = 
     and lift tests stay the whole region's): a vertical surface standing on the ground, seen
     by a camera without pitch or roll, has one depth per image column (a side facade that
     recedes along the street, a vehicle's side), where the whole region's mean would pull its
-    far part to the contact of its nearest.
+    far part to the contact of its nearest. ``fitted_rows_only``: only groups whose contact
+    lies among the rows the line was fitted on count (the line interpolated, not extrapolated
+    towards the horizon, where a small error in its slope is a large one in depth).
 
     ``disp``: (B, 1, H, W) positive finite disparity (1 / depth, any unit); ``regions``: (B, H,
     W) integer labels >= 0, per image (0 = no region). The ground line is
@@ -92,7 +95,8 @@ def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = 
     ids = (lab + per_image * torch.arange(b, device=disp.device).view(b, 1, 1)).flatten()[inside]
     log_disp = torch.log(disp[:, 0]).flatten()[inside]
     rows = torch.arange(h, device=disp.device).view(1, h, 1).expand(b, h, w).flatten()[inside]
-    line = ground_line(disp, ground_rows(h, rows_frac), quantile)  # (B, 2)
+    fit_rows = ground_rows(h, rows_frac)
+    line = ground_line(disp, fit_rows, quantile)  # (B, 2)
     count = torch.bincount(ids, minlength=n_ids)
     keep = count >= min_pixels  # (n_ids,): the regions that count
     if min_lift is not None:
@@ -115,6 +119,8 @@ def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = 
     lowest = torch.full((n_groups,), -1, dtype=torch.long, device=disp.device).scatter_reduce(0, groups, rows, "amax")
     g = line[image, 0] * lowest.to(disp.dtype) + line[image, 1]
     ok = keep & (n > 0) & (g > 0)
+    if fitted_rows_only:
+        ok = ok & (lowest >= h - fit_rows)
     if not bool(ok.any()):
         return disp.sum() * 0.0
     n_ok = n[ok].to(disp.dtype)

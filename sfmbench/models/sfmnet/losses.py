@@ -556,7 +556,8 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         regions = mask_regions(motion.masks)
     if w.contact_prior:  # 0 while there are no regions (before auto-masking starts)
         terms["contact_prior"] = (contact_prior(1.0 / depths[0], regions, one_sided=cfg.contact_one_sided,
-                                                min_lift=cfg.contact_min_lift, per_column=cfg.contact_per_column)
+                                                min_lift=cfg.contact_min_lift, per_column=cfg.contact_per_column,
+                                                fitted_rows_only=cfg.contact_fitted_rows_only)
                                   if regions is not None else depths[0].sum() * 0.0)
     if w.fb_consistency and depths_t1 is not None:
         terms["fb_consistency"] = fb_depth_consistency(depths[0], full.w_z, depths_t1[0], full.coords, full.valid)
