@@ -10,6 +10,13 @@ over the whole image, the static and the moving pixels, the moving pixels' log b
 and where the fitted ground line crosses the horizon (its zero row, mean over the frames) against
 the same line fitted to the true depth (resized by nearest neighbour; invalid pixels as 1 km).
 
+With ``--regions`` it also scores the regions of ``contact_regions="unexplained"`` on the
+training pairs of the first 12 training drives (in the checkpoint's hands, as the loss builds
+them: components of 20 pixels or more of the input scale's pixels auto-masking drops after
+min-reprojection, with a contact below the fitted horizon) against the true moving objects:
+the share of their pixels on moving objects (precision) and of the moving pixels they cover
+(recall), for every region and for those that pass ``contact_min_lift`` 0.1.
+
     python benchmarks/sfmnet_contact_probe.py --data-root runs/sfmnet_learning/data/kitti_raw \\
         --checkpoint runs/sfmnet_learning/checkpoints/sfmnet_seq_nomasks_<hash>/checkpoint.pt
 """
@@ -30,6 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data-root", required=True, help="kitti_raw root with splits/test.txt and sfmbench_gt")
     ap.add_argument("--checkpoint", required=True, help="an SfM-Net checkpoint.pt")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--regions", action="store_true", help="also score the unexplained regions on training pairs")
     args = ap.parse_args(argv)
 
     import cv2
@@ -76,7 +84,65 @@ def main(argv: list[str] | None = None) -> int:
     h = np.asarray(horizons)
     print(f"ground line's horizon row (0 = top of {cfg.height}): fitted to the prediction {h[:, 0].mean():.1f}, "
           f"to the true depth {h[:, 1].mean():.1f} (difference sd {np.std(h[:, 0] - h[:, 1]):.1f})")
+    if args.regions:
+        region_precision(root, model, cfg)
     return 0
+
+
+def region_precision(root: Path, model, cfg, drives: int = 12, lifts: tuple = (None, 0.1)) -> None:
+    """Print the unexplained regions' precision and recall on the moving objects (module docstring)."""
+    import torch
+
+    from sfmbench.data import load_dataset
+    from sfmbench.models.sfmnet import geometry as G
+    from sfmbench.models.sfmnet import losses as L
+    from sfmbench.models.sfmnet.contact import connected_regions, unexplained_pixels
+    from sfmbench.models.sfmnet.data import make_dataset
+    from sfmbench.models.sfmnet.ground import GROUND_QUANTILE, ground_line, ground_rows
+    from sfmbench.models.sfmnet.train import collate
+    from sfmnet_learning import with_moving_instances
+
+    train = with_moving_instances(load_dataset("kitti_raw", root, split="train", with_next=True), root)[:drives]
+    ds = make_dataset("seq_nomasks", train, cfg.height, cfg.width, with_prev=True, masks_k=3)
+    hits = {lift: [0, 0] for lift in lifts}  # region pixels, of them on moving objects
+    moving_total = 0
+    for i0 in range(0, len(ds), 8):
+        batch = collate([ds[i] for i in range(i0, min(len(ds), i0 + 8))], "cpu")
+        with torch.no_grad():
+            depths, motion, _, motion_prev = model(batch["image_t"], batch["image_t1"], batch["intr_n"], cfg.steps,
+                                                   False, batch["image_tm1"], None)
+            d, intr, img = depths[0], batch["intr_n"], batch["image_t"]
+            geo = L.pair_geometry(d, batch["image_t1"], intr, cfg, motion)
+            err, valid = L.photometric_error(img, geo.warped, cfg.ssim, cfg.ssim_alpha), geo.valid
+            tm1 = G.invert_motion(motion_prev.cam1_from_cam0(cfg.pivot_mode))
+            geo_p = L.pair_geometry(d, batch["image_tm1"], intr, cfg, known_cam1_from_cam0=tm1)
+            ok = batch["prev_valid"].view(-1, 1, 1, 1)
+            err, valid = L.min_reprojection_error([err, L.photometric_error(img, geo_p.warped, cfg.ssim, cfg.ssim_alpha)],
+                                                  [valid, geo_p.valid * ok])
+            ident = L.photometric_error(img, batch["image_t1"], cfg.ssim, cfg.ssim_alpha)
+            ident = torch.where(ok > 0, torch.minimum(ident, L.photometric_error(img, batch["image_tm1"], cfg.ssim,
+                                                                                 cfg.ssim_alpha)), ident)
+            regions = connected_regions(unexplained_pixels(err, ident, valid))
+        moving = batch["masks_t"].amax(dim=1) > 0
+        moving_total += int(moving.sum())
+        line = ground_line(1.0 / d, ground_rows(cfg.height), GROUND_QUANTILE)  # the term's rules, per region
+        rows = torch.arange(cfg.height, dtype=d.dtype).view(1, -1, 1)
+        g_row = line[:, :1, None] * rows + line[:, 1:, None]  # (B, h, 1)
+        lift_px = torch.where(g_row > 0, torch.log((1.0 / d[:, 0]) / g_row.clamp_min(1e-12)).clamp(max=1.0),
+                              torch.ones_like(d[:, 0]))
+        for b in range(regions.shape[0]):
+            for label in regions[b].unique()[1:]:
+                one = regions[b] == label
+                lowest = int(torch.nonzero(one)[:, 0].max())
+                if float(line[b, 0] * lowest + line[b, 1]) <= 0:
+                    continue  # a contact above the horizon: the term skips it
+                for lift in lifts:
+                    if lift is None or float(lift_px[b][one].mean()) > lift:
+                        hits[lift][0] += int(one.sum())
+                        hits[lift][1] += int((one & moving[b]).sum())
+    for lift, (n, on_moving) in hits.items():
+        print(f"unexplained regions (min_lift {lift}): {n} px, precision {on_moving / max(n, 1):.2f}, "
+              f"recall {on_moving / max(moving_total, 1):.2f} ({len(ds)} training pairs)")
 
 
 if __name__ == "__main__":
