@@ -408,16 +408,24 @@ class SfMNetConfig:
     #: 0.370 / +0.25 without the term, but the static scene 0.283 against 0.245: 0.286 in all)
     contact_regions: str = "unexplained"
     #: the ``contact_prior`` term pulls only regions that lie beyond their contact (nearer ones
-    #: are left alone: :func:`~.contact.contact_prior`'s ``one_sided``)
+    #: are left alone: :func:`~.contact.contact_prior`'s ``one_sided``). Measured (1500 steps,
+    #: seed 0, weight 0.1): on the unexplained regions 0.448 against the two-sided 0.464 (the
+    #: static scene collapsed all the same); on the true moving objects 0.300 against 0.286, the
+    #: moving pixels 0.319 against 0.275, now too near (log bias -0.12)
     contact_one_sided: bool = False
     #: the ``contact_prior`` term counts only regions that stand up from the fitted ground by more
-    #: than this mean log lift (:func:`~.contact.contact_prior`'s ``min_lift``; None: every region)
+    #: than this mean log lift (:func:`~.contact.contact_prior`'s ``min_lift``; None: every region).
+    #: Not trained: under the table's seq_nomasks seed 0 the unexplained regions that pass 0.1 are
+    #: no purer (precision 0.32 on the moving objects, against 0.35 for all; recall 0.35 against
+    #: 0.46; benchmarks/sfmnet_contact_probe.py --regions)
     contact_min_lift: float | None = None
     #: the ``contact_prior`` term pulls each column of a region to the contact of its own lowest
     #: pixel (vertical surfaces: :func:`~.contact.contact_prior`'s ``per_column``)
     contact_per_column: bool = False
     #: the ``contact_prior`` term counts only contacts among the rows the ground line is fitted
-    #: on (:func:`~.contact.contact_prior`'s ``fitted_rows_only``)
+    #: on (:func:`~.contact.contact_prior`'s ``fitted_rows_only``). Measured (1500 steps, seed 0,
+    #: weight 0.1), one-sided on the unexplained regions: 0.470, the far scene as near as without
+    #: it (40-80 m bias -1.46): the collapse does not come from the contacts near the horizon
     contact_fitted_rows_only: bool = False
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
