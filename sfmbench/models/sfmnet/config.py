@@ -420,12 +420,16 @@ class SfMNetConfig:
     #: 0.46; benchmarks/sfmnet_contact_probe.py --regions)
     contact_min_lift: float | None = None
     #: the ``contact_prior`` term pulls each column of a region to the contact of its own lowest
-    #: pixel (vertical surfaces: :func:`~.contact.contact_prior`'s ``per_column``)
+    #: pixel (vertical surfaces: :func:`~.contact.contact_prior`'s ``per_column``). Measured
+    #: (1500 steps, seed 0, weight 0.1), one-sided on the unexplained regions: 0.432 (static
+    #: 0.437, slope 0.42, moving 0.334), the least bad of those runs, far from the preset's 0.262
     contact_per_column: bool = False
     #: the ``contact_prior`` term counts only contacts among the rows the ground line is fitted
     #: on (:func:`~.contact.contact_prior`'s ``fitted_rows_only``). Measured (1500 steps, seed 0,
     #: weight 0.1), one-sided on the unexplained regions: 0.470, the far scene as near as without
-    #: it (40-80 m bias -1.46): the collapse does not come from the contacts near the horizon
+    #: it (40-80 m bias -1.46): the collapse does not come from the contacts near the horizon;
+    #: on the true moving objects (two-sided) 0.326 against 0.286 (static 0.322 against 0.283),
+    #: the fitted line's horizon at row 0.9 of 64 (25.4 in the true depth)
     contact_fitted_rows_only: bool = False
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can

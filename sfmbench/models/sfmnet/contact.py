@@ -32,6 +32,14 @@ objects: a diagnostic).
 It assumes what :mod:`.ground` does (a forward-looking camera without roll over flat ground in
 its lower rows) and that the regions stand on that ground; it is wrong for indoor or hand-held
 recordings.
+
+Measured (README, Known limits; benchmarks/sfmnet_contact_probe.py and the ``*_contact*`` runs
+of benchmarks/sfmnet_learning.py): the true moving objects of the test frames set to the
+contact depth of a trained ``seq_nomasks``' own line halve their error (0.40 -> 0.20). In
+training, the term on the true objects taught the depth network their depth (moving pixels
+0.275 against 0.370), but every run also met it by bending the line the term reads (its
+horizon rose from row 22 to rows 1-20 of 64), and the static scene got worse; on the
+unexplained regions (a third of them on moving objects) the static scene collapsed.
 """
 from __future__ import annotations
 
