@@ -96,7 +96,7 @@ def region_precision(root: Path, model, cfg, drives: int = 12, lifts: tuple = (N
     from sfmbench.data import load_dataset
     from sfmbench.models.sfmnet import geometry as G
     from sfmbench.models.sfmnet import losses as L
-    from sfmbench.models.sfmnet.contact import connected_regions, unexplained_pixels
+    from sfmbench.models.sfmnet.contact import connected_regions, pixel_lift, unexplained_pixels
     from sfmbench.models.sfmnet.data import make_dataset
     from sfmbench.models.sfmnet.ground import GROUND_QUANTILE, ground_line, ground_rows
     from sfmbench.models.sfmnet.train import collate
@@ -126,10 +126,7 @@ def region_precision(root: Path, model, cfg, drives: int = 12, lifts: tuple = (N
         moving = batch["masks_t"].amax(dim=1) > 0
         moving_total += int(moving.sum())
         line = ground_line(1.0 / d, ground_rows(cfg.height), GROUND_QUANTILE)  # the term's rules, per region
-        rows = torch.arange(cfg.height, dtype=d.dtype).view(1, -1, 1)
-        g_row = line[:, :1, None] * rows + line[:, 1:, None]  # (B, h, 1)
-        lift_px = torch.where(g_row > 0, torch.log((1.0 / d[:, 0]) / g_row.clamp_min(1e-12)).clamp(max=1.0),
-                              torch.ones_like(d[:, 0]))
+        lift_px = pixel_lift(1.0 / d, line)
         for b in range(regions.shape[0]):
             for label in regions[b].unique()[1:]:
                 one = regions[b] == label

@@ -17,6 +17,7 @@ from sfmbench.models.sfmnet.contact import (
     connected_regions,
     contact_prior,
     mask_regions,
+    pixel_lift,
     unexplained_pixels,
 )
 from sfmbench.models.sfmnet.data import SequencePairs
@@ -93,6 +94,11 @@ def test_min_lift_drops_a_patch_of_the_road_and_keeps_a_standing_object():
     far, regions = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)
     assert abs(float(contact_prior(far, regions, min_lift=0.1)) - math.log(1.3)) < 1e-12
     assert float(contact_prior(far, regions, min_lift=5.0)) == 0.0  # the lift is capped at 1 a pixel
+    # by hand: the road's own pixels lift 0, the box's log(g(27) / g(row)), the sky 1
+    lift = pixel_lift(far, ground_line(far, ground_rows(H)))[0]
+    assert float(lift[22:30, 60:70].abs().max()) < 1e-12 and float(lift[0, 0]) == 1.0
+    g = disp[0, 0, :, 0]
+    torch.testing.assert_close(lift[18:28, 12], torch.log(g[27] / 1.3 / g[18:28]).clamp(max=1.0), atol=1e-12, rtol=0)
 
 
 def test_per_column_fits_a_receding_facade_that_the_region_mean_does_not():

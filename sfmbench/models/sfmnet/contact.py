@@ -108,14 +108,10 @@ def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = 
     count = torch.bincount(ids, minlength=n_ids)
     keep = count >= min_pixels  # (n_ids,): the regions that count
     if min_lift is not None:
-        with torch.no_grad():
-            g_row = line[:, :1, None] * torch.arange(h, dtype=disp.dtype, device=disp.device).view(1, h, 1) \
-                + line[:, 1:, None]  # (B, h, 1): the ground of each row
-            lift = torch.where(g_row > 0, torch.log(disp[:, 0] / g_row.clamp_min(1e-12)).clamp(max=1.0),
-                               torch.ones_like(disp[:, 0])).flatten()[inside]
-            mean_lift = torch.zeros(n_ids, dtype=disp.dtype, device=disp.device).index_add(0, ids, lift) \
-                / count.clamp_min(1).to(disp.dtype)
-            keep = keep & (mean_lift > min_lift)
+        lift = pixel_lift(disp, line).flatten()[inside]
+        mean_lift = torch.zeros(n_ids, dtype=disp.dtype, device=disp.device).index_add(0, ids, lift) \
+            / count.clamp_min(1).to(disp.dtype)
+        keep = keep & (mean_lift > min_lift)
     groups, n_groups, image = ids, n_ids, torch.arange(n_ids, device=disp.device) // per_image
     if per_column:
         cols = torch.arange(w, device=disp.device).view(1, 1, w).expand(b, h, w).flatten()[inside]
@@ -135,6 +131,23 @@ def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = 
     residual = torch.log(g[ok]) - sum_log[ok] / n_ok  # > 0: the group lies beyond its contact
     residual = torch.relu(residual) if one_sided else residual.abs()
     return (residual * n_ok).sum() / n_ok.sum()
+
+
+def pixel_lift(disp: torch.Tensor, line: torch.Tensor) -> torch.Tensor:
+    """How far each pixel stands up from the ground of its own row, no gradient.
+
+    ``disp``: (B, 1, H, W) positive disparity; ``line``: (B, 2) the ground line (a, b) of
+    :func:`~.ground.ground_line`. Returns (B, H, W): min(log(disp / g(v)), 1) with g(v) = a v + b
+    the ground of row v, and 1 where g(v) <= 0 (above the horizon).
+    """
+    if disp.dim() != 4 or disp.shape[1] != 1 or tuple(line.shape) != (disp.shape[0], 2):
+        raise ValueError(f"need disparity (B, 1, H, W) and line (B, 2), got {tuple(disp.shape)} and {tuple(line.shape)}")
+    with torch.no_grad():
+        h = disp.shape[2]
+        g_row = line[:, :1, None] * torch.arange(h, dtype=disp.dtype, device=disp.device).view(1, h, 1) \
+            + line[:, 1:, None]  # (B, h, 1)
+        return torch.where(g_row > 0, torch.log(disp[:, 0] / g_row.clamp_min(1e-12)).clamp(max=1.0),
+                           torch.ones_like(disp[:, 0]))
 
 
 def connected_regions(pixels: torch.Tensor, min_pixels: int = CONTACT_MIN_PIXELS) -> torch.Tensor:
