@@ -4,8 +4,8 @@ For each test frame of the built-in KITTI-format data (or a --data-root with sfm
 checkpoint's depth (flip-averaged as in predict) is scored as it is and with each true moving
 object set to its contact depth: 1 / g(v), g the ground's disparity line fitted to the
 prediction's own lowest 40 % of rows (sfmbench.models.sfmnet.ground.ground_line, the line the
-``contact_prior`` term uses) and v the object's lowest row (the 0.95 quantile of its rows, at
-the networks' resolution). It prints the scores of benchmarks/sfmnet_learning.py (SI log RMSE
+``contact_prior`` term uses) and v the object's lowest row (its largest row index, as the term
+takes it, at the networks' resolution). It prints the scores of benchmarks/sfmnet_learning.py (SI log RMSE
 over the whole image, the static and the moving pixels, the moving pixels' log bias) for both,
 and where the fitted ground line crosses the horizon (its zero row, mean over the frames) against
 the same line fitted to the true depth (resized by nearest neighbour; invalid pixels as 1 km).
@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
             inst, _ = _moving_instances(root, seq.name, f.name)
             for k in [] if inst is None else [k for k in np.unique(inst) if k > 0]:
                 obj = inst == k
-                lowest = (np.quantile(np.nonzero(obj)[0], 0.95) + 0.5) * cfg.height / full_h - 0.5
+                lowest = (np.nonzero(obj)[0].max() + 0.5) * cfg.height / full_h - 0.5
                 g = a * lowest + b
                 if g > 0:  # a contact below the fitted horizon
                     fixed[obj] = 1.0 / g

@@ -255,17 +255,9 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                                   "ground-truth moving-object masks in the loss; ground-contact prior 0.1 on them"),
     "seq_nomasks_contact_one_sided": _ablation("seq_nomasks", "one-sided ground-contact prior 0.1 on the unexplained "
                                                "pixels", weights={"contact_prior": 0.1}, contact_one_sided=True),
-    "seq_nomasks_contact_standing": _ablation("seq_nomasks", "one-sided ground-contact prior 0.1 on the unexplained "
-                                              "regions that stand up from the ground", weights={"contact_prior": 0.1},
-                                              contact_one_sided=True, contact_min_lift=0.1),
     "seq_nomasks_contact_columns": _ablation("seq_nomasks", "one-sided ground-contact prior 0.1 per column of the "
                                              "unexplained regions", weights={"contact_prior": 0.1},
                                              contact_one_sided=True, contact_per_column=True),
-    "seq_masks_gtmasks_contact_columns": (
-        "sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True, "contact_regions": "object_masks",
-                                           "contact_one_sided": True, "contact_per_column": True,
-                                           "weights": {"contact_prior": 0.1}}},
-        "ground-truth moving-object masks in the loss; one-sided ground-contact prior 0.1 per column of them"),
     "seq_nomasks_contact_near": _ablation("seq_nomasks", "one-sided ground-contact prior 0.1 on the unexplained "
                                           "regions whose contact lies in the ground line's rows",
                                           weights={"contact_prior": 0.1}, contact_one_sided=True,
