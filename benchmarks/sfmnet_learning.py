@@ -271,6 +271,11 @@ RUNS: dict[str, tuple[str, dict, str]] = {
         "sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True, "contact_regions": "object_masks",
                                            "contact_one_sided": True, "weights": {"contact_prior": 0.1}}},
         "ground-truth moving-object masks in the loss; one-sided ground-contact prior 0.1 on them"),
+    # the motions compete per pixel instead of blending (SfMNetConfig.mask_competition), from the
+    # step auto-masking starts at, the masks trained on the claims
+    "seq_masks_compete": _ablation("seq_masks", "motions compete per pixel, masks trained on the claims",
+                                   mask_competition=True, mask_competition_from_step=150,
+                                   weights={"mask_assignment": 0.1}),
 }
 
 

@@ -113,6 +113,10 @@ class LossWeights:
     #: objects), and a line fitted to the prediction itself lets the network meet the term by
     #: flattening the ground as well as by moving the objects
     contact_prior: float = 0.0
+    #: ``SfMNetConfig.mask_competition``: binary cross-entropy of each predicted mask against the
+    #: pixels its object motion claims (:func:`~.losses.mask_assignment_loss`); the masks' only
+    #: photometric signal in that mode
+    mask_assignment: float = 0.0
     #: forward-backward depth consistency |d_t + W_t - d_t+1(x + U, y + V)| (metres)
     fb_consistency: float = 0.0
     depth_sup: float = 0.0
@@ -247,6 +251,27 @@ class SfMNetConfig:
     #: ``object_translation_l1`` held them (then 0.260, moving 0.444): on those vehicles the loss
     #: prefers a too-far depth to holding the pixels still (benchmarks/sfmnet_photometric_push.py)
     object_motion_frame: str = "scene"
+    #: seq_masks: the motions compete per pixel instead of blending. Each pixel's photometric
+    #: error is that of one hypothesis: the camera motion alone, or the camera motion after
+    #: object motion k applied to the whole image; object k claims a pixel where its error is the
+    #: lowest of the objects' and below (1 - ``mask_competition_margin``) x the camera-only error
+    #: (:func:`~.losses.competition_assignment`). The gradient reaches the chosen hypothesis only,
+    #: so an object motion learns from the pixels it explains, not from the whole image at the
+    #: mask's weight (in the paper's blend every object motion gets the gradient of every pixel,
+    #: most of them static, and the masks collapsed in every run on the built-in streets). The
+    #: masks no longer enter the loss's warp: ``weights.mask_assignment`` trains them to predict
+    #: the claims, and at test time they blend the motions as in the paper (the flow, the MoSeg
+    #: masks). Not in the paper; the competition of hypotheses is Ranjan et al. 2019's
+    #: (Competitive Collaboration). The t-1 source (``min_reprojection``) keeps the camera
+    #: motion alone. Off in the presets
+    mask_competition: bool = False
+    #: the relative margin by which an object motion must beat the camera motion to claim a pixel
+    #: (an object motion near zero ties with the camera-only warp everywhere), in [0, 1)
+    mask_competition_margin: float = 0.05
+    #: the competition starts at this step (0-based); before it the loss warps with the camera
+    #: motion alone, as seq_nomasks does (cf. ``auto_mask_from_step``: before the pose has locked
+    #: on, an object motion could stand in for the camera's)
+    mask_competition_from_step: int = 0
     pivot_mode: PivotMode = PivotMode.ABOUT_PIVOT
     #: predict a pivot for the camera motion too (the paper does; it only re-parameterises t)
     camera_pivot: bool = False
@@ -506,6 +531,27 @@ class SfMNetConfig:
         if field_terms and self.variant is not Variant.SEQ_MASKS:
             raise ValueError(f"weights {field_terms} regularise the object motions, which only seq_masks has "
                              f"(variant {self.variant.value})")
+        if self.mask_competition:
+            if self.variant is not Variant.SEQ_MASKS or self.num_masks < 1:
+                raise ValueError("mask_competition lets seq_masks' object motions compete with the camera's; "
+                                 f"variant {self.variant.value} with {self.num_masks} masks has none")
+            clash = [n for n in ("flow_sup", "smooth_flow", "fb_consistency", "object_motion_sparsity",
+                                 "object_motion_smooth", "contact_prior") if getattr(self.weights, n) > 0]
+            clash += [n for n, on in (("object_masks_gt", self.object_masks_gt),
+                                      ("prev_pair_reversed", self.prev_pair_reversed),
+                                      ("photometric_upscale > 1", self.photometric_upscale > 1),
+                                      ("parallax_grad_boost > 1", self.parallax_grad_boost > 1.0)) if on]
+            if clash:
+                raise ValueError(f"mask_competition warps each hypothesis on its own and returns no blended flow, "
+                                 f"which {clash} need; switch them off")
+        if not 0.0 <= self.mask_competition_margin < 1.0:
+            raise ValueError(f"need 0 <= mask_competition_margin < 1, got {self.mask_competition_margin!r}")
+        if isinstance(self.mask_competition_from_step, bool) or not isinstance(self.mask_competition_from_step, int) \
+                or self.mask_competition_from_step < 0:
+            raise ValueError(f"need an integer mask_competition_from_step >= 0, got {self.mask_competition_from_step!r}")
+        if self.weights.mask_assignment and not self.mask_competition:
+            raise ValueError("weights.mask_assignment trains the masks on mask_competition's claims; set "
+                             "mask_competition=True")
         if self.corr_coords and self.pose_net != "corr_encoder":
             raise ValueError(f"corr_coords applies to pose_net='corr_encoder', got pose_net={self.pose_net!r}")
         if self.corr_downsample < 0 or self.corr_max_disp < 0 or self.corr_feature_width < 1:
@@ -637,7 +683,7 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self",
     base = LossWeights(photometric=1.0, smooth_disp_edge=1e-3,
                        smooth_mask=0.05 if variant is Variant.SEQ_MASKS else 0.0)
     w = _with_weights(_weights_for_mode(mode, base, depth_w=1.0, ego_w=1.0), weights)
-    cfg = SfMNetConfig(
+    fields = dict(
         variant=variant, mode=mode, preset="cpu_small", test_flip_average=True, weights=w,
         # the mean disparity fixed wherever nothing in the loss fixes the scale (see the field)
         normalize_disparity=overrides.pop("normalize_disparity",
@@ -678,7 +724,8 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self",
         auto_mask=variant is not Variant.STEREO,
         auto_mask_from_step=CPU_AUTO_MASK_FROM_STEP if variant is not Variant.STEREO else 0,
     )
-    return replace(cfg, **overrides) if overrides else cfg
+    # one construction, so that the checks see the overrides with the preset's fields
+    return SfMNetConfig(**{**fields, **overrides})
 
 
 def paper(variant: str | Variant = Variant.SEQ_MASKS, mode: str = "self", weights: LossWeights | Any | None = None,
@@ -687,14 +734,14 @@ def paper(variant: str | Variant = Variant.SEQ_MASKS, mode: str = "self", weight
     variant = Variant(variant)
     base = LossWeights(photometric=1.0, smooth_depth2=0.1, smooth_disp_edge=0.0, smooth_flow=0.1,
                        smooth_mask=0.1 if variant is Variant.SEQ_MASKS else 0.0, fb_consistency=0.1)
-    cfg = SfMNetConfig(
+    fields = dict(
         variant=variant, mode=mode, preset="paper", height=128, width=384,
         structure_widths=(32, 64, 128, 256, 512, 1024), motion_widths=(32, 64, 128, 256, 512, 1024),
         fc_width=512, depth_head=DepthHead.PAPER_RELU, motion_activation="relu", min_depth_m=1.0, motion_batchnorm=True,
         camera_pivot=True, ssim=False, augment=False, multi_scale=False, auto_mask=False, depth_sup_log=False,
         weights=_with_weights(_weights_for_mode(mode, base, depth_w=1.0, ego_w=1.0), weights), lr=1e-4, steps=100_000,
     )
-    return replace(cfg, **overrides) if overrides else cfg
+    return SfMNetConfig(**{**fields, **overrides})
 
 
 PRESETS = {"cpu_small": cpu_small, "paper": paper}

@@ -5,7 +5,7 @@ flow (B, 2, H, W) pixels (gt: NaN = invalid); transforms (B, 4, 4).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 import torch.nn.functional as F
@@ -359,6 +359,71 @@ def min_reprojection_error(errors: list[torch.Tensor], valids: list[torch.Tensor
     return torch.where(any_valid, best, torch.zeros_like(best)), any_valid.to(errors[0].dtype)
 
 
+def hypothesis_motions(motion, hw: tuple[int, int]) -> list:
+    """``mask_competition``'s hypotheses: copies of ``motion`` (a MotionOutput with K >= 1 masks)
+    whose masks (B, K, h, w) at resolution ``hw`` select, for the whole image, no object (the
+    camera motion alone) and then object 1, ..., K: a list of K + 1 motions."""
+    b, k = motion.masks.shape[:2]
+    if k < 1:
+        raise ValueError("mask_competition needs at least one object motion")
+    out = []
+    for i in range(k + 1):
+        masks = motion.masks.new_zeros(b, k, *hw)
+        if i:
+            masks[:, i - 1] = 1.0
+        out.append(replace(motion, masks=masks))
+    return out
+
+
+def competition_assignment(errors: list[torch.Tensor], valids: list[torch.Tensor], margin: float
+                           ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Each pixel's error under the hypothesis that explains it (``mask_competition``).
+
+    errors, valids: K + 1 maps (B, 1, h, w) each (valid in {0, 1}): the camera motion alone
+    first, then the camera motion after object motion k = 1..K. Object k claims a pixel where
+    it is valid, its error is the lowest of the valid objects' (the first on ties), and it is
+    below (1 - ``margin``) x the camera-only error (any valid error where the camera-only warp
+    is invalid). Returns (the error (B, 1, h, w): the claiming object's, else the camera-only
+    one, the gradient reaching that hypothesis only; the validity (B, 1, h, w) float: 1 where the
+    chosen hypothesis is valid; the claims (B, K, h, w) float in {0, 1}, at most one per pixel).
+    """
+    if len(errors) < 2 or len(errors) != len(valids):
+        raise ValueError(f"need K + 1 >= 2 error maps and as many validity maps, got {len(errors)} and {len(valids)}")
+    if not 0.0 <= margin < 1.0:
+        raise ValueError(f"need 0 <= margin < 1, got {margin!r}")
+    shape = errors[0].shape
+    if any(e.shape != shape or v.shape != shape for e, v in zip(errors, valids)) or shape[1] != 1:
+        raise ValueError(f"every error and validity map must be (B, 1, h, w) like the first, {tuple(shape)}")
+    inf = torch.full_like(errors[0], float("inf"))
+    with torch.no_grad():
+        cam = torch.where(valids[0] > 0, errors[0], inf)
+        obj = torch.cat([torch.where(v > 0, e, inf) for e, v in zip(errors[1:], valids[1:])], dim=1)  # (B, K, h, w)
+        best, idx = obj.min(dim=1, keepdim=True)
+        claimed = torch.isfinite(best) & ((best < (1.0 - margin) * cam) | torch.isinf(cam))
+        claims = F.one_hot(idx[:, 0], obj.shape[1]).permute(0, 3, 1, 2).to(errors[0].dtype) * claimed
+    chosen = torch.cat(errors[1:], dim=1).gather(1, idx)
+    err = torch.where(claimed, chosen, errors[0])
+    valid = torch.where(claimed, torch.ones_like(valids[0]), valids[0])
+    return torch.where(valid > 0, err, torch.zeros_like(err)), valid.to(errors[0].dtype), claims
+
+
+#: keeps :func:`mask_assignment_loss`'s logarithms finite
+MASK_BCE_EPS = 1e-6
+
+
+def mask_assignment_loss(masks: torch.Tensor, claims: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Binary cross-entropy -[c log m + (1 - c) log(1 - m)] of masks (B, K, h, w) in [0, 1]
+    (clamped to [1e-6, 1 - 1e-6]) against claims (B, K, h, w) in {0, 1} (no gradient), the mean
+    over the K masks and the pixels where ``valid`` (B, 1, h, w) is set (0 if none); nats."""
+    if masks.dim() != 4 or claims.shape != masks.shape or valid.shape != (masks.shape[0], 1, *masks.shape[2:]):
+        raise ValueError(f"need masks and claims (B, K, h, w) and valid (B, 1, h, w), got {tuple(masks.shape)}, "
+                         f"{tuple(claims.shape)} and {tuple(valid.shape)}")
+    m = masks.clamp(MASK_BCE_EPS, 1.0 - MASK_BCE_EPS)
+    c = claims.detach()
+    bce = -(c * torch.log(m) + (1.0 - c) * torch.log(1.0 - m))
+    return masked_mean(bce, valid)
+
+
 def _ground_truth_cameras(cfg: SfMNetConfig, batch: dict) -> tuple[torch.Tensor, torch.Tensor | None]:
     """``camera_motion_gt``: the batch's cam1_from_cam0 (B, 4, 4) and, with ``min_reprojection``,
     its tm1_from_t (B, 4, 4) (else None), after checking that every pair that counts has them."""
@@ -379,7 +444,8 @@ def _ground_truth_cameras(cfg: SfMNetConfig, batch: dict) -> tuple[torch.Tensor,
 
 
 def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], motion, depths_t1=None, motion_prev=None,
-                  auto_mask: bool | None = None) -> tuple[torch.Tensor, dict[str, float], ScaleResult]:
+                  auto_mask: bool | None = None, competition: bool | None = None
+                  ) -> tuple[torch.Tensor, dict[str, float], ScaleResult]:
     """Weighted total loss, its terms (floats, unweighted) and the full-resolution geometry.
 
     ``batch``: image_t, image_t1 (B, 3, H, W); intr_n (B, 4); optional cam1_from_cam0 (B, 4, 4)
@@ -436,6 +502,14 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
 
     ``ground_bound`` is :func:`~.ground.ground_bound` of the finest disparity ``1 / depths[0]``.
 
+    With ``cfg.mask_competition`` the t+1 source is warped under each of
+    :func:`hypothesis_motions` at every scale and each pixel takes the error of the hypothesis
+    that :func:`competition_assignment` picks; ``mask_assignment`` is :func:`mask_assignment_loss`
+    of ``motion.masks`` against the input scale's claims, over the pixels valid there. The
+    returned geometry is then the camera-only warp's. ``competition`` switches it for this call
+    (a training loop passes ``train.mask_competition_on(cfg, step)``; while off, the camera motion
+    alone warps and ``mask_assignment`` is 0); None takes ``cfg.mask_competition`` as it is.
+
     ``contact_prior`` is :func:`~.contact.contact_prior` of the finest disparity over the regions
     of ``cfg.contact_regions``: "unexplained" - :func:`~.contact.connected_regions` of the
     input scale's :func:`~.contact.unexplained_pixels` (after min-reprojection, against the
@@ -461,6 +535,9 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
                          "with_prev=True) and the motion of the pair (t-1, t)")
     reversed_prev = with_prev and cfg.prev_pair_reversed
     use_auto_mask = cfg.auto_mask if auto_mask is None else auto_mask
+    competing = cfg.mask_competition and motion is not None and known is None
+    compete = competing and (competition is None or competition)
+    claims0 = claims_valid0 = None  # the input scale's claims and their validity (mask_competition)
     gt_next, gt_prev = _ground_truth_cameras(cfg, batch) if cfg.camera_motion_gt else (None, None)
     tm1_from_t = None
     if with_prev and not reversed_prev:
@@ -483,9 +560,22 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         if cfg.parallax_grad_boost > 1.0:
             parallax = warp_parallax(d, intr_s, cfg, motion, known, camera_cam1_from_cam0=gt_next)
             d_photo = scale_gradient(d, parallax_gradient_scale(parallax, cfg.parallax_grad_boost))
-        geo = pair_geometry(d_photo, t1_s, intr_s, cfg, motion, known, camera_cam1_from_cam0=gt_next)
-        err = photometric_error(t_s, geo.warped, cfg.ssim, cfg.ssim_alpha)
-        mask = geo.valid
+        if competing:
+            hyps = hypothesis_motions(motion, tuple(d.shape[-2:]))
+            geos = [pair_geometry(d_photo, t1_s, intr_s, cfg, m, camera_cam1_from_cam0=gt_next)
+                    for m in (hyps if compete else hyps[:1])]
+            geo = geos[0]
+            err, mask = photometric_error(t_s, geo.warped, cfg.ssim, cfg.ssim_alpha), geo.valid
+            if compete:
+                err, mask, claims = competition_assignment(
+                    [err] + [photometric_error(t_s, g.warped, cfg.ssim, cfg.ssim_alpha) for g in geos[1:]],
+                    [g.valid for g in geos], cfg.mask_competition_margin)
+                if s == 0:
+                    claims0, claims_valid0 = claims, mask
+        else:
+            geo = pair_geometry(d_photo, t1_s, intr_s, cfg, motion, known, camera_cam1_from_cam0=gt_next)
+            err = photometric_error(t_s, geo.warped, cfg.ssim, cfg.ssim_alpha)
+            mask = geo.valid
         if with_prev:
             tm1_s = F.avg_pool2d(batch["image_tm1"], fi) if fi > 1 else batch["image_tm1"]
             prev_ok = batch["prev_valid"].view(-1, 1, 1, 1).to(err.dtype)
@@ -535,6 +625,9 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     masks_t = [m.masks for m in (motion, motion_prev if reversed_prev else None) if m is not None and m.masks.shape[1]]
     if w.smooth_mask and masks_t:
         terms["smooth_mask"] = torch.stack([smoothness_first_order(m) for m in masks_t]).mean()
+    if w.mask_assignment and competing:
+        terms["mask_assignment"] = (mask_assignment_loss(motion.masks, claims0, claims_valid0) if claims0 is not None
+                                    else motion.masks.sum() * 0.0)
     if w.mask_sparsity and masks_t:
         terms["mask_sparsity"] = torch.stack([m.mean() for m in masks_t]).mean()
     if motion is not None and motion.masks.shape[1] and (w.object_translation_l1 or w.object_motion_sparsity

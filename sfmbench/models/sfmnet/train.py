@@ -95,6 +95,12 @@ def auto_mask_on(config: SfMNetConfig, step: int) -> bool:
     return config.auto_mask and step >= config.auto_mask_from_step
 
 
+def mask_competition_on(config: SfMNetConfig, step: int) -> bool:
+    """Whether seq_masks' motions compete per pixel at ``step`` (0-based): with
+    ``config.mask_competition``, from ``config.mask_competition_from_step`` on."""
+    return config.mask_competition and step >= config.mask_competition_from_step
+
+
 def learning_rate(config: SfMNetConfig, step: int, total_steps: int) -> float:
     """Learning rate of ``step`` (0-based) in a run of ``total_steps``: ``config.lr``, times
     ``config.lr_decay_factor`` from ``floor(lr_decay_at * total_steps)`` on when decay is set.
@@ -268,7 +274,8 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
                                                          want_t1_depth, inputs.get("image_tm1"),
                                                          batch["masks_t"] if config.object_masks_gt else None)
             loss, terms, _ = sfmnet_losses(config, batch, depths, motion, depths_t1, motion_prev,
-                                           auto_mask=auto_mask_on(config, step))
+                                           auto_mask=auto_mask_on(config, step),
+                                           competition=mask_competition_on(config, step))
             if not math.isfinite(float(loss.detach())):
                 raise FloatingPointError(f"SfM-Net loss became {float(loss)} at step {step} ({terms})")
             for group in optimizer.param_groups:

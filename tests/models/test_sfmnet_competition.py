@@ -1,0 +1,206 @@
+"""``mask_competition``: seq_masks' motions compete per pixel instead of blending (the hypotheses,
+the assignment with its margin and validity, the mask term, the loss on the toy street with a
+known object motion, the schedule, the refusals, a short training run)."""
+from __future__ import annotations
+
+import math
+
+import pytest
+import sfmbench_test_sfmnet as helpers
+import torch
+
+from sfmbench.models.sfmnet import losses as L
+from sfmbench.models.sfmnet.config import make_config
+from sfmbench.models.sfmnet.data import SequencePairs
+from sfmbench.models.sfmnet.toy_scene import toy_street
+from sfmbench.models.sfmnet.train import mask_competition_on
+
+H, W = 32, 96
+
+
+@pytest.fixture(scope="module")
+def street():
+    return toy_street(4, H, W, seed=5)
+
+
+def _maps(*rows):
+    """(1, 1, 1, n) maps from lists of pixel values."""
+    return [torch.tensor(r, dtype=torch.float64).view(1, 1, 1, -1) for r in rows]
+
+
+def test_assignment_known_values():
+    cam, o1, o2 = _maps([0.10, 0.10, 0.10, 0.10, 0.10],
+                        [0.05, 0.097, 0.20, 0.08, 0.09],
+                        [0.06, 0.20, 0.20, 0.07, 0.09])
+    ones = [torch.ones_like(cam)] * 3
+    err, valid, claims = L.competition_assignment([cam, o1, o2], ones, margin=0.05)
+    # pixel 0: object 1 wins (0.05 < 0.095); 1: 0.097 is within the margin, the camera keeps it;
+    # 2: the camera's; 3: object 2 (0.07); 4: a tie between the objects goes to the first
+    torch.testing.assert_close(err.flatten(), torch.tensor([0.05, 0.10, 0.10, 0.07, 0.09], dtype=torch.float64))
+    torch.testing.assert_close(claims[0, 0].flatten(), torch.tensor([1.0, 0, 0, 0, 1], dtype=torch.float64))
+    torch.testing.assert_close(claims[0, 1].flatten(), torch.tensor([0.0, 0, 0, 1, 0], dtype=torch.float64))
+    assert bool((valid == 1).all())
+    # margin 0: pixel 1 goes to object 1 as well
+    _, _, c0 = L.competition_assignment([cam, o1, o2], ones, margin=0.0)
+    assert float(c0[0, 0, 0, 1]) == 1.0
+    # an object equal to the camera everywhere never claims (strictly below), even at margin 0
+    _, _, tie = L.competition_assignment([cam, cam.clone()], ones[:2], margin=0.0)
+    assert not tie.any()
+
+
+def test_assignment_validity():
+    cam, o1 = _maps([0.1, 0.1, 0.1, 0.1], [0.05, 0.05, 0.3, 0.3])
+    v_cam, v_o1 = _maps([1, 1, 0, 0], [0, 1, 1, 0])
+    err, valid, claims = L.competition_assignment([cam, o1], [v_cam, v_o1], margin=0.05)
+    # pixel 0: object 1 invalid, the camera keeps it; 1: object 1; 2: only object 1 is valid there;
+    # 3: nothing valid (error 0, invalid)
+    torch.testing.assert_close(claims.flatten(), torch.tensor([0.0, 1, 1, 0], dtype=torch.float64))
+    torch.testing.assert_close(valid.flatten(), torch.tensor([1.0, 1, 1, 0], dtype=torch.float64))
+    torch.testing.assert_close(err.flatten(), torch.tensor([0.1, 0.05, 0.3, 0.0], dtype=torch.float64))
+
+
+def test_assignment_gradient_reaches_the_chosen_hypothesis_only():
+    cam, o1, o2 = (t.requires_grad_() for t in _maps([0.1, 0.1, 0.1], [0.01, 0.2, 0.2], [0.2, 0.2, 0.02]))
+    ones = [torch.ones_like(cam)] * 3
+    err, _, _ = L.competition_assignment([cam, o1, o2], ones, margin=0.05)
+    err.sum().backward()
+    torch.testing.assert_close(cam.grad.flatten(), torch.tensor([0.0, 1, 0], dtype=torch.float64))
+    torch.testing.assert_close(o1.grad.flatten(), torch.tensor([1.0, 0, 0], dtype=torch.float64))
+    torch.testing.assert_close(o2.grad.flatten(), torch.tensor([0.0, 0, 1], dtype=torch.float64))
+
+
+def test_assignment_refuses_bad_input():
+    cam, o1 = _maps([0.1], [0.1])
+    one = torch.ones_like(cam)
+    with pytest.raises(ValueError, match="K \\+ 1 >= 2"):
+        L.competition_assignment([cam], [one], 0.05)
+    with pytest.raises(ValueError, match="margin"):
+        L.competition_assignment([cam, o1], [one, one], 1.0)
+    with pytest.raises(ValueError, match="like the first"):
+        L.competition_assignment([cam, torch.zeros(1, 1, 1, 2)], [one, one], 0.05)
+
+
+def test_mask_assignment_loss_known_values():
+    claims = torch.tensor([[1.0, 0.0], [0.0, 1.0]]).view(1, 2, 1, 2)
+    valid = torch.ones(1, 1, 1, 2)
+    half = torch.full_like(claims, 0.5)
+    assert float(L.mask_assignment_loss(half, claims, valid)) == pytest.approx(math.log(2.0))
+    # masks equal to the claims: only the clamp's -log(1 - 1e-6) is left
+    exact = claims.double()
+    assert float(L.mask_assignment_loss(exact.clone(), exact, valid.double())) == pytest.approx(1e-6, rel=1e-3)
+    # hand value with one pixel counted: mask 0.8 on a claimed pixel, 0.3 on an unclaimed one
+    m = torch.tensor([[0.8, 0.5], [0.3, 0.5]]).view(1, 2, 1, 2)
+    only_first = torch.tensor([1.0, 0.0]).view(1, 1, 1, 2)
+    expected = (-math.log(0.8) - math.log(0.7)) / 2
+    assert float(L.mask_assignment_loss(m, claims, only_first)) == pytest.approx(expected, rel=1e-6)
+    assert float(L.mask_assignment_loss(m, claims, torch.zeros_like(only_first))) == 0.0  # nothing valid
+    # the gradient: d/dm of -log m is -1/m, spread over the mean's 2 counted values
+    mg = m.clone().requires_grad_()
+    L.mask_assignment_loss(mg, claims, only_first).backward()
+    assert float(mg.grad[0, 0, 0, 0]) == pytest.approx(-1 / 0.8 / 2, rel=1e-6)
+    assert float(mg.grad[0, 1, 0, 0]) == pytest.approx(1 / 0.7 / 2, rel=1e-6)
+    assert float(mg.grad[0, 0, 0, 1]) == 0.0
+    with pytest.raises(ValueError, match="need masks and claims"):
+        L.mask_assignment_loss(m, claims[:, :1], only_first)
+
+
+def test_hypothesis_motions_select_one_object_each():
+    motion = helpers.camera_motion(torch.eye(4)[None].repeat(2, 1, 1), H, W, k=3)
+    hyps = L.hypothesis_motions(motion, (8, 24))
+    assert len(hyps) == 4
+    assert not hyps[0].masks.any() and hyps[0].masks.shape == (2, 3, 8, 24)
+    for i, h in enumerate(hyps[1:]):
+        assert bool((h.masks[:, i] == 1).all()) and float(h.masks.sum()) == 2 * 8 * 24
+        assert h.obj_trans is motion.obj_trans  # the rest of the motion is shared
+    with pytest.raises(ValueError, match="at least one object"):
+        L.hypothesis_motions(helpers.camera_motion(torch.eye(4)[None], H, W, k=0), (8, 24))
+
+
+def _batch(street):
+    return {k: v.unsqueeze(0).double() for k, v in SequencePairs([street], H, W)[1].items()}
+
+
+def test_an_object_motion_that_explains_the_scene_claims_it(street):
+    """The camera predicted still, object 1 moving the scene as the true camera motion does,
+    object 2 still: object 1 claims the pixels that move, the loss with the competition reaches
+    the true motion's floor, the paper's blend with zero masks stays at the still camera's."""
+    batch = _batch(street)
+    common = dict(height=H, width=W, multi_scale=False, auto_mask=False, min_reprojection=False,
+                  normalize_disparity=False, weights={"smooth_disp_edge": 0.0, "smooth_mask": 0.0})
+    blend = make_config("cpu_small", "seq_masks", num_masks=2, **common)
+    comp = make_config("cpu_small", "seq_masks", num_masks=2, mask_competition=True,
+                       **{**common, "weights": {**common["weights"], "mask_assignment": 1.0}})
+    true = batch["cam1_from_cam0"]
+    still = helpers.camera_motion(torch.eye(4, dtype=torch.float64)[None], H, W, k=2)
+    still.obj_rot = torch.stack([true[:, :3, :3], torch.eye(3, dtype=torch.float64)[None]], dim=1)
+    still.obj_trans = torch.stack([true[:, :3, 3], torch.zeros(1, 3, dtype=torch.float64)], dim=1)
+    floor = L.sfmnet_losses(blend, batch, [batch["depth_t"]], helpers.camera_motion(true, H, W, k=2))[1]["photometric"]
+    off = L.sfmnet_losses(blend, batch, [batch["depth_t"]], still)[1]["photometric"]
+    total, terms, geo = L.sfmnet_losses(comp, batch, [batch["depth_t"]], still)
+    assert floor < 0.5 * off, (floor, off)
+    # the pixels that leave the view under the true motion stay with the still camera, so the
+    # competition's mean lies between the floor (which drops them) and the still camera's
+    assert floor < terms["photometric"] < 0.5 * off, (terms["photometric"], floor, off)
+    # the masks (zeros) are far from the claims, so the mask term is large, and it is in the total
+    assert terms["mask_assignment"] > 1.0
+    assert float(total) == pytest.approx(terms["photometric"] + terms["mask_assignment"], rel=1e-9)
+    # the claims themselves: recompute the input scale's assignment
+    hyps = L.hypothesis_motions(still, (H, W))
+    errs, valids = [], []
+    for m in hyps:
+        g = L.pair_geometry(batch["depth_t"], batch["image_t1"], batch["intr_n"], comp, m)
+        errs.append(L.photometric_error(batch["image_t"], g.warped, comp.ssim, comp.ssim_alpha))
+        valids.append(g.valid)
+    err, valid, claims = L.competition_assignment(errs, valids, comp.mask_competition_margin)
+    assert float(L.masked_mean(err, valid)) == pytest.approx(terms["photometric"], rel=1e-9)
+    claimed = claims[:, :1] > 0
+    torch.testing.assert_close(err[claimed], errs[1][claimed])
+    assert float(errs[1][claimed].mean()) < 0.5 * float(errs[0][claimed].mean())
+    share1 = float((claims[:, 0] * valid[:, 0]).sum() / valid.sum())
+    assert share1 > 0.6, share1  # most of the image moves 0.6 m a frame
+    assert not claims[:, 1].any()  # the still object ties with the still camera
+    # the returned geometry is the camera-only (still) warp's: zero flow
+    assert float(geo.flow.abs().max()) < 1e-9
+    # the gradient reaches object 1's translation, not object 2's
+    t = still.obj_trans.clone().requires_grad_()
+    still.obj_trans = t
+    L.sfmnet_losses(comp, batch, [batch["depth_t"]], still)[0].backward()
+    assert float(t.grad[0, 0].abs().sum()) > 0 and float(t.grad[0, 1].abs().sum()) == 0.0
+    # switched off for this call: the camera alone warps, the mask term is 0
+    _, off_terms, _ = L.sfmnet_losses(comp, batch, [batch["depth_t"]], still, competition=False)
+    assert off_terms["photometric"] == pytest.approx(off, rel=1e-9) and off_terms["mask_assignment"] == 0.0
+
+
+def test_schedule_and_refusals():
+    cfg = make_config("cpu_small", "seq_masks", mask_competition=True, mask_competition_from_step=150)
+    assert not mask_competition_on(cfg, 149) and mask_competition_on(cfg, 150)
+    assert not mask_competition_on(make_config("cpu_small", "seq_masks"), 10_000)
+    with pytest.raises(ValueError, match="has none"):
+        make_config("cpu_small", "seq_nomasks", mask_competition=True)
+    with pytest.raises(ValueError, match="smooth_flow"):
+        make_config("cpu_small", "seq_masks", mask_competition=True, weights={"smooth_flow": 0.1})
+    with pytest.raises(ValueError, match="object_masks_gt"):
+        make_config("cpu_small", "seq_masks", mask_competition=True, object_masks_gt=True)
+    with pytest.raises(ValueError, match="photometric_upscale"):
+        make_config("cpu_small", "seq_masks", mask_competition=True, photometric_upscale=2)
+    with pytest.raises(ValueError, match="mask_competition_margin"):
+        make_config("cpu_small", "seq_masks", mask_competition=True, mask_competition_margin=1.0)
+    with pytest.raises(ValueError, match="mask_competition_from_step"):
+        make_config("cpu_small", "seq_masks", mask_competition=True, mask_competition_from_step=-1)
+    with pytest.raises(ValueError, match="set mask_competition=True"):
+        make_config("cpu_small", "seq_masks", weights={"mask_assignment": 0.1})
+
+
+def test_a_short_training_run_is_deterministic(tmp_path, street):
+    from sfmbench.models.sfmnet.train import read_checkpoint, train
+
+    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, batch_size=2, mask_competition=True,
+                      mask_competition_from_step=2, auto_mask_from_step=2, weights={"mask_assignment": 0.1})
+    seqs = [street, toy_street(4, H, W, seed=6)]
+    ckpts = [read_checkpoint(train(cfg, seqs, tmp_path / f"r{i}", seed=0, steps=4, progress=False)) for i in range(2)]
+    for name, a in ckpts[0]["model"].items():
+        torch.testing.assert_close(a, ckpts[1]["model"][name], rtol=0, atol=0)
+    hist = ckpts[0]["history"]
+    assert hist["mask_assignment"][:2] == [0.0, 0.0]  # before the competition starts
+    assert all(v > 0 for v in hist["mask_assignment"][2:]) and all(math.isfinite(v) for v in hist["photometric"])
+    assert '"mask_competition": true' in ckpts[0]["config_json"]
