@@ -93,21 +93,15 @@ def region_precision(root: Path, model, cfg, drives: int = 12, lifts: tuple = (N
     """Print the unexplained regions' precision and recall on the moving objects (module docstring)."""
     import torch
 
-    from sfmbench.data import load_dataset
     from sfmbench.models.sfmnet import geometry as G
     from sfmbench.models.sfmnet import losses as L
     from sfmbench.models.sfmnet.contact import connected_regions, pixel_lift, unexplained_pixels
-    from sfmbench.models.sfmnet.data import make_dataset
     from sfmbench.models.sfmnet.ground import GROUND_QUANTILE, ground_line, ground_rows
-    from sfmbench.models.sfmnet.train import collate
-    from sfmnet_learning import with_moving_instances
 
-    train = with_moving_instances(load_dataset("kitti_raw", root, split="train", with_next=True), root)[:drives]
-    ds = make_dataset("seq_nomasks", train, cfg.height, cfg.width, with_prev=True, masks_k=3)
     hits = {lift: [0, 0] for lift in lifts}  # region pixels, of them on moving objects
-    moving_total = 0
-    for i0 in range(0, len(ds), 8):
-        batch = collate([ds[i] for i in range(i0, min(len(ds), i0 + 8))], "cpu")
+    moving_total = n_pairs = 0
+    for batch in training_batches(root, cfg, drives):
+        n_pairs += len(batch["image_t"])
         with torch.no_grad():
             depths, motion, _, motion_prev = model(batch["image_t"], batch["image_t1"], batch["intr_n"], cfg.steps,
                                                    False, batch["image_tm1"], None)
@@ -139,7 +133,22 @@ def region_precision(root: Path, model, cfg, drives: int = 12, lifts: tuple = (N
                         hits[lift][1] += int((one & moving[b]).sum())
     for lift, (n, on_moving) in hits.items():
         print(f"unexplained regions (min_lift {lift}): {n} px, precision {on_moving / max(n, 1):.2f}, "
-              f"recall {on_moving / max(moving_total, 1):.2f} ({len(ds)} training pairs)")
+              f"recall {on_moving / max(moving_total, 1):.2f} ({n_pairs} training pairs)")
+
+
+def training_batches(root: Path, cfg, drives: int = 12, batch_size: int = 8):
+    """Batches (collated, in order, no augmentation) of the training pairs of the first ``drives``
+    training drives under ``root``, with frame t-1 and the true moving-object masks ``masks_t``
+    (B, 3, H, W) at the configuration's resolution."""
+    from sfmbench.data import load_dataset
+    from sfmbench.models.sfmnet.data import make_dataset
+    from sfmbench.models.sfmnet.train import collate
+    from sfmnet_learning import with_moving_instances
+
+    train = with_moving_instances(load_dataset("kitti_raw", root, split="train", with_next=True), root)[:drives]
+    ds = make_dataset("seq_nomasks", train, cfg.height, cfg.width, with_prev=True, masks_k=3)
+    for i0 in range(0, len(ds), batch_size):
+        yield collate([ds[i] for i in range(i0, min(len(ds), i0 + batch_size))], "cpu")
 
 
 if __name__ == "__main__":

@@ -273,9 +273,14 @@ RUNS: dict[str, tuple[str, dict, str]] = {
         "ground-truth moving-object masks in the loss; one-sided ground-contact prior 0.1 on them"),
     # the motions compete per pixel instead of blending (SfMNetConfig.mask_competition), from the
     # step auto-masking starts at, the masks trained on the claims
-    "seq_masks_compete": _ablation("seq_masks", "motions compete per pixel, masks trained on the claims",
-                                   mask_competition=True, mask_competition_from_step=150,
+    # (margin 0.05: at step 400 of seed 0 the objects claimed 59 % of the pixels, at random: precision 0.14
+    # on the moving objects, which are 13 % of the pixels; benchmarks/sfmnet_claims_probe.py)
+    "seq_masks_compete": _ablation("seq_masks", "motions compete per pixel (margin 0.2), masks trained on the claims",
+                                   mask_competition=True, mask_competition_from_step=150, mask_competition_margin=0.2,
                                    weights={"mask_assignment": 0.1}),
+    "seq_masks_compete_m40": _ablation("seq_masks", "motions compete per pixel (margin 0.4), masks trained on the "
+                                       "claims", mask_competition=True, mask_competition_from_step=150,
+                                       mask_competition_margin=0.4, weights={"mask_assignment": 0.1}),
 }
 
 

@@ -152,6 +152,9 @@ def test_an_object_motion_that_explains_the_scene_claims_it(street):
         errs.append(L.photometric_error(batch["image_t"], g.warped, comp.ssim, comp.ssim_alpha))
         valids.append(g.valid)
     err, valid, claims = L.competition_assignment(errs, valids, comp.mask_competition_margin)
+    warped = L.competing_warps(batch["depth_t"], batch["image_t"], batch["image_t1"], batch["intr_n"], comp, still)
+    for a, b in zip(warped[:2] + warped[3:], (err, valid, claims)):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
     assert float(L.masked_mean(err, valid)) == pytest.approx(terms["photometric"], rel=1e-9)
     claimed = claims[:, :1] > 0
     torch.testing.assert_close(err[claimed], errs[1][claimed])

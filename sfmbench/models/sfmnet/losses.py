@@ -407,6 +407,26 @@ def competition_assignment(errors: list[torch.Tensor], valids: list[torch.Tensor
     return torch.where(valid > 0, err, torch.zeros_like(err)), valid.to(errors[0].dtype), claims
 
 
+def competing_warps(depth: torch.Tensor, target: torch.Tensor, source: torch.Tensor, intr_n: torch.Tensor,
+                    cfg: SfMNetConfig, motion, compete: bool = True,
+                    camera_cam1_from_cam0: torch.Tensor | None = None
+                    ) -> tuple[torch.Tensor, torch.Tensor, ScaleResult, torch.Tensor | None]:
+    """``mask_competition``'s photometric error of one scale: ``source`` (B, 3, h, w) warped to
+    ``target`` (B, 3, h, w) under each of :func:`hypothesis_motions` of ``motion``, with depth
+    (B, 1, h, w) metres and intr_n (B, 4) of this scale (``camera_cam1_from_cam0`` as in
+    :func:`pair_geometry`). Returns (the error (B, 1, h, w) and validity (B, 1, h, w) of
+    :func:`competition_assignment`, the camera-only warp's geometry, the claims (B, K, h, w));
+    with ``compete`` False the camera-only warp's error, validity and geometry, and None."""
+    hyps = hypothesis_motions(motion, tuple(depth.shape[-2:]))
+    geos = [pair_geometry(depth, source, intr_n, cfg, m, camera_cam1_from_cam0=camera_cam1_from_cam0)
+            for m in (hyps if compete else hyps[:1])]
+    errs = [photometric_error(target, g.warped, cfg.ssim, cfg.ssim_alpha) for g in geos]
+    if not compete:
+        return errs[0], geos[0].valid, geos[0], None
+    err, valid, claims = competition_assignment(errs, [g.valid for g in geos], cfg.mask_competition_margin)
+    return err, valid, geos[0], claims
+
+
 #: keeps :func:`mask_assignment_loss`'s logarithms finite
 MASK_BCE_EPS = 1e-6
 
@@ -561,17 +581,9 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
             parallax = warp_parallax(d, intr_s, cfg, motion, known, camera_cam1_from_cam0=gt_next)
             d_photo = scale_gradient(d, parallax_gradient_scale(parallax, cfg.parallax_grad_boost))
         if competing:
-            hyps = hypothesis_motions(motion, tuple(d.shape[-2:]))
-            geos = [pair_geometry(d_photo, t1_s, intr_s, cfg, m, camera_cam1_from_cam0=gt_next)
-                    for m in (hyps if compete else hyps[:1])]
-            geo = geos[0]
-            err, mask = photometric_error(t_s, geo.warped, cfg.ssim, cfg.ssim_alpha), geo.valid
-            if compete:
-                err, mask, claims = competition_assignment(
-                    [err] + [photometric_error(t_s, g.warped, cfg.ssim, cfg.ssim_alpha) for g in geos[1:]],
-                    [g.valid for g in geos], cfg.mask_competition_margin)
-                if s == 0:
-                    claims0, claims_valid0 = claims, mask
+            err, mask, geo, claims = competing_warps(d_photo, t_s, t1_s, intr_s, cfg, motion, compete, gt_next)
+            if s == 0:
+                claims0, claims_valid0 = claims, mask
         else:
             geo = pair_geometry(d_photo, t1_s, intr_s, cfg, motion, known, camera_cam1_from_cam0=gt_next)
             err = photometric_error(t_s, geo.warped, cfg.ssim, cfg.ssim_alpha)
