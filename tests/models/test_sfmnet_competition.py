@@ -169,6 +169,18 @@ def test_an_object_motion_that_explains_the_scene_claims_it(street):
     still.obj_trans = t
     L.sfmnet_losses(comp, batch, [batch["depth_t"]], still)[0].backward()
     assert float(t.grad[0, 0].abs().sum()) > 0 and float(t.grad[0, 1].abs().sum()) == 0.0
+    # the depth learns from the camera-only warp only: with half the true translation on the
+    # camera and half on object 1, the depth of a pixel whose 3x3 neighbourhood (the SSIM window)
+    # object 1 claims gets no gradient, the rest does
+    half = helpers.camera_motion(true.clone(), H, W, k=2)
+    half.cam_trans = true[:, :3, 3] / 2
+    half.obj_trans = torch.stack([true[:, :3, 3] / 2, torch.zeros(1, 3, dtype=torch.float64)], dim=1)
+    d = batch["depth_t"].clone().requires_grad_()
+    L.sfmnet_losses(comp, batch, [d], half)[0].backward()
+    *_, claims_h = L.competing_warps(batch["depth_t"], batch["image_t"], batch["image_t1"], batch["intr_n"], comp, half)
+    unclaimed_near = torch.nn.functional.max_pool2d(1.0 - claims_h[:, :1], 3, 1, 1) > 0
+    assert float((~unclaimed_near).double().mean()) > 0.3  # object 1 claims much of the image
+    assert not d.grad[~unclaimed_near].any() and d.grad[unclaimed_near].abs().sum() > 1e-6
     # switched off for this call: the camera alone warps, the mask term is 0
     _, off_terms, _ = L.sfmnet_losses(comp, batch, [batch["depth_t"]], still, competition=False)
     assert off_terms["photometric"] == pytest.approx(off, rel=1e-9) and off_terms["mask_assignment"] == 0.0

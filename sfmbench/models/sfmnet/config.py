@@ -257,7 +257,8 @@ class SfMNetConfig:
     #: lowest of the objects' and below (1 - ``mask_competition_margin``) x the camera-only error
     #: (:func:`~.losses.competition_assignment`). The gradient reaches the chosen hypothesis only,
     #: so an object motion learns from the pixels it explains, not from the whole image at the
-    #: mask's weight (in the paper's blend every object motion gets the gradient of every pixel,
+    #: mask's weight; the depth learns from the camera-only warp where no object claims the pixel
+    #: and not at all where one does (:func:`~.losses.competing_warps`) (in the paper's blend every object motion gets the gradient of every pixel,
     #: most of them static, and the masks collapsed in every run on the built-in streets). The
     #: masks no longer enter the loss's warp: ``weights.mask_assignment`` trains them to predict
     #: the claims, and at test time they blend the motions as in the paper (the flow, the MoSeg

@@ -416,10 +416,18 @@ def competing_warps(depth: torch.Tensor, target: torch.Tensor, source: torch.Ten
     (B, 1, h, w) metres and intr_n (B, 4) of this scale (``camera_cam1_from_cam0`` as in
     :func:`pair_geometry`). Returns (the error (B, 1, h, w) and validity (B, 1, h, w) of
     :func:`competition_assignment`, the camera-only warp's geometry, the claims (B, K, h, w));
-    with ``compete`` False the camera-only warp's error, validity and geometry, and None."""
+    with ``compete`` False the camera-only warp's error, validity and geometry, and None.
+
+    The object hypotheses warp with the depth detached: a pixel's depth learns from the camera
+    motion alone, where no object claims it, and not at all where one does. Otherwise a static
+    region can move to another hypothesis together with its depth (an object motion that adds a
+    fraction of the camera's translation explains it as well at a depth scaled by as much), and
+    on the built-in streets the objects claimed 38-50 % of the pixels by step 400, on the moving
+    objects no more often than elsewhere (margins 0.2 and 0.4, benchmarks/sfmnet_claims_probe.py)."""
     hyps = hypothesis_motions(motion, tuple(depth.shape[-2:]))
-    geos = [pair_geometry(depth, source, intr_n, cfg, m, camera_cam1_from_cam0=camera_cam1_from_cam0)
-            for m in (hyps if compete else hyps[:1])]
+    geos = [pair_geometry(depth if i == 0 else depth.detach(), source, intr_n, cfg, m,
+                          camera_cam1_from_cam0=camera_cam1_from_cam0)
+            for i, m in enumerate(hyps if compete else hyps[:1])]
     errs = [photometric_error(target, g.warped, cfg.ssim, cfg.ssim_alpha) for g in geos]
     if not compete:
         return errs[0], geos[0].valid, geos[0], None
