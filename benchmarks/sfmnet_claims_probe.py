@@ -5,7 +5,8 @@ they would in training), on the training pairs of the first 12 training drives o
 KITTI-format data (or a --data-root with sfmbench_gt), in order and without augmentation, it
 warps frame t+1 to frame t at the networks' resolution under the camera motion alone and under
 the camera motion after each object motion (:func:`sfmbench.models.sfmnet.losses.competing_warps`,
-the checkpoint's own depth and motions, its margin) and prints, against the true moving objects:
+the checkpoint's own depth and motions, its margin and depth scales unless
+``--margin`` / ``--depth-scales`` / ``--window`` replace them) and prints, against the true moving objects:
 
 * the claims: the share of the valid pixels claimed by some object, the claimed pixels' share
   on moving objects (precision), the moving pixels' share claimed (recall), and the same for
@@ -36,7 +37,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--checkpoint", required=True, help="a seq_masks SfM-Net checkpoint.pt")
     ap.add_argument("--drives", type=int, default=12)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--depth-scales", default=None,
+                    help="comma-separated mask_competition_depth_scales in place of the checkpoint's (\"\" for none)")
+    ap.add_argument("--margin", type=float, default=None, help="mask_competition_margin in place of the checkpoint's")
+    ap.add_argument("--window", type=int, default=None, help="mask_competition_window in place of the checkpoint's")
     args = ap.parse_args(argv)
+
+    from dataclasses import replace
 
     import torch
 
@@ -45,6 +52,15 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(args.threads)
     model, cfg, _ = load_model(args.checkpoint)
+    if args.depth_scales is not None:
+        scales = tuple(float(x) for x in args.depth_scales.split(",") if x.strip())
+        cfg = replace(cfg, mask_competition_depth_scales=scales)
+    if args.margin is not None:
+        cfg = replace(cfg, mask_competition_margin=args.margin)
+    if args.window is not None:
+        cfg = replace(cfg, mask_competition_window=args.window)
+    print(f"margin {cfg.mask_competition_margin:g}, depth scales {cfg.mask_competition_depth_scales or 'none'}, "
+          f"window {cfg.mask_competition_window}")
     if cfg.k < 1:
         raise SystemExit(f"{args.checkpoint}: variant {cfg.variant.value} has no object motions")
     k = cfg.k

@@ -281,6 +281,13 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_masks_compete_m40": _ablation("seq_masks", "motions compete per pixel (margin 0.4), masks trained on the "
                                        "claims", mask_competition=True, mask_competition_from_step=150,
                                        mask_competition_margin=0.4, weights={"mask_assignment": 0.1}),
+    # and only where no rescaled depth (x 0.5 .. 2) explains the pixel as well, comparing 7 x 7 windows
+    "seq_masks_compete_strict": _ablation("seq_masks", "motions compete per pixel (margin 0.2, 7 x 7 windows) with "
+                                          "the camera motion at depths x 0.5 / 0.71 / 1.41 / 2 too, masks trained on "
+                                          "the claims", mask_competition=True, mask_competition_from_step=150,
+                                          mask_competition_margin=0.2,
+                                          mask_competition_depth_scales=(0.5, 0.71, 1.41, 2.0),
+                                          mask_competition_window=7, weights={"mask_assignment": 0.1}),
 }
 
 

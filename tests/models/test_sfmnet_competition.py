@@ -48,6 +48,40 @@ def test_assignment_known_values():
     assert not tie.any()
 
 
+def test_assignment_with_more_static_explanations():
+    cam, o1, alt1, alt2 = _maps([0.10, 0.10, 0.10], [0.05, 0.05, 0.05], [0.04, 0.2, 0.06], [0.3, 0.052, 0.3])
+    ones = [torch.ones_like(cam)] * 2
+    v_alt1, v_alt2 = torch.ones_like(cam), torch.tensor([1.0, 1.0, 0.0], dtype=torch.float64).view(1, 1, 1, 3)
+    err, valid, claims = L.competition_assignment([cam, o1], ones, 0.05, [alt1, alt2], [v_alt1, v_alt2])
+    # pixel 0: a static explanation (0.04) beats the object; 1: 0.05 is not below 0.95 x 0.052; 2: the
+    # object beats 0.95 x 0.06 (the other static map is invalid there)
+    torch.testing.assert_close(claims.flatten(), torch.tensor([0.0, 0, 1], dtype=torch.float64))
+    # an unclaimed pixel keeps the camera-only error, not the static explanations'
+    torch.testing.assert_close(err.flatten(), torch.tensor([0.10, 0.10, 0.05], dtype=torch.float64))
+    with pytest.raises(ValueError, match="static ones"):
+        L.competition_assignment([cam, o1], ones, 0.05, [alt1], [])
+
+
+def test_assignment_over_windows():
+    cam, o1 = _maps([0.1] * 5, [0.0, 0.3, 0.0, 0.0, 0.0])
+    ones = [torch.ones_like(cam)] * 2
+    _, _, per_pixel = L.competition_assignment([cam, o1], ones, 0.05)
+    torch.testing.assert_close(per_pixel.flatten(), torch.tensor([1.0, 0, 1, 1, 1], dtype=torch.float64))
+    # 3 x 3 windows on a one-row image (outside pixels do not count): object 1's means are 0.15,
+    # 0.1, 0.1, 0, 0 against the camera's 0.1, so only the last two pixels are claimed
+    err, _, claims = L.competition_assignment([cam, o1], ones, 0.05, window=3)
+    torch.testing.assert_close(claims.flatten(), torch.tensor([0.0, 0, 0, 1, 1], dtype=torch.float64))
+    torch.testing.assert_close(err.flatten(), torch.tensor([0.1, 0.1, 0.1, 0.0, 0.0], dtype=torch.float64))
+    # an invalid neighbour does not count: with pixel 1 invalid for object 1, pixel 2's mean is 0
+    v1 = torch.tensor([1.0, 0, 1, 1, 1], dtype=torch.float64).view(1, 1, 1, 5)
+    _, _, claims = L.competition_assignment([cam, o1], [ones[0], v1], 0.05, window=3)
+    torch.testing.assert_close(claims.flatten(), torch.tensor([1.0, 0, 1, 1, 1], dtype=torch.float64))
+    with pytest.raises(ValueError, match="odd integer window"):
+        L.competition_assignment([cam, o1], ones, 0.05, window=2)
+    with pytest.raises(ValueError, match="mask_competition_window"):
+        make_config("cpu_small", "seq_masks", mask_competition=True, mask_competition_window=4)
+
+
 def test_assignment_validity():
     cam, o1 = _maps([0.1, 0.1, 0.1, 0.1], [0.05, 0.05, 0.3, 0.3])
     v_cam, v_o1 = _maps([1, 1, 0, 0], [0, 1, 1, 0])
@@ -184,6 +218,30 @@ def test_an_object_motion_that_explains_the_scene_claims_it(street):
     # switched off for this call: the camera alone warps, the mask term is 0
     _, off_terms, _ = L.sfmnet_losses(comp, batch, [batch["depth_t"]], still, competition=False)
     assert off_terms["photometric"] == pytest.approx(off, rel=1e-9) and off_terms["mask_assignment"] == 0.0
+
+
+def test_a_rescaled_depth_is_no_object(street):
+    """The true camera motion with the depth 1.41 x too far, and object 1 adding 0.41 x the camera's
+    translation, which makes up for it: object 1 claims the moving pixels, unless the camera motion
+    with the depth x 0.71 competes too."""
+    batch = _batch(street)
+    kw = dict(height=H, width=W, multi_scale=False, auto_mask=False, min_reprojection=False,
+              normalize_disparity=False, num_masks=1, mask_competition=True, mask_competition_margin=0.05)
+    plain = make_config("cpu_small", "seq_masks", **kw)
+    scaled = make_config("cpu_small", "seq_masks", mask_competition_depth_scales=(0.71, 2.0), **kw)
+    true = batch["cam1_from_cam0"]
+    motion = helpers.camera_motion(true, H, W, k=1)
+    motion.obj_trans = (0.41 * true[:, :3, 3])[:, None]
+    far = batch["depth_t"] * 1.41
+    shares = []
+    for cfg in (plain, scaled):
+        _, valid, _, claims = L.competing_warps(far, batch["image_t"], batch["image_t1"], batch["intr_n"], cfg, motion)
+        shares.append(float((claims * valid).sum() / valid.sum()))
+    assert shares[0] > 0.5 and shares[1] < 0.1 * shares[0], shares
+    with pytest.raises(ValueError, match="positive"):
+        make_config("cpu_small", "seq_masks", mask_competition=True, mask_competition_depth_scales=(0.0,))
+    assert isinstance(make_config("cpu_small", "seq_masks", mask_competition=True,
+                                  mask_competition_depth_scales=[0.5]).mask_competition_depth_scales, tuple)
 
 
 def test_schedule_and_refusals():

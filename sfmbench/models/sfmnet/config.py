@@ -269,6 +269,15 @@ class SfMNetConfig:
     #: the relative margin by which an object motion must beat the camera motion to claim a pixel
     #: (an object motion near zero ties with the camera-only warp everywhere), in [0, 1)
     mask_competition_margin: float = 0.05
+    #: an object claims a pixel only where it also beats the camera motion alone with the depth
+    #: multiplied by each of these factors (:func:`~.losses.competing_warps`): a static pixel whose
+    #: depth is off is explained by a rescaled depth, a moving one off its epipolar line is not.
+    #: () = the camera-only warp at the predicted depth alone. Positive factors
+    mask_competition_depth_scales: tuple[float, ...] = ()
+    #: the claims compare the hypotheses' mean errors over each pixel's window x window
+    #: neighbourhood (odd; 1 = the pixel's own error): a rigid motion explains a patch, a chance
+    #: match one pixel
+    mask_competition_window: int = 1
     #: the competition starts at this step (0-based); before it the loss warps with the camera
     #: motion alone, as seq_nomasks does (cf. ``auto_mask_from_step``: before the pose has locked
     #: on, an object motion could stand in for the camera's)
@@ -545,6 +554,12 @@ class SfMNetConfig:
             if clash:
                 raise ValueError(f"mask_competition warps each hypothesis on its own and returns no blended flow, "
                                  f"which {clash} need; switch them off")
+        object.__setattr__(self, "mask_competition_depth_scales", tuple(self.mask_competition_depth_scales))
+        if any(not f > 0 for f in self.mask_competition_depth_scales):
+            raise ValueError(f"mask_competition_depth_scales must be positive, got {self.mask_competition_depth_scales!r}")
+        if isinstance(self.mask_competition_window, bool) or not isinstance(self.mask_competition_window, int) \
+                or self.mask_competition_window < 1 or self.mask_competition_window % 2 == 0:
+            raise ValueError(f"need an odd integer mask_competition_window >= 1, got {self.mask_competition_window!r}")
         if not 0.0 <= self.mask_competition_margin < 1.0:
             raise ValueError(f"need 0 <= mask_competition_margin < 1, got {self.mask_competition_margin!r}")
         if isinstance(self.mask_competition_from_step, bool) or not isinstance(self.mask_competition_from_step, int) \
@@ -777,7 +792,8 @@ def config_from_dict(d: dict[str, Any]) -> SfMNetConfig:
         raise ValueError(f"unknown SfMNetConfig fields {sorted(unknown)}")
     if "weights" in d:
         d["weights"] = LossWeights(**d["weights"])
-    for key in ("structure_widths", "motion_widths", "translation_prior_m", "pose_widths", "corr_pose_widths"):
+    for key in ("structure_widths", "motion_widths", "translation_prior_m", "pose_widths", "corr_pose_widths",
+                "mask_competition_depth_scales"):
         if key in d:
             d[key] = tuple(d[key])
     return SfMNetConfig(**d)

@@ -375,29 +375,56 @@ def hypothesis_motions(motion, hw: tuple[int, int]) -> list:
     return out
 
 
-def competition_assignment(errors: list[torch.Tensor], valids: list[torch.Tensor], margin: float
-                           ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def _window_mean(err: torch.Tensor, valid: torch.Tensor, window: int) -> torch.Tensor:
+    """The mean of ``err`` (B, 1, h, w) over the valid pixels of each pixel's ``window`` x
+    ``window`` neighbourhood (zero padding: pixels outside the image do not count); inf where
+    the pixel itself or its whole neighbourhood is invalid; ``window`` 1 returns ``err`` with inf
+    where invalid."""
+    inf = torch.full_like(err, float("inf"))
+    if window == 1:
+        return torch.where(valid > 0, err, inf)
+    v = (valid > 0).to(err.dtype)
+    num = F.avg_pool2d(torch.where(v > 0, err, torch.zeros_like(err)) * v, window, 1, window // 2)
+    den = F.avg_pool2d(v, window, 1, window // 2)
+    return torch.where((v > 0) & (den > 0), num / den.clamp_min(1e-12), inf)
+
+
+def competition_assignment(errors: list[torch.Tensor], valids: list[torch.Tensor], margin: float,
+                           static_errors: list[torch.Tensor] = (), static_valids: list[torch.Tensor] = (),
+                           window: int = 1) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Each pixel's error under the hypothesis that explains it (``mask_competition``).
 
     errors, valids: K + 1 maps (B, 1, h, w) each (valid in {0, 1}): the camera motion alone
     first, then the camera motion after object motion k = 1..K. Object k claims a pixel where
     it is valid, its error is the lowest of the valid objects' (the first on ties), and it is
     below (1 - ``margin``) x the camera-only error (any valid error where the camera-only warp
-    is invalid). Returns (the error (B, 1, h, w): the claiming object's, else the camera-only
-    one, the gradient reaching that hypothesis only; the validity (B, 1, h, w) float: 1 where the
-    chosen hypothesis is valid; the claims (B, K, h, w) float in {0, 1}, at most one per pixel).
+    is invalid). ``static_errors`` / ``static_valids`` (maps of the same shape, no gradient
+    needed): more static explanations, as the camera motion alone with the depth rescaled; the
+    object must then beat (1 - ``margin``) x the lowest valid one of them and the camera-only
+    error, while an unclaimed pixel keeps the camera-only error. With ``window`` w > 1 (odd) the
+    comparisons take each map's mean over the valid pixels of the w x w neighbourhood instead of
+    the pixel's own value (a rigid motion that explains a patch, not a chance match of one
+    pixel), the returned error staying per pixel. Returns (the error (B, 1, h, w):
+    the claiming object's, else the camera-only one, the gradient reaching that hypothesis only;
+    the validity (B, 1, h, w) float: 1 where the chosen hypothesis is valid; the claims
+    (B, K, h, w) float in {0, 1}, at most one per pixel).
     """
-    if len(errors) < 2 or len(errors) != len(valids):
-        raise ValueError(f"need K + 1 >= 2 error maps and as many validity maps, got {len(errors)} and {len(valids)}")
+    if len(errors) < 2 or len(errors) != len(valids) or len(static_errors) != len(static_valids):
+        raise ValueError(f"need K + 1 >= 2 error maps and as many validity maps, got {len(errors)} and {len(valids)} "
+                         f"(and {len(static_errors)} and {len(static_valids)} static ones)")
     if not 0.0 <= margin < 1.0:
         raise ValueError(f"need 0 <= margin < 1, got {margin!r}")
     shape = errors[0].shape
-    if any(e.shape != shape or v.shape != shape for e, v in zip(errors, valids)) or shape[1] != 1:
+    maps = list(zip(errors, valids)) + list(zip(static_errors, static_valids))
+    if any(e.shape != shape or v.shape != shape for e, v in maps) or shape[1] != 1:
         raise ValueError(f"every error and validity map must be (B, 1, h, w) like the first, {tuple(shape)}")
-    inf = torch.full_like(errors[0], float("inf"))
+    if isinstance(window, bool) or not isinstance(window, int) or window < 1 or window % 2 == 0:
+        raise ValueError(f"need an odd integer window >= 1, got {window!r}")
     with torch.no_grad():
-        cam = torch.where(valids[0] > 0, errors[0], inf)
-        obj = torch.cat([torch.where(v > 0, e, inf) for e, v in zip(errors[1:], valids[1:])], dim=1)  # (B, K, h, w)
+        cam = _window_mean(errors[0], valids[0], window)
+        for e, v in zip(static_errors, static_valids):
+            cam = torch.minimum(cam, _window_mean(e, v, window))
+        obj = torch.cat([_window_mean(e, v, window) for e, v in zip(errors[1:], valids[1:])], dim=1)  # (B, K, h, w)
         best, idx = obj.min(dim=1, keepdim=True)
         claimed = torch.isfinite(best) & ((best < (1.0 - margin) * cam) | torch.isinf(cam))
         claims = F.one_hot(idx[:, 0], obj.shape[1]).permute(0, 3, 1, 2).to(errors[0].dtype) * claimed
@@ -423,7 +450,13 @@ def competing_warps(depth: torch.Tensor, target: torch.Tensor, source: torch.Ten
     region can move to another hypothesis together with its depth (an object motion that adds a
     fraction of the camera's translation explains it as well at a depth scaled by as much), and
     on the built-in streets the objects claimed 38-50 % of the pixels by step 400, on the moving
-    objects no more often than elsewhere (margins 0.2 and 0.4, benchmarks/sfmnet_claims_probe.py)."""
+    objects no more often than elsewhere (margins 0.2 and 0.4, benchmarks/sfmnet_claims_probe.py).
+
+    With ``cfg.mask_competition_depth_scales`` the camera motion alone also warps with the depth
+    (detached) multiplied by each factor, and an object claims a pixel only where it beats all of
+    them (:func:`competition_assignment`'s ``static_errors``): an object motion that adds a
+    fraction of the camera's translation does what a rescaled depth does, and so claims the
+    pixels whose depth is off, not the moving ones."""
     hyps = hypothesis_motions(motion, tuple(depth.shape[-2:]))
     geos = [pair_geometry(depth if i == 0 else depth.detach(), source, intr_n, cfg, m,
                           camera_cam1_from_cam0=camera_cam1_from_cam0)
@@ -431,7 +464,15 @@ def competing_warps(depth: torch.Tensor, target: torch.Tensor, source: torch.Ten
     errs = [photometric_error(target, g.warped, cfg.ssim, cfg.ssim_alpha) for g in geos]
     if not compete:
         return errs[0], geos[0].valid, geos[0], None
-    err, valid, claims = competition_assignment(errs, [g.valid for g in geos], cfg.mask_competition_margin)
+    static_e, static_v = [], []
+    with torch.no_grad():
+        for f in cfg.mask_competition_depth_scales:
+            g = pair_geometry(depth.detach() * f, source, intr_n, cfg, hyps[0],
+                              camera_cam1_from_cam0=camera_cam1_from_cam0)
+            static_e.append(photometric_error(target, g.warped, cfg.ssim, cfg.ssim_alpha))
+            static_v.append(g.valid)
+    err, valid, claims = competition_assignment(errs, [g.valid for g in geos], cfg.mask_competition_margin,
+                                                static_e, static_v, cfg.mask_competition_window)
     return err, valid, geos[0], claims
 
 
