@@ -14,6 +14,14 @@ the checkpoint's own depth and motions, its margin and depth scales unless
 * the predicted masks above 0.5 (some mask): precision and recall the same way;
 * each object motion's mean translation relative to the camera's: |t_k| / |t_c| (metres per metre).
 
+With ``--oracle`` it asks instead whether the claim rule could find the objects if the motions
+were right: the camera hypothesis is the true camera motion, with the checkpoint's depth
+scaled to the true depth's median (or with ``--oracle-true-depth`` the true depth itself), the
+depth-rescaled static warps of the rule as configured, and a single "object" hypothesis warps
+every pixel by its true flow (which explains a moving pixel exactly and a static one as well
+as the true depth would). Its claims' precision and recall on the moving objects show what the
+rule lets through with that depth, against the ceiling of the true depth.
+
     python benchmarks/sfmnet_claims_probe.py --data-root runs/sfmnet_learning/data/kitti_raw \\
         --checkpoint runs/sfmnet_learning/checkpoints/sfmnet_seq_masks_<hash>/checkpoint.pt
 """
@@ -41,6 +49,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated mask_competition_depth_scales in place of the checkpoint's (\"\" for none)")
     ap.add_argument("--margin", type=float, default=None, help="mask_competition_margin in place of the checkpoint's")
     ap.add_argument("--window", type=int, default=None, help="mask_competition_window in place of the checkpoint's")
+    ap.add_argument("--oracle", action="store_true", help="the true camera motion and the true flow compete instead")
+    ap.add_argument("--oracle-true-depth", action="store_true", help="with --oracle: the true depth, not the checkpoint's")
     args = ap.parse_args(argv)
 
     from dataclasses import replace
@@ -63,6 +73,8 @@ def main(argv: list[str] | None = None) -> int:
           f"window {cfg.mask_competition_window}")
     if cfg.k < 1:
         raise SystemExit(f"{args.checkpoint}: variant {cfg.variant.value} has no object motions")
+    if args.oracle or args.oracle_true_depth:
+        return oracle(Path(args.data_root), model, cfg, args.drives, args.oracle_true_depth)
     k = cfg.k
     n_valid = n_moving = n_pairs = 0
     claimed, claimed_on_moving = [0] * k, [0] * k
@@ -100,6 +112,56 @@ def main(argv: list[str] | None = None) -> int:
               f"|t_k| / |t_c| {mean_ratio:.2f}")
     print(f"some mask above 0.5: {_share(masked, n_valid)} of the valid pixels; precision "
           f"{_share(masked_on_moving, masked)}, recall {_share(masked_on_moving, n_moving)}")
+    return 0
+
+
+def oracle(root: Path, model, cfg, drives: int, true_depth: bool) -> int:
+    """Print the claims of the true flow against the true camera motion (module docstring)."""
+    import torch
+
+    from sfmbench.models.sfmnet import geometry as G
+    from sfmbench.models.sfmnet import losses as L
+
+    n_valid = n_moving = claimed = claimed_on_moving = n_pairs = 0
+    for batch in training_batches(root, cfg, drives, with_flow=True):
+        gt = batch["depth_t"]
+        has = (gt > 0) & torch.isfinite(gt)
+        flow_ok = torch.isfinite(batch["flow"]).all(dim=1, keepdim=True)
+        keep = (batch["cam_valid"] > 0) & has.flatten(1).any(dim=1)
+        if not bool(keep.any()):
+            continue
+        batch = {name: v[keep] for name, v in batch.items() if torch.is_tensor(v) and len(v) == len(keep)}
+        has, flow_ok, gt = has[keep], flow_ok[keep], gt[keep]
+        n_pairs += len(gt)
+        with torch.no_grad():
+            if true_depth:
+                depth = torch.where(has, gt, torch.full_like(gt, 1e3))
+            else:
+                pred = model(batch["image_t"], batch["image_t1"], batch["intr_n"], cfg.steps, False,
+                             batch["image_tm1"], None)[0][0]
+                ratio = torch.stack([(gt[b][has[b]] / pred[b][has[b]]).median() for b in range(len(gt))])
+                depth = pred * ratio.view(-1, 1, 1, 1)
+            img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]
+            cam = batch["cam1_from_cam0"]
+            geos = [L.pair_geometry(depth * f, img_t1, intr, cfg, known_cam1_from_cam0=cam)
+                    for f in (1.0,) + tuple(cfg.mask_competition_depth_scales)]
+            errs = [L.photometric_error(img_t, g.warped, cfg.ssim, cfg.ssim_alpha) for g in geos]
+            grid = G.pixel_grid(*img_t.shape[-2:], dtype=img_t.dtype)[None]
+            warped, inside = G.warp_backward(img_t1, grid + torch.nan_to_num(batch["flow"]))
+            flow_err = L.photometric_error(img_t, warped, cfg.ssim, cfg.ssim_alpha)
+            _, valid, claims = L.competition_assignment([errs[0], flow_err], [geos[0].valid, inside * flow_ok],
+                                                        cfg.mask_competition_margin, errs[1:],
+                                                        [g.valid for g in geos[1:]], cfg.mask_competition_window)
+        valid = (valid[:, 0] > 0) & has[:, 0]
+        moving = (batch["masks_t"].amax(dim=1) > 0) & valid
+        c = (claims[:, 0] > 0) & valid
+        n_valid += int(valid.sum())
+        n_moving += int(moving.sum())
+        claimed += int(c.sum())
+        claimed_on_moving += int((c & moving).sum())
+    print(f"oracle ({'true depth' if true_depth else 'the checkpoint depth at the true median'}): {n_pairs} pairs, "
+          f"moving {_share(n_moving, n_valid)} of the valid pixels; the true flow claims {_share(claimed, n_valid)}, "
+          f"precision {_share(claimed_on_moving, claimed)}, recall {_share(claimed_on_moving, n_moving)}")
     return 0
 
 

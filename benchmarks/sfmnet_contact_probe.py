@@ -136,16 +136,17 @@ def region_precision(root: Path, model, cfg, drives: int = 12, lifts: tuple = (N
               f"recall {on_moving / max(moving_total, 1):.2f} ({n_pairs} training pairs)")
 
 
-def training_batches(root: Path, cfg, drives: int = 12, batch_size: int = 8):
+def training_batches(root: Path, cfg, drives: int = 12, batch_size: int = 8, with_flow: bool = False):
     """Batches (collated, in order, no augmentation) of the training pairs of the first ``drives``
     training drives under ``root``, with frame t-1 and the true moving-object masks ``masks_t``
-    (B, 3, H, W) at the configuration's resolution."""
+    (B, 3, H, W) at the configuration's resolution (and with ``with_flow`` the true ``flow``)."""
     from sfmbench.data import load_dataset
     from sfmbench.models.sfmnet.data import make_dataset
     from sfmbench.models.sfmnet.train import collate
     from sfmnet_learning import with_moving_instances
 
-    train = with_moving_instances(load_dataset("kitti_raw", root, split="train", with_next=True), root)[:drives]
+    train = with_moving_instances(load_dataset("kitti_raw", root, split="train", with_next=True), root,
+                                  with_flow)[:drives]
     ds = make_dataset("seq_nomasks", train, cfg.height, cfg.width, with_prev=True, masks_k=3)
     for i0 in range(0, len(ds), batch_size):
         yield collate([ds[i] for i in range(i0, min(len(ds), i0 + batch_size))], "cpu")

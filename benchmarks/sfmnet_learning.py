@@ -274,13 +274,11 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     # the motions compete per pixel instead of blending (SfMNetConfig.mask_competition), from the
     # step auto-masking starts at, the masks trained on the claims
     # (margin 0.05: at step 400 of seed 0 the objects claimed 59 % of the pixels, at random: precision 0.14
-    # on the moving objects, which are 13 % of the pixels; benchmarks/sfmnet_claims_probe.py)
+    # on the moving objects, which are 13 % of the pixels; benchmarks/sfmnet_claims_probe.py; margin 0.4,
+    # stopped at step 853: 37-38 % at steps 400 and 600, precision 0.10-0.11)
     "seq_masks_compete": _ablation("seq_masks", "motions compete per pixel (margin 0.2), masks trained on the claims",
                                    mask_competition=True, mask_competition_from_step=150, mask_competition_margin=0.2,
                                    weights={"mask_assignment": 0.1}),
-    "seq_masks_compete_m40": _ablation("seq_masks", "motions compete per pixel (margin 0.4), masks trained on the "
-                                       "claims", mask_competition=True, mask_competition_from_step=150,
-                                       mask_competition_margin=0.4, weights={"mask_assignment": 0.1}),
     # and only where no rescaled depth (x 0.5 .. 2) explains the pixel as well, comparing 7 x 7 windows
     "seq_masks_compete_strict": _ablation("seq_masks", "motions compete per pixel (margin 0.2, 7 x 7 windows) with "
                                           "the camera motion at depths x 0.5 / 0.71 / 1.41 / 2 too, masks trained on "
@@ -341,18 +339,26 @@ def _moving_truth(root: Path, seq_name: str, frame_names: list[str]) -> tuple[li
     return movings, flows
 
 
-def with_moving_instances(sequences: list, root: Path) -> list:
+def with_moving_instances(sequences: list, root: Path, with_flow: bool = False) -> list:
     """The sequences with each frame's ``instance_mask`` set to its moving instances from
     sfmbench_gt (for the ``object_masks_gt`` diagnostic; frames load lazily as before; a frame
-    without a file keeps none)."""
+    without a file keeps none), and with ``with_flow`` its ``flow`` (H, W, 2) to the next frame
+    from there too (where the file has one)."""
     from dataclasses import replace
 
     from sfmbench.runner.data import map_frames
+    from sfmbench.runner.scoring import SYNTH_GT_FOLDER
 
     def wrap(seq):
         def attach(frame):
             inst, _ = _moving_instances(root, seq.name, frame.name)
-            return frame if inst is None else frame.with_(instance_mask=inst)
+            if inst is None:
+                return frame
+            frame = frame.with_(instance_mask=inst)
+            if with_flow:
+                with np.load(root / SYNTH_GT_FOLDER / seq.name / f"{frame.name}.npz") as z:
+                    frame = frame.with_(flow=z["flow"]) if "flow" in z else frame
+            return frame
 
         return replace(seq, frames=map_frames(seq.frames, attach))
 
