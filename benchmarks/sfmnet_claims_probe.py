@@ -42,7 +42,7 @@ def _share(part: int, whole: int) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data-root", required=True, help="kitti_raw root with splits/train.txt and sfmbench_gt")
-    ap.add_argument("--checkpoint", required=True, help="a seq_masks SfM-Net checkpoint.pt")
+    ap.add_argument("--checkpoint", required=True, help="a seq_masks SfM-Net checkpoint.pt (any variant's with --oracle)")
     ap.add_argument("--drives", type=int, default=12)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--depth-scales", default=None,
@@ -71,10 +71,10 @@ def main(argv: list[str] | None = None) -> int:
         cfg = replace(cfg, mask_competition_window=args.window)
     print(f"margin {cfg.mask_competition_margin:g}, depth scales {cfg.mask_competition_depth_scales or 'none'}, "
           f"window {cfg.mask_competition_window}")
+    if args.oracle or args.oracle_true_depth:  # any variant's depth will do
+        return oracle(Path(args.data_root), model, cfg, args.drives, args.oracle_true_depth)
     if cfg.k < 1:
         raise SystemExit(f"{args.checkpoint}: variant {cfg.variant.value} has no object motions")
-    if args.oracle or args.oracle_true_depth:
-        return oracle(Path(args.data_root), model, cfg, args.drives, args.oracle_true_depth)
     k = cfg.k
     n_valid = n_moving = n_pairs = 0
     claimed, claimed_on_moving = [0] * k, [0] * k
