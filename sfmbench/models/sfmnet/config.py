@@ -264,7 +264,13 @@ class SfMNetConfig:
     #: the claims, and at test time they blend the motions as in the paper (the flow, the MoSeg
     #: masks). Not in the paper; the competition of hypotheses is Ranjan et al. 2019's
     #: (Competitive Collaboration). The t-1 source (``min_reprojection``) keeps the camera
-    #: motion alone. Off in the presets
+    #: motion alone. Off in the presets: on the built-in streets (fully self-supervised, 1500
+    #: steps, seed 0, from step 150, ``mask_assignment`` 0.1) the objects claimed pixels at random,
+    #: not the moving objects (margin 0.2: 46 % of the training pixels, precision 0.18 on the
+    #: moving objects, which are 14 % of them; benchmarks/sfmnet_claims_probe.py), the masks stayed
+    #: even (0.14) and the run scored 0.286 (moving objects 0.439) against the preset's 0.271
+    #: (0.418): a camera-only warp at the self-supervised depth misses a static pixel by as much as
+    #: a moving one (the probe's ``--oracle``)
     mask_competition: bool = False
     #: the relative margin by which an object motion must beat the camera motion to claim a pixel
     #: (an object motion near zero ties with the camera-only warp everywhere), in [0, 1)
