@@ -278,11 +278,14 @@ class SfMNetConfig:
     #: an object claims a pixel only where it also beats the camera motion alone with the depth
     #: multiplied by each of these factors (:func:`~.losses.competing_warps`): a static pixel whose
     #: depth is off is explained by a rescaled depth, a moving one off its epipolar line is not.
-    #: () = the camera-only warp at the predicted depth alone. Positive factors
+    #: () = the camera-only warp at the predicted depth alone. Positive factors. Offline on the
+    #: margin-0.2 run's step-600 checkpoint, (0.5, 0.71, 1.41, 2) cut the claims from 46 to 20 %
+    #: of the pixels but left their precision on the moving objects at 0.18 (0.16 without)
     mask_competition_depth_scales: tuple[float, ...] = ()
     #: the claims compare the hypotheses' mean errors over each pixel's window x window
     #: neighbourhood (odd; 1 = the pixel's own error): a rigid motion explains a patch, a chance
-    #: match one pixel
+    #: match one pixel. Offline (as above, with the depth scales) 7 and 15 gave precisions of
+    #: 0.19 and 0.18; trained with both (seq_masks_compete_strict) the object motions died
     mask_competition_window: int = 1
     #: the competition starts at this step (0-based); before it the loss warps with the camera
     #: motion alone, as seq_nomasks does (cf. ``auto_mask_from_step``: before the pose has locked

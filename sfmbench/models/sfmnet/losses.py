@@ -446,11 +446,12 @@ def competing_warps(depth: torch.Tensor, target: torch.Tensor, source: torch.Ten
     with ``compete`` False the camera-only warp's error, validity and geometry, and None.
 
     The object hypotheses warp with the depth detached: a pixel's depth learns from the camera
-    motion alone, where no object claims it, and not at all where one does. Otherwise a static
-    region can move to another hypothesis together with its depth (an object motion that adds a
-    fraction of the camera's translation explains it as well at a depth scaled by as much), and
-    on the built-in streets the objects claimed 38-50 % of the pixels by step 400, on the moving
-    objects no more often than elsewhere (margins 0.2 and 0.4, benchmarks/sfmnet_claims_probe.py).
+    motion alone, where no object claims it, and not at all where one does, so that a static
+    region cannot move to another hypothesis together with its depth (an object motion that adds
+    a fraction of the camera's translation explains it as well at a depth scaled by as much). On
+    the built-in streets that did not make the claims purer: by step 400 the objects claimed
+    50 / 38 % of the pixels without the detach and 46 / 37 % with it (margins 0.2 / 0.4), on the
+    moving objects no more often than elsewhere (benchmarks/sfmnet_claims_probe.py).
 
     With ``cfg.mask_competition_depth_scales`` the camera motion alone also warps with the depth
     (detached) multiplied by each factor, and an object claims a pixel only where it beats all of
