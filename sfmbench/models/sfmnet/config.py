@@ -285,7 +285,8 @@ class SfMNetConfig:
     #: the claims compare the hypotheses' mean errors over each pixel's window x window
     #: neighbourhood (odd; 1 = the pixel's own error): a rigid motion explains a patch, a chance
     #: match one pixel. Offline (as above, with the depth scales) 7 and 15 gave precisions of
-    #: 0.19 and 0.18; trained with both (seq_masks_compete_strict) the object motions died
+    #: 0.19 and 0.18; trained with both (seq_masks_compete_strict, margin 0.2, 7) the object
+    #: motions died (nothing claimed from step 600 on, masks 0 at the end; 0.287 against 0.271)
     mask_competition_window: int = 1
     #: the competition starts at this step (0-based); before it the loss warps with the camera
     #: motion alone, as seq_nomasks does (cf. ``auto_mask_from_step``: before the pose has locked
