@@ -12,7 +12,8 @@ the checkpoint's own depth and motions, its margin and depth scales unless
   on moving objects (precision), the moving pixels' share claimed (recall), and the same for
   each object motion k;
 * the predicted masks above 0.5 (some mask): precision and recall the same way;
-* each object motion's mean translation relative to the camera's: |t_k| / |t_c| (metres per metre).
+* each object motion's mean translation relative to the camera's: |t_k| / |t_c| (metres per metre;
+  per-pixel translations: the mean of |t_k(x)|).
 
 With ``--oracle`` it asks instead whether the claim rule could find the objects if the motions
 were right: the camera hypothesis is the true camera motion, with the checkpoint's depth
@@ -95,8 +96,9 @@ def main(argv: list[str] | None = None) -> int:
             c = (claims[:, i] > 0) & valid
             claimed[i] += int(c.sum())
             claimed_on_moving[i] += int((c & moving).sum())
-            ratios[i] += (motion.obj_trans[:, i].flatten(1).norm(dim=1)
-                          / motion.cam_trans.norm(dim=1).clamp_min(1e-6)).tolist()
+            t_k = motion.obj_trans[:, i].norm(dim=1)  # (B,), or (B, H, W) for translations per pixel
+            ratios[i] += (t_k.flatten(1).mean(dim=1) if t_k.dim() > 1 else t_k).div(
+                motion.cam_trans.norm(dim=1).clamp_min(1e-6)).tolist()
         m = (motion.masks.amax(dim=1) > 0.5) & valid
         masked += int(m.sum())
         masked_on_moving += int((m & moving).sum())

@@ -273,7 +273,8 @@ RUNS: dict[str, tuple[str, dict, str]] = {
         "ground-truth moving-object masks in the loss; one-sided ground-contact prior 0.1 on them"),
     # the motions compete per pixel instead of blending (SfMNetConfig.mask_competition), from the
     # step auto-masking starts at, the masks trained on the claims
-    # (margin 0.05: at step 400 of seed 0 the objects claimed 59 % of the pixels, at random: precision 0.14
+    # (margin 0.05, before the object hypotheses detached the depth: at step 400 of seed 0 the objects
+    # claimed 59 % of the pixels, at random: precision 0.14
     # on the moving objects, which are 13 % of the pixels; benchmarks/sfmnet_claims_probe.py; margin 0.4,
     # stopped at step 853: 37-38 % at steps 400 and 600, precision 0.10-0.11)
     "seq_masks_compete": _ablation("seq_masks", "motions compete per pixel (margin 0.2), masks trained on the claims",

@@ -384,7 +384,7 @@ def _window_mean(err: torch.Tensor, valid: torch.Tensor, window: int) -> torch.T
     if window == 1:
         return torch.where(valid > 0, err, inf)
     v = (valid > 0).to(err.dtype)
-    num = F.avg_pool2d(torch.where(v > 0, err, torch.zeros_like(err)) * v, window, 1, window // 2)
+    num = F.avg_pool2d(torch.where(v > 0, err, torch.zeros_like(err)), window, 1, window // 2)
     den = F.avg_pool2d(v, window, 1, window // 2)
     return torch.where((v > 0) & (den > 0), num / den.clamp_min(1e-12), inf)
 
