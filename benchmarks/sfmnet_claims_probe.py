@@ -144,16 +144,15 @@ def oracle(root: Path, model, cfg, drives: int, true_depth: bool) -> int:
                 ratio = torch.stack([(gt[b][has[b]] / pred[b][has[b]]).median() for b in range(len(gt))])
                 depth = pred * ratio.view(-1, 1, 1, 1)
             img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]
-            cam = batch["cam1_from_cam0"]
-            geos = [L.pair_geometry(depth * f, img_t1, intr, cfg, known_cam1_from_cam0=cam)
-                    for f in (1.0,) + tuple(cfg.mask_competition_depth_scales)]
-            errs = [L.photometric_error(img_t, g.warped, cfg.ssim, cfg.ssim_alpha) for g in geos]
+            (cam_err, *static_e), (cam_valid, *static_v) = L.rescaled_static_errors(
+                depth, img_t, img_t1, intr, cfg, (1.0,) + tuple(cfg.mask_competition_depth_scales),
+                known_cam1_from_cam0=batch["cam1_from_cam0"])
             grid = G.pixel_grid(*img_t.shape[-2:], dtype=img_t.dtype)[None]
             warped, inside = G.warp_backward(img_t1, grid + torch.nan_to_num(batch["flow"]))
             flow_err = L.photometric_error(img_t, warped, cfg.ssim, cfg.ssim_alpha)
-            _, valid, claims = L.competition_assignment([errs[0], flow_err], [geos[0].valid, inside * flow_ok],
-                                                        cfg.mask_competition_margin, errs[1:],
-                                                        [g.valid for g in geos[1:]], cfg.mask_competition_window)
+            _, valid, claims = L.competition_assignment([cam_err, flow_err], [cam_valid, inside * flow_ok],
+                                                        cfg.mask_competition_margin, static_e, static_v,
+                                                        cfg.mask_competition_window)
         valid = (valid[:, 0] > 0) & has[:, 0]
         moving = (batch["masks_t"].amax(dim=1) > 0) & valid
         c = (claims[:, 0] > 0) & valid

@@ -113,9 +113,7 @@ def region_precision(root: Path, model, cfg, drives: int = 12, lifts: tuple = (N
             ok = batch["prev_valid"].view(-1, 1, 1, 1)
             err, valid = L.min_reprojection_error([err, L.photometric_error(img, geo_p.warped, cfg.ssim, cfg.ssim_alpha)],
                                                   [valid, geo_p.valid * ok])
-            ident = L.photometric_error(img, batch["image_t1"], cfg.ssim, cfg.ssim_alpha)
-            ident = torch.where(ok > 0, torch.minimum(ident, L.photometric_error(img, batch["image_tm1"], cfg.ssim,
-                                                                                 cfg.ssim_alpha)), ident)
+            ident = L.identity_error(img, batch["image_t1"], cfg, batch["image_tm1"], ok)
             regions = connected_regions(unexplained_pixels(err, ident, valid))
         moving = batch["masks_t"].amax(dim=1) > 0
         moving_total += int(moving.sum())

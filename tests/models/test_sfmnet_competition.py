@@ -277,3 +277,26 @@ def test_a_short_training_run_is_deterministic(tmp_path, street):
     assert hist["mask_assignment"][:2] == [0.0, 0.0]  # before the competition starts
     assert all(v > 0 for v in hist["mask_assignment"][2:]) and all(math.isfinite(v) for v in hist["photometric"])
     assert '"mask_competition": true' in ckpts[0]["config_json"]
+
+
+def test_identity_and_rescaled_static_errors(street):
+    batch = _batch(street)
+    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, mask_competition=True)
+    img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]
+    # the identity error: the unwarped error, and the minimum with frame t-1 where it exists
+    one = L.photometric_error(img_t, img_t1, cfg.ssim, cfg.ssim_alpha)
+    prev = torch.flip(img_t1, dims=[-1])
+    both = torch.minimum(one, L.photometric_error(img_t, prev, cfg.ssim, cfg.ssim_alpha))
+    torch.testing.assert_close(L.identity_error(img_t, img_t1, cfg), one, rtol=0, atol=0)
+    torch.testing.assert_close(L.identity_error(img_t, img_t1, cfg, prev, torch.ones(1, 1, 1, 1)), both, rtol=0, atol=0)
+    torch.testing.assert_close(L.identity_error(img_t, img_t1, cfg, prev, torch.zeros(1, 1, 1, 1)), one, rtol=0, atol=0)
+    assert bool((both < one).any())  # frame t-1 does change it somewhere
+    # the rescaled static warps: scale 1 is the plain warp; the true depth x 2 is worse; no gradient
+    true = batch["cam1_from_cam0"]
+    d = batch["depth_t"].clone().requires_grad_()
+    errs, valids = L.rescaled_static_errors(d, img_t, img_t1, intr, cfg, (1.0, 2.0), known_cam1_from_cam0=true)
+    g = L.pair_geometry(batch["depth_t"], img_t1, intr, cfg, known_cam1_from_cam0=true)
+    torch.testing.assert_close(errs[0], L.photometric_error(img_t, g.warped, cfg.ssim, cfg.ssim_alpha))
+    torch.testing.assert_close(valids[0], g.valid)
+    assert float(L.masked_mean(errs[1], valids[1])) > 1.5 * float(L.masked_mean(errs[0], valids[0]))
+    assert not any(e.requires_grad for e in errs)

@@ -465,16 +465,42 @@ def competing_warps(depth: torch.Tensor, target: torch.Tensor, source: torch.Ten
     errs = [photometric_error(target, g.warped, cfg.ssim, cfg.ssim_alpha) for g in geos]
     if not compete:
         return errs[0], geos[0].valid, geos[0], None
-    static_e, static_v = [], []
-    with torch.no_grad():
-        for f in cfg.mask_competition_depth_scales:
-            g = pair_geometry(depth.detach() * f, source, intr_n, cfg, hyps[0],
-                              camera_cam1_from_cam0=camera_cam1_from_cam0)
-            static_e.append(photometric_error(target, g.warped, cfg.ssim, cfg.ssim_alpha))
-            static_v.append(g.valid)
+    static_e, static_v = rescaled_static_errors(depth, target, source, intr_n, cfg, cfg.mask_competition_depth_scales,
+                                                hyps[0], camera_cam1_from_cam0=camera_cam1_from_cam0)
     err, valid, claims = competition_assignment(errs, [g.valid for g in geos], cfg.mask_competition_margin,
                                                 static_e, static_v, cfg.mask_competition_window)
     return err, valid, geos[0], claims
+
+
+def rescaled_static_errors(depth: torch.Tensor, target: torch.Tensor, source: torch.Tensor, intr_n: torch.Tensor,
+                           cfg: SfMNetConfig, scales, motion=None, known_cam1_from_cam0: torch.Tensor | None = None,
+                           camera_cam1_from_cam0: torch.Tensor | None = None
+                           ) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+    """The photometric errors and validities (B, 1, h, w) each of ``source`` warped to ``target``
+    with the depth (B, 1, h, w, detached) multiplied by each of ``scales``, under ``motion`` or a
+    known motion as in :func:`pair_geometry`; no gradient. ``mask_competition``'s extra static
+    explanations (:func:`competition_assignment`'s ``static_errors``)."""
+    errs, valids = [], []
+    with torch.no_grad():
+        for f in scales:
+            g = pair_geometry(depth.detach() * f, source, intr_n, cfg, motion, known_cam1_from_cam0,
+                              camera_cam1_from_cam0=camera_cam1_from_cam0)
+            errs.append(photometric_error(target, g.warped, cfg.ssim, cfg.ssim_alpha))
+            valids.append(g.valid)
+    return errs, valids
+
+
+def identity_error(target: torch.Tensor, source: torch.Tensor, cfg: SfMNetConfig, prev: torch.Tensor | None = None,
+                   prev_ok: torch.Tensor | None = None) -> torch.Tensor:
+    """Auto-masking's unwarped error (B, 1, h, w): the photometric error of ``target`` against
+    ``source`` (B, 3, h, w) as they are, and with ``prev`` (frame t-1) the minimum of both where
+    ``prev_ok`` (B, 1, 1, 1) is set; no gradient."""
+    with torch.no_grad():
+        ident = photometric_error(target, source, cfg.ssim, cfg.ssim_alpha)
+        if prev is not None:
+            ident = torch.where(prev_ok > 0, torch.minimum(ident, photometric_error(target, prev, cfg.ssim,
+                                                                                    cfg.ssim_alpha)), ident)
+    return ident
 
 
 #: keeps :func:`mask_assignment_loss`'s logarithms finite
@@ -647,10 +673,7 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
             err, mask = min_reprojection_error([err, err_p], [mask, geo_p.valid * prev_ok])
         if use_auto_mask:
             with torch.no_grad():
-                ident = photometric_error(t_s, t1_s, cfg.ssim, cfg.ssim_alpha)
-                if with_prev:
-                    ident_p = photometric_error(t_s, tm1_s, cfg.ssim, cfg.ssim_alpha)
-                    ident = torch.where(prev_ok > 0, torch.minimum(ident, ident_p), ident)
+                ident = identity_error(t_s, t1_s, cfg, tm1_s if with_prev else None, prev_ok if with_prev else None)
                 if w.contact_prior and cfg.contact_regions == "unexplained" and s == 0:
                     regions = connected_regions(unexplained_pixels(err.detach(), ident, mask))
                 mask = mask * (err.detach() < (1.0 - cfg.auto_mask_margin) * ident + AUTO_MASK_TIE_BREAK).to(mask.dtype)
