@@ -1,0 +1,165 @@
+"""Does a depth sweep find the moving objects? An offline probe of a checkpoint, with no label in the rule.
+
+benchmarks/sfmnet_epipolar_probe.py found, from the true flow, that two thirds of the moving
+pixels of the built-in streets move along their epipolar lines: two frames see them as static
+points at a median of 7 x their true depth. A trained network puts them much nearer than that
+(1.3 x too far), because it learns their depth from the rest of the scene. So the gap between a
+pixel's *best static depth* and the network's depth could flag the moving objects, where the
+claims of competing motions (benchmarks/sfmnet_claims_probe.py) could not: those compared
+warps at the network's depth, whose errors on the static scene are as large as what a motion
+wins on a moving pixel.
+
+For each training pair of the first 12 training drives of the built-in KITTI-format data (or a
+--data-root with sfmbench_gt), in order and without augmentation, it warps frame t+1 to frame t
+at the networks' resolution under the camera motion alone, with the checkpoint's depth (frame t)
+multiplied by each factor s of a sweep (exp of -1.5 .. 3 in steps of 0.25, and 1e4 for the
+point at infinity), and takes per pixel the factor s* of the lowest photometric error (the
+loss's own, :func:`sfmbench.models.sfmnet.losses.rescaled_static_errors`). A pixel is
+*flagged* where log s* > T (its best static explanation is more than e^T times farther than
+the network says) and that error is below (1 - margin) times the error at s = 1. Against the
+true moving objects it prints, for each T and margin, the flagged share of the valid pixels,
+the flagged pixels' share on moving objects (precision) and the moving pixels' share flagged
+(recall); and the median log s* on moving and on static pixels.
+
+The rule uses no label: the camera motion is the checkpoint's own (``--true-camera``: the
+true motion, with the depth scaled to the true depth's median; ``--true-depth``: the true
+depth and motion, the ceiling). The true masks only score it. It also prints which share of
+the static pixels it flags (at log factor > 1, margin 0.2) lie 40 m or more away.
+
+Measured on the preset's fully self-supervised ``seq_nomasks`` seed 0 (1500 steps, SI log RMSE
+0.262 as in the README's table; 84 pairs, moving objects 14 % of the valid pixels): the best
+static factor's median is +0.50 on the moving pixels (21 % at infinity) and 0.00 on the static
+ones, but 11 % of the static pixels also prefer a depth more than e times farther. At log factor
+> 1, margin 0.2, the rule flags 13 % of the pixels with precision 0.38 and recall 0.35 (0.33-0.40
+and 0.29-0.46 over the nine rules): no purer than the pixels auto-masking drops (0.35 / 0.46,
+benchmarks/sfmnet_contact_probe.py --regions), on which the contact prior ruined the static
+scene. 28 % of its static flags lie at 40 m or more (12 % of the static pixels do), where the
+network's depth is too near. With the true camera motion: 0.52 / 0.37 (0.40-0.58 / 0.31-0.48);
+with the true depth too, the ceiling: 0.71 / 0.40 (0.59-0.73 / 0.34-0.51). So a farther static
+look-alike is a cue to the moving objects, but with the network's own motion and depth 62 % of
+what it flags is static.
+
+    python benchmarks/sfmnet_sweep_probe.py --data-root runs/sfmnet_learning/data/kitti_raw \\
+        --checkpoint runs/sfmnet_learning/checkpoints/sfmnet_seq_nomasks_<hash>/checkpoint.pt
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sfmnet_contact_probe import training_batches  # noqa: E402
+
+#: the sweep's log depth factors, and the factor that stands for the point at infinity
+SWEEP_LOG = tuple(-1.5 + 0.25 * i for i in range(19))
+AT_INFINITY = 1e4
+THRESHOLDS = (0.5, 1.0, 1.5)
+MARGINS = (0.0, 0.1, 0.2)
+#: the rule (threshold, margin) whose static flags are split by true depth, and where "far" begins
+REPORT_RULE = (1.0, 0.2)
+FAR_M = 40.0
+
+
+def _share(part: int, whole: int) -> str:
+    return f"{part / whole:.2f}" if whole else "-"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data-root", required=True, help="kitti_raw root with splits/train.txt and sfmbench_gt")
+    ap.add_argument("--checkpoint", required=True, help="any sequence variant's SfM-Net checkpoint.pt")
+    ap.add_argument("--drives", type=int, default=12)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--true-camera", action="store_true",
+                    help="the true camera motion, the checkpoint's depth scaled to the true median")
+    ap.add_argument("--true-depth", action="store_true", help="the true camera motion and the true depth")
+    args = ap.parse_args(argv)
+
+    import torch
+
+    from sfmbench.models.sfmnet import losses as L
+    from sfmbench.models.sfmnet.train import load_model
+
+    torch.set_num_threads(args.threads)
+    model, cfg, _ = load_model(args.checkpoint)
+    if cfg.variant.value == "stereo":
+        raise SystemExit(f"{args.checkpoint}: a stereo checkpoint has no camera motion; give a sequence variant's")
+    known = args.true_camera or args.true_depth
+    scales = tuple(math.exp(x) for x in SWEEP_LOG) + (AT_INFINITY,)
+    logs = torch.tensor(SWEEP_LOG + (math.log(AT_INFINITY),), dtype=torch.float64)
+    unit = SWEEP_LOG.index(0.0)
+    n_valid = n_moving = n_pairs = 0
+    flagged = {(t, m): [0, 0] for t in THRESHOLDS for m in MARGINS}  # (flagged, flagged on moving)
+    best_log = {"moving": [], "static": []}
+    static_far = [0, 0, 0]  # static pixels >= FAR_M true depth: all, flagged by REPORT_RULE; static flagged
+    for batch in training_batches(Path(args.data_root), cfg, args.drives):
+        gt = batch["depth_t"]
+        has = (gt > 0) & torch.isfinite(gt)
+        if known:
+            keep = (batch["cam_valid"] > 0) & has.flatten(1).any(dim=1)
+            if not bool(keep.any()):
+                continue
+            batch = {name: v[keep] for name, v in batch.items() if torch.is_tensor(v) and len(v) == len(keep)}
+            gt, has = gt[keep], has[keep]
+        n_pairs += len(batch["image_t"])
+        with torch.no_grad():
+            depths, motion = model(batch["image_t"], batch["image_t1"], batch["intr_n"], cfg.steps, False,
+                                   batch["image_tm1"], None)[:2]
+            depth = depths[0]
+            if args.true_depth:
+                depth = torch.where(has, gt, torch.full_like(gt, 1e3))
+            elif known:
+                ratio = torch.stack([(gt[b][has[b]] / depth[b][has[b]]).median() for b in range(len(gt))])
+                depth = depth * ratio.view(-1, 1, 1, 1)
+            camera = (None if known else motion if cfg.k < 1  # seq_nomasks: the motion is the camera's alone
+                      else L.hypothesis_motions(motion, tuple(depth.shape[-2:]))[0])
+            errs, valids = L.rescaled_static_errors(
+                depth, batch["image_t"], batch["image_t1"], batch["intr_n"], cfg, scales, camera,
+                known_cam1_from_cam0=batch["cam1_from_cam0"] if known else None)
+        e = torch.cat([torch.where(v > 0, x, torch.full_like(x, math.inf)) for x, v in zip(errs, valids)], dim=1)
+        best, arg = e.min(dim=1)  # (B, h, w)
+        err1 = e[:, unit]
+        valid = torch.isfinite(err1) & torch.isfinite(best)
+        if known:
+            valid &= has[:, 0]
+        moving = (batch["masks_t"].amax(dim=1) > 0) & valid
+        static = valid & ~moving
+        n_valid += int(valid.sum())
+        n_moving += int(moving.sum())
+        lg = logs[arg]
+        best_log["moving"].append(lg[moving])
+        best_log["static"].append(lg[static])
+        far = (gt[:, 0] >= FAR_M) & has[:, 0]
+        for (t, m), count in flagged.items():
+            f = valid & (lg > t) & (best < (1.0 - m) * err1)
+            count[0] += int(f.sum())
+            count[1] += int((f & moving).sum())
+            if (t, m) == REPORT_RULE:
+                static_far[0] += int((static & far).sum())
+                static_far[1] += int((f & static & far).sum())
+                static_far[2] += int((f & static).sum())
+    source = ("the true depth and camera motion" if args.true_depth else
+              "the true camera motion, the checkpoint's depth at the true median" if known else
+              "the checkpoint's depth and camera motion")
+    print(f"{n_pairs} training pairs of {args.drives} drives, {source}; {n_valid} valid pixels, "
+          f"{n_moving} on moving objects ({_share(n_moving, n_valid)})")
+    for name, parts in best_log.items():
+        lg = torch.cat(parts) if parts else torch.zeros(0, dtype=torch.float64)
+        if len(lg):
+            at_inf = (lg > SWEEP_LOG[-1]).double().mean().item()
+            print(f"{name} pixels: best log factor median {lg.median().item():+.2f}, share > 1: "
+                  f"{(lg > 1).double().mean().item():.2f}, at infinity {at_inf:.2f}")
+    for (t, m), (f, fm) in flagged.items():
+        print(f"log factor > {t:g}, margin {m:g}: flagged {_share(f, n_valid)} of the valid pixels, "
+              f"precision {_share(fm, f)}, recall {_share(fm, n_moving)}")
+    n_static = n_valid - n_moving
+    print(f"static pixels at >= {FAR_M:g} m true depth: {_share(static_far[0], n_static)} of the static pixels, "
+          f"{_share(static_far[1], static_far[2])} of those flagged at log factor > {REPORT_RULE[0]:g}, "
+          f"margin {REPORT_RULE[1]:g}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
