@@ -271,6 +271,16 @@ RUNS: dict[str, tuple[str, dict, str]] = {
         "sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True, "contact_regions": "object_masks",
                                            "contact_one_sided": True, "weights": {"contact_prior": 0.1}}},
         "ground-truth moving-object masks in the loss; one-sided ground-contact prior 0.1 on them"),
+    # the same priors with the ground line held at the horizon of the predicted camera motion
+    # (SfMNetConfig.contact_horizon), which the depth network cannot bend
+    "seq_nomasks_contact_foe": _ablation("seq_nomasks", "ground-contact prior 0.1 on the unexplained pixels, its "
+                                         "horizon at the predicted camera motion's", weights={"contact_prior": 0.1},
+                                         contact_horizon="camera_motion"),
+    "seq_masks_gtmasks_contact_foe": (
+        "sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True, "contact_regions": "object_masks",
+                                           "contact_horizon": "camera_motion", "weights": {"contact_prior": 0.1}}},
+        "ground-truth moving-object masks in the loss; ground-contact prior 0.1 on them, its horizon at the "
+        "predicted camera motion's"),
     # the motions compete per pixel instead of blending (SfMNetConfig.mask_competition), from the
     # step auto-masking starts at, the masks trained on the claims
     # (margin 0.05, before the object hypotheses detached the depth: at step 400 of seed 0 the objects

@@ -21,7 +21,7 @@ from sfmbench.models.sfmnet.contact import (
     unexplained_pixels,
 )
 from sfmbench.models.sfmnet.data import SequencePairs
-from sfmbench.models.sfmnet.ground import ground_line, ground_rows
+from sfmbench.models.sfmnet.ground import ground_line, ground_line_through, ground_rows, horizon_row
 from sfmbench.models.sfmnet.toy_scene import toy_street
 
 H, W = 32, 96  # the toy street's size (the loss term's test needs a multiple of 16 rows)
@@ -129,6 +129,19 @@ def test_fitted_rows_only_skips_a_contact_above_the_fitted_rows():
     assert abs(float(contact_prior(far, far_regions)) - math.log(1.6)) < 1e-12
 
 
+def test_a_given_line_replaces_the_fitted_one():
+    disp = _ground_disparity()
+    pushed, regions = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)
+    fitted = ground_line(disp, ground_rows(H))
+    assert abs(float(contact_prior(pushed, regions, line=fitted)) - float(contact_prior(pushed, regions))) < 1e-12
+    # a line with twice the ground's disparity: the box lies 2 x 1.3 beyond that contact
+    assert abs(float(contact_prior(pushed, regions, line=2.0 * fitted)) - math.log(2.6)) < 1e-12
+    with pytest.raises(ValueError, match=r"line must be \(B, 2\)"):
+        contact_prior(pushed, regions, line=fitted[:, :1])
+    with pytest.raises(ValueError, match="finite"):
+        contact_prior(pushed, regions, line=fitted * float("nan"))
+
+
 def test_regions_are_weighted_by_their_pixels():
     disp = _ground_disparity()
     a, ra = _with_box(disp, slice(18, 28), slice(10, 20), factor=1 / 1.3)  # 100 px, log 1.3
@@ -231,6 +244,8 @@ def test_refusals():
         make_config("cpu_small", "seq_nomasks", weights={"contact_prior": 0.1}, photometric_upscale=2)
     with pytest.raises(ValueError, match="contact_regions must be one of"):
         make_config("cpu_small", "seq_nomasks", contact_regions="boxes")
+    with pytest.raises(ValueError, match="contact_horizon must be one of"):
+        make_config("cpu_small", "seq_nomasks", contact_horizon="sky")
 
 
 def _toy_batch():
@@ -266,3 +281,31 @@ def test_the_loss_term_on_unexplained_pixels():
     # before auto-masking starts there are no regions: the term is 0
     _, terms_early, _ = L.sfmnet_losses(on, batch, [depth], motion, auto_mask=False)
     assert terms_early["contact_prior"] == 0.0
+
+
+def test_the_loss_term_with_the_horizon_of_the_camera_motion():
+    batch = _toy_batch()
+    depth = (1.0 / _ground_disparity()).clone()
+    # the camera moves 0.5 m straight ahead (no pitch in the motion): its horizon is the image's
+    # middle row, 15.5 (the toy's principal point), while the rendered ground's vanishes at row
+    # 13.9, where the free fit puts it
+    forward = torch.eye(4, dtype=torch.float64)
+    forward[2, 3] = -0.5
+    motion = helpers.camera_motion(forward.unsqueeze(0), H, W)
+    base = make_config("cpu_small", "seq_nomasks", height=H, width=W, min_reprojection=False, multi_scale=False,
+                       weights={"contact_prior": 1.0})
+    held = dataclasses.replace(base, contact_horizon="camera_motion")
+    _, terms_free, _ = L.sfmnet_losses(base, batch, [depth], motion, auto_mask=True)
+    _, terms_held, _ = L.sfmnet_losses(held, batch, [depth], motion, auto_mask=True)
+    horizon = horizon_row(forward.unsqueeze(0), batch["intr_n"], H)
+    assert abs(float(horizon[0]) - 15.5) < 1e-6
+    # by hand: the same regions as the free line's term, against the line held at row 15.5
+    geo = L.pair_geometry(depth, batch["image_t1"], batch["intr_n"], held, motion)
+    err = L.photometric_error(batch["image_t"], geo.warped, held.ssim, held.ssim_alpha)
+    ident = L.photometric_error(batch["image_t"], batch["image_t1"], held.ssim, held.ssim_alpha)
+    regions = connected_regions(unexplained_pixels(err, ident, geo.valid))
+    assert int(regions.max()) >= 1
+    line = ground_line_through(1.0 / depth, ground_rows(H), horizon)
+    assert abs(terms_held["contact_prior"] - float(contact_prior(1.0 / depth, regions, line=line))) < 1e-12
+    assert abs(terms_free["contact_prior"] - float(contact_prior(1.0 / depth, regions))) < 1e-12
+    assert abs(terms_held["contact_prior"] - terms_free["contact_prior"]) > 1e-3

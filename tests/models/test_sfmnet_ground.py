@@ -1,5 +1,6 @@
 """The flat-ground bound (``ground_bound``): the ground line fitted to a rendered flat ground, the
-bound's value and gradient by hand, its scale invariance, the refusals, and the loss term."""
+bound's value and gradient by hand, its scale invariance, the refusals, and the loss term; the
+horizon of a camera motion and the ground line held at it (``contact_horizon``)."""
 from __future__ import annotations
 
 import dataclasses
@@ -12,7 +13,15 @@ import torch
 from sfmbench.models.sfmnet import losses as L
 from sfmbench.models.sfmnet.config import make_config
 from sfmbench.models.sfmnet.data import SequencePairs
-from sfmbench.models.sfmnet.ground import GROUND_MARGIN, ground_bound, ground_disparity_fit, ground_rows
+from sfmbench.models.sfmnet.ground import (
+    GROUND_MARGIN,
+    ground_bound,
+    ground_disparity_fit,
+    ground_line,
+    ground_line_through,
+    ground_rows,
+    horizon_row,
+)
 from sfmbench.models.sfmnet.toy_scene import toy_street
 
 H, W = 32, 96  # the toy street's size (the loss term's test needs a multiple of 16 rows)
@@ -57,6 +66,76 @@ def test_the_fit_is_a_least_squares_line_through_the_row_quantiles():
     disp = torch.tensor([1.0, 2.0, 4.0], dtype=torch.float64).view(1, 1, 3, 1).expand(1, 1, 3, 4)
     fit = ground_disparity_fit(disp, 3)[0]
     torch.testing.assert_close(fit, torch.tensor([7 / 3 - 1.5, 7 / 3, 7 / 3 + 1.5], dtype=torch.float64))
+
+
+PITCH_DEG = 2.0
+
+
+def _motion_along_the_ground(distance_m: float, yaw_deg: float = 0.0, pitch_deg: float = PITCH_DEG) -> torch.Tensor:
+    """(4, 4) float64 cam1_from_cam0 of a camera pitched as :func:`_ground_disparity` whose centre
+    moves ``distance_m`` along the ground (perpendicular to its normal (0, cos theta, sin theta)
+    in camera coordinates), turning by ``yaw_deg`` about its y axis: [R | -R c]."""
+    th, ya = math.radians(pitch_deg), math.radians(yaw_deg)
+    c = distance_m * torch.tensor([0.0, -math.sin(th), math.cos(th)], dtype=torch.float64)
+    rot = torch.tensor([[math.cos(ya), 0.0, math.sin(ya)], [0.0, 1.0, 0.0], [-math.sin(ya), 0.0, math.cos(ya)]],
+                       dtype=torch.float64)
+    out = torch.eye(4, dtype=torch.float64)
+    out[:3, :3], out[:3, 3] = rot, -rot @ c
+    return out
+
+
+def test_the_horizon_of_a_camera_moving_along_the_ground_is_where_the_ground_vanishes():
+    th = math.radians(PITCH_DEG)
+    expected = H * (INTR[1] - INTR[3] * math.tan(th))  # r = -tan(theta): (r cos + sin) / h = 0
+    motions = torch.stack([_motion_along_the_ground(1.2), _motion_along_the_ground(0.7, yaw_deg=3.0),
+                           _motion_along_the_ground(-0.5),  # backwards: the focus of contraction, same row
+                           torch.eye(4, dtype=torch.float64)])  # standing still: no horizon
+    sideways = torch.eye(4, dtype=torch.float64)
+    sideways[:3, 3] = torch.tensor([-1.0, 0.0, -0.2])  # mostly sideways: |c_z| < half |c|
+    motions = torch.cat([motions, sideways[None]])
+    intr = torch.tensor(INTR, dtype=torch.float64).expand(5, 4)
+    rows = horizon_row(motions, intr, H)
+    torch.testing.assert_close(rows[:3], torch.full((3,), expected, dtype=torch.float64), atol=1e-12, rtol=0)
+    assert torch.isnan(rows[3:]).all()
+    # the rendered ground's disparity is 0 there (13.9 rows from the top)
+    r = (expected / H - INTR[1]) / INTR[3]
+    assert abs(r * math.cos(th) + math.sin(th)) < 1e-15 and 13.8 < expected < 14.0
+    with pytest.raises(ValueError, match=r"\(B, 4, 4\)"):
+        horizon_row(motions[:, :3], intr, H)
+    with pytest.raises(ValueError, match=r"\(B, 4\)"):
+        horizon_row(motions, intr[:2], H)
+
+
+def test_the_ground_line_held_at_the_horizon():
+    disp = _ground_disparity()
+    rows = ground_rows(H)
+    true_horizon = H * (INTR[1] - INTR[3] * math.tan(math.radians(PITCH_DEG)))
+    # at the true horizon the held line is the ground's, as the free fit is, objects in front or not
+    with_objects = disp.clone()
+    with_objects[..., :, :27] *= 1.8
+    for d in (disp, with_objects):
+        held = ground_line_through(d, rows, torch.tensor([true_horizon], dtype=torch.float64))
+        torch.testing.assert_close(held, ground_line(disp, rows), atol=1e-12, rtol=0)
+    # a horizon 3 rows lower: the line crosses 0 there, its slope the least-squares fit through it
+    # (sum q (v - v_h) / sum (v - v_h)^2 over the fitted rows), and a depth scaled by 2 only
+    # scales the slope: the network cannot move the horizon by bending its road
+    low = true_horizon + 3.0
+    a, b = ground_line_through(disp, rows, torch.tensor([low], dtype=torch.float64))[0]
+    v = torch.arange(H - rows, H, dtype=torch.float64)
+    q = disp[0, 0, H - rows:, 0]
+    torch.testing.assert_close(a, (q * (v - low)).sum() / ((v - low) ** 2).sum(), atol=1e-12, rtol=0)
+    assert abs(float(a * low + b)) < 1e-12
+    a2, b2 = ground_line_through(2.0 * disp, rows, torch.tensor([low], dtype=torch.float64))[0]
+    torch.testing.assert_close(torch.stack([a2, b2]), 2.0 * torch.stack([a, b]), atol=1e-12, rtol=0)
+    # no horizon (NaN): the free fit stands
+    both = torch.cat([disp, disp])
+    out = ground_line_through(both, rows, torch.tensor([low, float("nan")], dtype=torch.float64))
+    torch.testing.assert_close(out[1], ground_line(disp, rows)[0], atol=1e-12, rtol=0)
+    torch.testing.assert_close(out[0], torch.stack([a, b]), atol=1e-12, rtol=0)
+    with pytest.raises(ValueError, match=r"horizon must be \(B,\)"):
+        ground_line_through(disp, rows, torch.tensor([low, low]))
+    with pytest.raises(ValueError, match="rows"):
+        ground_line_through(disp, H + 1, torch.tensor([low]))
 
 
 def test_the_bound_by_hand_and_its_gradient():

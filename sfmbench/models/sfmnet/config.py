@@ -23,7 +23,7 @@ import json
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from .contact import CONTACT_REGIONS
+from .contact import CONTACT_HORIZONS, CONTACT_REGIONS
 from .geometry import PivotMode
 
 
@@ -476,6 +476,16 @@ class SfMNetConfig:
     #: on the true moving objects (two-sided) 0.326 against 0.286 (static 0.322 against 0.283),
     #: the fitted line's horizon at row 0.9 of 64 (25.4 in the true depth)
     contact_fitted_rows_only: bool = False
+    #: where the ``contact_prior`` term's ground line crosses the horizon: "fitted" - the free
+    #: line through the lowest rows' quantiles (:func:`~.ground.ground_line`), which the depth
+    #: network can move by bending its road (every contact run above did: its horizon rose from
+    #: row 22 to rows 1-20 of 64); "camera_motion" - held at the focus of expansion of the pair's
+    #: camera motion (the predicted one, or the true one with ``camera_motion_gt``; no gradient:
+    #: :func:`~.ground.horizon_row`, a vehicle travels parallel to the ground), only the slope
+    #: fitted (:func:`~.ground.ground_line_through`). On the training pairs of 12 drives under
+    #: the preset's seq_nomasks seed 0 the predicted focus of expansion lies a median of 2.0 rows
+    #: from the true one, the fitted line's horizon 7.2 rows above it
+    contact_horizon: str = "fitted"
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
     #: lower the loss by pushing hard pixels out of view (near road at the bottom of a forward-
@@ -616,6 +626,8 @@ class SfMNetConfig:
         if self.camera_motion_gt and self.variant is Variant.STEREO:
             raise ValueError("camera_motion_gt applies to the sequence variants (the stereo variant's camera motion "
                              "is the known baseline already)")
+        if self.contact_horizon not in CONTACT_HORIZONS:
+            raise ValueError(f"contact_horizon must be one of {CONTACT_HORIZONS}, got {self.contact_horizon!r}")
         if self.contact_regions not in CONTACT_REGIONS:
             raise ValueError(f"contact_regions must be one of {CONTACT_REGIONS}, got {self.contact_regions!r}")
         if self.weights.contact_prior and self.variant is Variant.STEREO:

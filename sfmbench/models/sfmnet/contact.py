@@ -51,6 +51,8 @@ from .ground import GROUND_QUANTILE, GROUND_ROWS_FRAC, ground_line, ground_rows
 #: a region counts only with at least this many pixels (at the networks' resolution)
 CONTACT_MIN_PIXELS = 20
 CONTACT_REGIONS = ("unexplained", "object_masks")
+#: where the ground line crosses the horizon (``SfMNetConfig.contact_horizon``)
+CONTACT_HORIZONS = ("fitted", "camera_motion")
 
 
 def _check_regions(disp: torch.Tensor, regions: torch.Tensor) -> None:
@@ -67,7 +69,7 @@ def _check_regions(disp: torch.Tensor, regions: torch.Tensor) -> None:
 def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = GROUND_ROWS_FRAC,
                   quantile: float = GROUND_QUANTILE, min_pixels: int = CONTACT_MIN_PIXELS,
                   one_sided: bool = False, min_lift: float | None = None, per_column: bool = False,
-                  fitted_rows_only: bool = False) -> torch.Tensor:
+                  fitted_rows_only: bool = False, line: torch.Tensor | None = None) -> torch.Tensor:
     """Scalar: the ground-contact prior (module docstring) of ``disp`` over ``regions``.
 
     ``one_sided``: only a region farther than its contact counts, relu(log g - mean log disp)
@@ -83,7 +85,10 @@ def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = 
     recedes along the street, a vehicle's side), where the whole region's mean would pull its
     far part to the contact of its nearest. ``fitted_rows_only``: only groups whose contact
     lies among the rows the line was fitted on count (the line interpolated, not extrapolated
-    towards the horizon, where a small error in its slope is a large one in depth).
+    towards the horizon, where a small error in its slope is a large one in depth). ``line``:
+    (B, 2) the ground line (a, b) to use in place of the fitted one (e.g.
+    :func:`~.ground.ground_line_through` a horizon the camera motion gives), for the contacts and
+    ``min_lift``.
 
     ``disp``: (B, 1, H, W) positive finite disparity (1 / depth, any unit); ``regions``: (B, H,
     W) integer labels >= 0, per image (0 = no region). The ground line is
@@ -104,7 +109,11 @@ def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = 
     log_disp = torch.log(disp[:, 0]).flatten()[inside]
     rows = torch.arange(h, device=disp.device).view(1, h, 1).expand(b, h, w).flatten()[inside]
     fit_rows = ground_rows(h, rows_frac)
-    line = ground_line(disp, fit_rows, quantile)  # (B, 2)
+    if line is None:
+        line = ground_line(disp, fit_rows, quantile)  # (B, 2)
+    elif tuple(line.shape) != (b, 2) or not bool(torch.isfinite(line).all()):
+        raise ValueError(f"line must be (B, 2) = ({b}, 2) and finite, got {tuple(line.shape)}")
+    line = line.detach().to(disp.dtype)
     count = torch.bincount(ids, minlength=n_ids)
     keep = count >= min_pixels  # (n_ids,): the regions that count
     if min_lift is not None:

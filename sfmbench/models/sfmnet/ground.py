@@ -76,6 +76,69 @@ def ground_line(disp: torch.Tensor, rows: int, quantile: float = GROUND_QUANTILE
         return torch.stack([slope, q.mean(dim=1) - slope * v.mean()], dim=1)
 
 
+#: a camera motion counts as moving along the ground (its focus of expansion on the horizon) only
+#: where the forward part of its centre's displacement is at least this share of the whole
+MIN_FORWARD_SHARE = 0.5
+
+
+def horizon_row(cam1_from_cam0: torch.Tensor, intr_n: torch.Tensor, height: int) -> torch.Tensor:
+    """The image row of the horizon of a camera that moves along flat ground, from its motion; no gradient.
+
+    A vehicle's camera travels parallel to the ground, so the direction of travel c (camera 1's
+    centre in camera 0's frame, c = -R^T t for cam1_from_cam0 = [R | t]) has the ground's
+    vanishing line through its image, the focus of expansion: the horizon lies at the row
+    coordinate r = c_y / c_z, image row v = height (c_y_n + f_y_n r) (the normalised
+    intrinsics' convention, r = (v / height - c_y_n) / f_y_n, as in :func:`ground_line`), for a
+    camera without roll. ``cam1_from_cam0``: (B, 4, 4) in metres; ``intr_n``: (B, 4) normalised
+    (cx, cy, fx, fy) for an image of ``height`` rows. Returns (B,): the row (fractional, 0 = the
+    top row's centre; it may lie outside the image), NaN where the camera barely moves forward or
+    backward (|c_z| below :data:`MIN_FORWARD_SHARE` of |c|, or no motion): no horizon there.
+    """
+    if cam1_from_cam0.dim() != 3 or tuple(cam1_from_cam0.shape[1:]) != (4, 4):
+        raise ValueError(f"cam1_from_cam0 must be (B, 4, 4), got {tuple(cam1_from_cam0.shape)}")
+    if tuple(intr_n.shape) != (cam1_from_cam0.shape[0], 4):
+        raise ValueError(f"intr_n must be (B, 4) = ({cam1_from_cam0.shape[0]}, 4), got {tuple(intr_n.shape)}")
+    if height < 1:
+        raise ValueError(f"need height >= 1, got {height}")
+    with torch.no_grad():
+        rot, t = cam1_from_cam0[:, :3, :3].detach(), cam1_from_cam0[:, :3, 3].detach()
+        c = -(rot.transpose(1, 2) @ t.unsqueeze(-1)).squeeze(-1)  # (B, 3) camera 1's centre in camera 0
+        forward = c[:, 2].abs() >= MIN_FORWARD_SHARE * c.norm(dim=1)
+        forward &= c.norm(dim=1) > 0
+        r = c[:, 1] / torch.where(forward, c[:, 2], torch.ones_like(c[:, 2]))
+        row = height * (intr_n[:, 1].detach().to(c.dtype) + intr_n[:, 3].detach().to(c.dtype) * r)
+        return torch.where(forward, row, torch.full_like(row, float("nan")))
+
+
+def ground_line_through(disp: torch.Tensor, rows: int, horizon: torch.Tensor,
+                        quantile: float = GROUND_QUANTILE) -> torch.Tensor:
+    """:func:`ground_line` held at a known horizon row: the line g(v) = a (v - horizon), without gradient.
+
+    ``disp``: (B, 1, H, W) disparity (any unit); ``horizon``: (B,) rows where the ground's
+    disparity is 0 (:func:`horizon_row`). Per image, the slope a is the least-squares fit, through
+    the horizon, of the ``quantile`` of each of the lowest ``rows`` rows (the points
+    :func:`ground_line` fits): a = sum q (v - v_h) / sum (v - v_h)^2. Only the scale is taken
+    from the prediction, so a depth network cannot move the horizon by bending its road. Where
+    ``horizon`` is NaN the free fit of :func:`ground_line` stands. Returns (B, 2): (a, b) with
+    b = -a v_h, as :func:`ground_line` does.
+    """
+    _check_disp(disp)
+    h = disp.shape[2]
+    if not 2 <= rows <= h:
+        raise ValueError(f"need 2 <= rows <= {h} (the image's height), got {rows}")
+    if tuple(horizon.shape) != (disp.shape[0],):
+        raise ValueError(f"horizon must be (B,) = ({disp.shape[0]},), got {tuple(horizon.shape)}")
+    free = ground_line(disp, rows, quantile)
+    with torch.no_grad():
+        q = torch.quantile(disp.detach()[:, 0, h - rows:, :], quantile, dim=-1)  # (B, rows)
+        v = torch.arange(h - rows, h, dtype=disp.dtype, device=disp.device)
+        vh = horizon.detach().to(disp.dtype).view(-1, 1)
+        dv = v.view(1, -1) - torch.nan_to_num(vh)
+        slope = (q * dv).sum(dim=1) / (dv * dv).sum(dim=1).clamp_min(1e-12)
+        held = torch.stack([slope, -slope * torch.nan_to_num(vh[:, 0])], dim=1)
+        return torch.where(torch.isfinite(vh), held, free)
+
+
 def ground_disparity_fit(disp: torch.Tensor, rows: int, quantile: float = GROUND_QUANTILE) -> torch.Tensor:
     """The ground's disparity in the image's lowest ``rows`` rows, fitted, without gradient.
 

@@ -13,7 +13,7 @@ import torch.nn.functional as F
 from . import geometry as G
 from .config import SfMNetConfig, Variant
 from .contact import connected_regions, contact_prior, mask_regions, unexplained_pixels
-from .ground import ground_bound
+from .ground import ground_bound, ground_line_through, ground_rows, horizon_row
 
 SSIM_C1 = 0.01 ** 2
 SSIM_C2 = 0.03 ** 2
@@ -610,7 +610,10 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     of ``cfg.contact_regions``: "unexplained" - :func:`~.contact.connected_regions` of the
     input scale's :func:`~.contact.unexplained_pixels` (after min-reprojection, against the
     identity error of the same neighbours; only while auto-masking is on in this call, else
-    the term is 0), "object_masks" - :func:`~.contact.mask_regions` of ``motion.masks``.
+    the term is 0), "object_masks" - :func:`~.contact.mask_regions` of ``motion.masks``. With
+    ``cfg.contact_horizon="camera_motion"`` its ground line is held at the horizon row of the
+    pair's camera motion (:func:`~.ground.horizon_row` of the predicted motion, or of the true
+    one with ``camera_motion_gt``; :func:`~.ground.ground_line_through`).
     """
     w = cfg.weights
     img_t, img_t1, intr = batch["image_t"], batch["image_t1"], batch["intr_n"]
@@ -733,9 +736,13 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     if w.contact_prior and cfg.contact_regions == "object_masks" and motion is not None and motion.masks.shape[1]:
         regions = mask_regions(motion.masks)
     if w.contact_prior:  # 0 while there are no regions (before auto-masking starts)
+        line = None
+        if regions is not None and cfg.contact_horizon == "camera_motion":
+            cam = gt_next if gt_next is not None else motion.cam1_from_cam0(cfg.pivot_mode)
+            line = ground_line_through(1.0 / depths[0], ground_rows(h), horizon_row(cam, intr, h))
         terms["contact_prior"] = (contact_prior(1.0 / depths[0], regions, one_sided=cfg.contact_one_sided,
                                                 min_lift=cfg.contact_min_lift, per_column=cfg.contact_per_column,
-                                                fitted_rows_only=cfg.contact_fitted_rows_only)
+                                                fitted_rows_only=cfg.contact_fitted_rows_only, line=line)
                                   if regions is not None else depths[0].sum() * 0.0)
     if w.fb_consistency and depths_t1 is not None:
         terms["fb_consistency"] = fb_depth_consistency(depths[0], full.w_z, depths_t1[0], full.coords, full.valid)
