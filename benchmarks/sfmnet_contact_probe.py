@@ -17,6 +17,14 @@ min-reprojection, with a contact below the fitted horizon) against the true movi
 the share of their pixels on moving objects (precision) and of the moving pixels they cover
 (recall), for every region and for those that pass ``contact_min_lift`` 0.1.
 
+With ``--horizons`` (sequence checkpoints) it also compares, on those training pairs, where the
+ground line could cross the horizon: the focus of expansion of the predicted camera motion (the
+``contact_horizon="camera_motion"`` line, :func:`sfmbench.models.sfmnet.ground.horizon_row`),
+that of the true motion (a vehicle travels parallel to the ground, so this is the true horizon
+up to the road's flatness), and the zero rows of the free line fitted to the prediction and to
+the true depth: medians, and the median absolute difference of each from the true focus of
+expansion.
+
     python benchmarks/sfmnet_contact_probe.py --data-root runs/sfmnet_learning/data/kitti_raw \\
         --checkpoint runs/sfmnet_learning/checkpoints/sfmnet_seq_nomasks_<hash>/checkpoint.pt
 """
@@ -38,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--checkpoint", required=True, help="an SfM-Net checkpoint.pt")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--regions", action="store_true", help="also score the unexplained regions on training pairs")
+    ap.add_argument("--horizons", action="store_true", help="also compare horizon rows on training pairs")
     args = ap.parse_args(argv)
 
     import cv2
@@ -86,7 +95,41 @@ def main(argv: list[str] | None = None) -> int:
           f"to the true depth {h[:, 1].mean():.1f} (difference sd {np.std(h[:, 0] - h[:, 1]):.1f})")
     if args.regions:
         region_precision(root, model, cfg)
+    if args.horizons:
+        horizon_rows(root, model, cfg)
     return 0
+
+
+def horizon_rows(root: Path, model, cfg, drives: int = 12) -> None:
+    """Print where the ground line could cross the horizon on training pairs (module docstring)."""
+    import torch
+
+    from sfmbench.models.sfmnet.ground import GROUND_QUANTILE, ground_line, ground_rows, horizon_row
+
+    h = cfg.height
+    rows = {"predicted motion's focus of expansion": [], "true motion's focus of expansion": [],
+            "free line fitted to the prediction": [], "free line fitted to the true depth": []}
+    for batch in training_batches(root, cfg, drives):
+        with torch.no_grad():
+            depths, motion = model(batch["image_t"], batch["image_t1"], batch["intr_n"], cfg.steps, False,
+                                   batch["image_tm1"], None)[:2]
+            gt = batch["depth_t"]
+            true_disp = torch.where(gt > 0, 1.0 / gt.clamp_min(1e-6), torch.full_like(gt, 1e-3)).double()
+            free_pred = ground_line(1.0 / depths[0], ground_rows(h), GROUND_QUANTILE).double()
+            free_true = ground_line(true_disp, ground_rows(h), GROUND_QUANTILE)
+            found = [horizon_row(motion.cam1_from_cam0(cfg.pivot_mode).double(), batch["intr_n"].double(), h),
+                     horizon_row(batch["cam1_from_cam0"].double(), batch["intr_n"].double(), h),
+                     -free_pred[:, 1] / free_pred[:, 0], -free_true[:, 1] / free_true[:, 0]]
+        ok = batch["cam_valid"] > 0
+        for values, row in zip(rows.values(), found):
+            values.append(row[ok])
+    r = {name: torch.cat(v) for name, v in rows.items()}
+    truth = r["true motion's focus of expansion"]
+    print(f"horizon rows on {len(truth)} training pairs of {drives} drives (0 = top of {h}): median; median |row - "
+          "the true motion's focus of expansion|")
+    for name, v in r.items():
+        both = torch.isfinite(v) & torch.isfinite(truth)
+        print(f"  {name:40s} {v[torch.isfinite(v)].median().item():6.2f}; {(v - truth)[both].abs().median().item():.2f}")
 
 
 def region_precision(root: Path, model, cfg, drives: int = 12, lifts: tuple = (None, 0.1)) -> None:

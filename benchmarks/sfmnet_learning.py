@@ -276,6 +276,10 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_nomasks_contact_foe": _ablation("seq_nomasks", "ground-contact prior 0.1 on the unexplained pixels, its "
                                          "horizon at the predicted camera motion's", weights={"contact_prior": 0.1},
                                          contact_horizon="camera_motion"),
+    "seq_nomasks_contact_foe_far": _ablation("seq_nomasks", "ground-contact prior 0.1 on the unexplained pixels that a "
+                                             "farther static point explains, its horizon at the predicted camera "
+                                             "motion's", weights={"contact_prior": 0.1}, contact_horizon="camera_motion",
+                                             contact_regions="unexplained_far"),
     "seq_masks_gtmasks_contact_foe": (
         "sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True, "contact_regions": "object_masks",
                                            "contact_horizon": "camera_motion", "weights": {"contact_prior": 0.1}}},

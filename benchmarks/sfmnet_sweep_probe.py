@@ -14,7 +14,7 @@ For each training pair of the first 12 training drives of the built-in KITTI-for
 at the networks' resolution under the camera motion alone, with the checkpoint's depth (frame t)
 multiplied by each factor s of a sweep (exp of -1.5 .. 3 in steps of 0.25, and 1e4 for the
 point at infinity), and takes per pixel the factor s* of the lowest photometric error (the
-loss's own, :func:`sfmbench.models.sfmnet.losses.rescaled_static_errors`). A pixel is
+loss's own: :func:`sfmbench.models.sfmnet.losses.static_depth_sweep`). A pixel is
 *flagged* where log s* > T (its best static explanation is more than e^T times farther than
 the network says) and that error is below (1 - margin) times the error at s = 1. Against the
 true moving objects it prints, for each T and margin, the flagged share of the valid pixels,
@@ -24,7 +24,8 @@ the flagged pixels' share on moving objects (precision) and the moving pixels' s
 The rule uses no label: the camera motion is the checkpoint's own (``--true-camera``: the
 true motion, with the depth scaled to the true depth's median; ``--true-depth``: the true
 depth and motion, the ceiling). The true masks only score it. It also prints which share of
-the static pixels it flags (at log factor > 1, margin 0.2) lie 40 m or more away.
+the static pixels it flags (at log factor > 1, margin 0.2: the rule of
+:func:`sfmbench.models.sfmnet.losses.farther_static_pixels`) lie 40 m or more away.
 
 Measured on the preset's fully self-supervised ``seq_nomasks`` seed 0 (1500 steps, SI log RMSE
 0.262 as in the README's table; 84 pairs, moving objects 14 % of the valid pixels): the best
@@ -52,13 +53,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from sfmnet_contact_probe import training_batches  # noqa: E402
 
-#: the sweep's log depth factors, and the factor that stands for the point at infinity
-SWEEP_LOG = tuple(-1.5 + 0.25 * i for i in range(19))
-AT_INFINITY = 1e4
 THRESHOLDS = (0.5, 1.0, 1.5)
 MARGINS = (0.0, 0.1, 0.2)
-#: the rule (threshold, margin) whose static flags are split by true depth, and where "far" begins
-REPORT_RULE = (1.0, 0.2)
+#: static flags are split by true depth (for the rule of losses.farther_static_pixels) from here on
 FAR_M = 40.0
 
 
@@ -82,18 +79,18 @@ def main(argv: list[str] | None = None) -> int:
     from sfmbench.models.sfmnet import losses as L
     from sfmbench.models.sfmnet.train import load_model
 
+    infinity = math.log(L.DEPTH_SWEEP_INFINITY)
+    report_rule = (L.FARTHER_STATIC_LOG, L.FARTHER_STATIC_MARGIN)  # the rule the contact regions use
+
     torch.set_num_threads(args.threads)
     model, cfg, _ = load_model(args.checkpoint)
     if cfg.variant.value == "stereo":
         raise SystemExit(f"{args.checkpoint}: a stereo checkpoint has no camera motion; give a sequence variant's")
     known = args.true_camera or args.true_depth
-    scales = tuple(math.exp(x) for x in SWEEP_LOG) + (AT_INFINITY,)
-    logs = torch.tensor(SWEEP_LOG + (math.log(AT_INFINITY),), dtype=torch.float64)
-    unit = SWEEP_LOG.index(0.0)
     n_valid = n_moving = n_pairs = 0
     flagged = {(t, m): [0, 0] for t in THRESHOLDS for m in MARGINS}  # (flagged, flagged on moving)
     best_log = {"moving": [], "static": []}
-    static_far = [0, 0, 0]  # static pixels >= FAR_M true depth: all, flagged by REPORT_RULE; static flagged
+    static_far = [0, 0, 0]  # static pixels >= FAR_M true depth: all, flagged by the report rule; static flagged
     for batch in training_batches(Path(args.data_root), cfg, args.drives):
         gt = batch["depth_t"]
         has = (gt > 0) & torch.isfinite(gt)
@@ -113,14 +110,9 @@ def main(argv: list[str] | None = None) -> int:
             elif known:
                 ratio = torch.stack([(gt[b][has[b]] / depth[b][has[b]]).median() for b in range(len(gt))])
                 depth = depth * ratio.view(-1, 1, 1, 1)
-            camera = (None if known else motion if cfg.k < 1  # seq_nomasks: the motion is the camera's alone
-                      else L.hypothesis_motions(motion, tuple(depth.shape[-2:]))[0])
-            errs, valids = L.rescaled_static_errors(
-                depth, batch["image_t"], batch["image_t1"], batch["intr_n"], cfg, scales, camera,
-                known_cam1_from_cam0=batch["cam1_from_cam0"] if known else None)
-        e = torch.cat([torch.where(v > 0, x, torch.full_like(x, math.inf)) for x, v in zip(errs, valids)], dim=1)
-        best, arg = e.min(dim=1)  # (B, h, w)
-        err1 = e[:, unit]
+            camera = None if known else L.camera_only(motion, tuple(depth.shape[-2:]))
+            lg, best, err1 = L.static_depth_sweep(depth, batch["image_t"], batch["image_t1"], batch["intr_n"], cfg,
+                                                  camera, batch["cam1_from_cam0"] if known else None)
         valid = torch.isfinite(err1) & torch.isfinite(best)
         if known:
             valid &= has[:, 0]
@@ -128,7 +120,6 @@ def main(argv: list[str] | None = None) -> int:
         static = valid & ~moving
         n_valid += int(valid.sum())
         n_moving += int(moving.sum())
-        lg = logs[arg]
         best_log["moving"].append(lg[moving])
         best_log["static"].append(lg[static])
         far = (gt[:, 0] >= FAR_M) & has[:, 0]
@@ -136,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
             f = valid & (lg > t) & (best < (1.0 - m) * err1)
             count[0] += int(f.sum())
             count[1] += int((f & moving).sum())
-            if (t, m) == REPORT_RULE:
+            if (t, m) == report_rule:
                 static_far[0] += int((static & far).sum())
                 static_far[1] += int((f & static & far).sum())
                 static_far[2] += int((f & static).sum())
@@ -146,9 +137,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{n_pairs} training pairs of {args.drives} drives, {source}; {n_valid} valid pixels, "
           f"{n_moving} on moving objects ({_share(n_moving, n_valid)})")
     for name, parts in best_log.items():
-        lg = torch.cat(parts) if parts else torch.zeros(0, dtype=torch.float64)
+        lg = torch.cat(parts) if parts else torch.zeros(0)
         if len(lg):
-            at_inf = (lg > SWEEP_LOG[-1]).double().mean().item()
+            at_inf = (lg >= infinity).double().mean().item()
             print(f"{name} pixels: best log factor median {lg.median().item():+.2f}, share > 1: "
                   f"{(lg > 1).double().mean().item():.2f}, at infinity {at_inf:.2f}")
     for (t, m), (f, fm) in flagged.items():
@@ -156,8 +147,8 @@ def main(argv: list[str] | None = None) -> int:
               f"precision {_share(fm, f)}, recall {_share(fm, n_moving)}")
     n_static = n_valid - n_moving
     print(f"static pixels at >= {FAR_M:g} m true depth: {_share(static_far[0], n_static)} of the static pixels, "
-          f"{_share(static_far[1], static_far[2])} of those flagged at log factor > {REPORT_RULE[0]:g}, "
-          f"margin {REPORT_RULE[1]:g}")
+          f"{_share(static_far[1], static_far[2])} of those flagged at log factor > {report_rule[0]:g}, "
+          f"margin {report_rule[1]:g}")
     return 0
 
 

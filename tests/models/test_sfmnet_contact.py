@@ -309,3 +309,69 @@ def test_the_loss_term_with_the_horizon_of_the_camera_motion():
     assert abs(terms_held["contact_prior"] - float(contact_prior(1.0 / depth, regions, line=line))) < 1e-12
     assert abs(terms_free["contact_prior"] - float(contact_prior(1.0 / depth, regions))) < 1e-12
     assert abs(terms_held["contact_prior"] - terms_free["contact_prior"]) > 1e-3
+
+
+def test_the_depth_sweep_finds_the_true_depth_scale():
+    # the toy street under its true camera motion: with the true depth the best static factor
+    # is 1 (log 0) at most pixels, and with the depth e^2 times too near it is e^2
+    batch = _toy_batch()
+    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W)
+    args = (batch["image_t"], batch["image_t1"], batch["intr_n"], cfg)
+    known = batch["cam1_from_cam0"]
+    depth = batch["depth_t"]
+    best_log, best, at_depth = L.static_depth_sweep(depth, *args, known_cam1_from_cam0=known)
+    assert best_log.shape == best.shape == at_depth.shape == (1, H, W)
+    ok = torch.isfinite(at_depth)
+    assert float(ok.double().mean()) > 0.7
+    assert float(best_log[ok].median()) == 0.0 and float((best_log[ok] == 0).double().mean()) > 0.5
+    assert bool((best[ok] <= at_depth[ok]).all())
+    # the error at factor 1 is the loss's own photometric error of that warp
+    geo = L.pair_geometry(depth, batch["image_t1"], batch["intr_n"], cfg, known_cam1_from_cam0=known)
+    own = L.photometric_error(batch["image_t"], geo.warped, cfg.ssim, cfg.ssim_alpha)[:, 0]
+    torch.testing.assert_close(at_depth[ok], own[ok], atol=1e-12, rtol=0)
+    assert bool((~ok == (geo.valid[:, 0] == 0)).all())
+    too_near = depth * math.exp(-2.0)
+    best_log, _, at_near = L.static_depth_sweep(too_near, *args, known_cam1_from_cam0=known)
+    assert abs(float(best_log[torch.isfinite(at_near)].median()) - 2.0) < 1e-9
+    # farther_static_pixels flags (nearly) none with the true depth and most with the too-near one
+    assert float(L.farther_static_pixels(depth, *args, known_cam1_from_cam0=known).double().mean()) < 0.05
+    near_ok = torch.isfinite(at_near)
+    flagged = L.farther_static_pixels(too_near, *args, known_cam1_from_cam0=known)
+    assert float(flagged[near_ok].double().mean()) > 0.6 and not bool(flagged[~near_ok].any())
+
+
+def test_camera_only_drops_the_object_motions():
+    cam = torch.eye(4, dtype=torch.float64).unsqueeze(0)
+    cam[0, 2, 3] = -0.5
+    plain = helpers.camera_motion(cam, H, W)
+    assert L.camera_only(plain, (H, W)) is plain
+    with_objects = dataclasses.replace(helpers.camera_motion(cam, H, W, k=2), masks=torch.ones(1, 2, H, W,
+                                                                                                 dtype=torch.float64))
+    only = L.camera_only(with_objects, (H, W))
+    assert float(only.masks.abs().sum()) == 0.0 and only.masks.shape == (1, 2, H, W)
+    mode = make_config("cpu_small", "seq_masks").pivot_mode
+    torch.testing.assert_close(only.cam1_from_cam0(mode), with_objects.cam1_from_cam0(mode))
+    assert only.obj_trans is with_objects.obj_trans  # the object motions stay, their masks are zero
+
+
+def test_the_loss_term_on_unexplained_pixels_that_a_farther_static_point_explains():
+    batch = _toy_batch()
+    # the true camera motion with the depth e^2 times too near: most pixels are better explained
+    # by a static point farther away, and many warp worse than standing still
+    depth = batch["depth_t"] * math.exp(-2.0)
+    motion = helpers.camera_motion(batch["cam1_from_cam0"], H, W)
+    base = make_config("cpu_small", "seq_nomasks", height=H, width=W, min_reprojection=False, multi_scale=False,
+                       weights={"contact_prior": 1.0})
+    far = dataclasses.replace(base, contact_regions="unexplained_far")
+    _, terms_all, _ = L.sfmnet_losses(base, batch, [depth], motion, auto_mask=True)
+    _, terms_far, _ = L.sfmnet_losses(far, batch, [depth], motion, auto_mask=True)
+    geo = L.pair_geometry(depth, batch["image_t1"], batch["intr_n"], far, motion)
+    err = L.photometric_error(batch["image_t"], geo.warped, far.ssim, far.ssim_alpha)
+    ident = L.photometric_error(batch["image_t"], batch["image_t1"], far.ssim, far.ssim_alpha)
+    unexplained = unexplained_pixels(err, ident, geo.valid)
+    farther = L.farther_static_pixels(depth, batch["image_t"], batch["image_t1"], batch["intr_n"], far, motion)
+    regions = connected_regions(unexplained & farther)
+    assert int(regions.max()) >= 1
+    assert int((regions > 0).sum()) < int((connected_regions(unexplained) > 0).sum())
+    assert abs(terms_far["contact_prior"] - float(contact_prior(1.0 / depth, regions))) < 1e-12
+    assert abs(terms_all["contact_prior"] - float(contact_prior(1.0 / depth, connected_regions(unexplained)))) < 1e-12

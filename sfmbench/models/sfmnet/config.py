@@ -447,7 +447,10 @@ class SfMNetConfig:
     prev_pair_reversed: bool = False
     #: where the ``contact_prior`` term's objects come from (:mod:`.contact`): "unexplained" -
     #: connected components of the finest scale's pixels that the warp explains no better than
-    #: standing still (those auto-masking drops), only while auto-masking is on; "object_masks" -
+    #: standing still (those auto-masking drops), only while auto-masking is on; "unexplained_far" -
+    #: those of them that a static point more than e times farther explains better (offline, under
+    #: the preset's seq_nomasks seed 0: precision 0.55 on the moving objects, recall 0.16, against
+    #: 0.33 / 0.47 for "unexplained"); "object_masks" -
     #: seq_masks' masks above 0.5 (with ``object_masks_gt`` the true moving objects: with them,
     #: 1500 steps, seed 0, weight 0.1, the moving pixels scored 0.275, log bias +0.04, against
     #: 0.370 / +0.25 without the term, but the static scene 0.283 against 0.245: 0.286 in all)
@@ -484,7 +487,8 @@ class SfMNetConfig:
     #: :func:`~.ground.horizon_row`, a vehicle travels parallel to the ground), only the slope
     #: fitted (:func:`~.ground.ground_line_through`). On the training pairs of 12 drives under
     #: the preset's seq_nomasks seed 0 the predicted focus of expansion lies a median of 2.0 rows
-    #: from the true one, the fitted line's horizon 7.2 rows above it
+    #: from the true one, the fitted line's horizon 7.1 rows above it (benchmarks/sfmnet_contact_probe.py
+    #: --horizons)
     contact_horizon: str = "fitted"
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
@@ -633,12 +637,12 @@ class SfMNetConfig:
         if self.weights.contact_prior and self.variant is Variant.STEREO:
             raise ValueError("weights.contact_prior applies to the sequence variants (its regions come from the "
                              "temporal warp or the motion masks)")
-        if self.weights.contact_prior and self.contact_regions == "unexplained" and not self.auto_mask:
-            raise ValueError("contact_regions='unexplained' takes the pixels that auto-masking drops; set "
-                             "auto_mask=True or contact_regions='object_masks'")
-        if self.weights.contact_prior and self.contact_regions == "unexplained" and self.photometric_upscale > 1:
-            raise ValueError("contact_regions='unexplained' labels the photometric error's pixels at the networks' "
-                             "resolution; set photometric_upscale=1")
+        if self.weights.contact_prior and self.contact_regions.startswith("unexplained") and not self.auto_mask:
+            raise ValueError(f"contact_regions={self.contact_regions!r} takes the pixels that auto-masking drops; "
+                             "set auto_mask=True or contact_regions='object_masks'")
+        if self.weights.contact_prior and self.contact_regions.startswith("unexplained") and self.photometric_upscale > 1:
+            raise ValueError(f"contact_regions={self.contact_regions!r} labels the photometric error's pixels at the "
+                             "networks' resolution; set photometric_upscale=1")
         if self.weights.contact_prior and self.contact_regions == "object_masks" and self.variant is not Variant.SEQ_MASKS:
             raise ValueError(f"contact_regions='object_masks' takes seq_masks' masks; variant {self.variant.value} has none")
         if self.object_masks_gt and self.variant is not Variant.SEQ_MASKS:

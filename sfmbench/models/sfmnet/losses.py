@@ -5,6 +5,7 @@ flow (B, 2, H, W) pixels (gt: NaN = invalid); transforms (B, 4, 4).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import torch
@@ -490,6 +491,53 @@ def rescaled_static_errors(depth: torch.Tensor, target: torch.Tensor, source: to
     return errs, valids
 
 
+#: :func:`static_depth_sweep`'s log depth factors, and the factor that stands for the point at infinity
+DEPTH_SWEEP_LOG = tuple(-1.5 + 0.25 * i for i in range(19))
+DEPTH_SWEEP_INFINITY = 1e4
+#: :func:`farther_static_pixels`: the best factor above e^this, its error below (1 - margin) x the depth's own
+FARTHER_STATIC_LOG = 1.0
+FARTHER_STATIC_MARGIN = 0.2
+
+
+def static_depth_sweep(depth: torch.Tensor, target: torch.Tensor, source: torch.Tensor, intr_n: torch.Tensor,
+                       cfg: SfMNetConfig, camera=None, known_cam1_from_cam0: torch.Tensor | None = None
+                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Each pixel's best static depth along its epipolar line, relative to ``depth``; no gradient.
+
+    ``source`` (B, 3, h, w) is warped to ``target`` under a camera-only motion (``camera``, a
+    MotionOutput without object motions, or ``known_cam1_from_cam0`` (B, 4, 4)) with ``depth``
+    (B, 1, h, w) metres multiplied by each factor exp(:data:`DEPTH_SWEEP_LOG`) and by
+    :data:`DEPTH_SWEEP_INFINITY` (the point at infinity), through
+    :func:`rescaled_static_errors`. Returns (B, h, w) each: the log factor of the lowest
+    photometric error (log 1e4 for infinity), that error, and the error at factor 1; inf where a
+    warp leaves the image (a pixel invalid at factor 1 has inf there)."""
+    scales = tuple(math.exp(x) for x in DEPTH_SWEEP_LOG) + (DEPTH_SWEEP_INFINITY,)
+    logs = torch.tensor(DEPTH_SWEEP_LOG + (math.log(DEPTH_SWEEP_INFINITY),), dtype=depth.dtype, device=depth.device)
+    errs, valids = rescaled_static_errors(depth, target, source, intr_n, cfg, scales, camera,
+                                          known_cam1_from_cam0=known_cam1_from_cam0)
+    e = torch.cat([torch.where(v > 0, x, torch.full_like(x, math.inf)) for x, v in zip(errs, valids)], dim=1)
+    best, arg = e.min(dim=1)
+    return logs[arg], best, e[:, DEPTH_SWEEP_LOG.index(0.0)]
+
+
+def farther_static_pixels(depth: torch.Tensor, target: torch.Tensor, source: torch.Tensor, intr_n: torch.Tensor,
+                          cfg: SfMNetConfig, camera=None, known_cam1_from_cam0: torch.Tensor | None = None
+                          ) -> torch.Tensor:
+    """(B, h, w) bool, no gradient: the pixels whose best static depth (:func:`static_depth_sweep`,
+    same arguments) lies more than e^:data:`FARTHER_STATIC_LOG` times beyond ``depth`` with an
+    error below (1 - :data:`FARTHER_STATIC_MARGIN`) times the error at ``depth``: what a moving
+    object that two frames see as a far static point looks like (benchmarks/sfmnet_sweep_probe.py:
+    precision 0.38 on the moving objects of the built-in streets under a trained seq_nomasks)."""
+    best_log, best, at_depth = static_depth_sweep(depth, target, source, intr_n, cfg, camera, known_cam1_from_cam0)
+    return torch.isfinite(at_depth) & (best_log > FARTHER_STATIC_LOG) & (best < (1.0 - FARTHER_STATIC_MARGIN) * at_depth)
+
+
+def camera_only(motion, hw: tuple[int, int]):
+    """``motion`` (a MotionOutput) without its object motions: itself when it has no masks, else
+    :func:`hypothesis_motions`' first (every mask zero, at resolution ``hw``)."""
+    return motion if motion.masks.shape[1] == 0 else hypothesis_motions(motion, hw)[0]
+
+
 def identity_error(target: torch.Tensor, source: torch.Tensor, cfg: SfMNetConfig, prev: torch.Tensor | None = None,
                    prev_ok: torch.Tensor | None = None) -> torch.Tensor:
     """Auto-masking's unwarped error (B, 1, h, w): the photometric error of ``target`` against
@@ -610,7 +658,9 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     of ``cfg.contact_regions``: "unexplained" - :func:`~.contact.connected_regions` of the
     input scale's :func:`~.contact.unexplained_pixels` (after min-reprojection, against the
     identity error of the same neighbours; only while auto-masking is on in this call, else
-    the term is 0), "object_masks" - :func:`~.contact.mask_regions` of ``motion.masks``. With
+    the term is 0), "unexplained_far" - the same pixels where also :func:`farther_static_pixels`
+    holds for frame t+1 under the camera motion alone, "object_masks" -
+    :func:`~.contact.mask_regions` of ``motion.masks``. With
     ``cfg.contact_horizon="camera_motion"`` its ground line is held at the horizon row of the
     pair's camera motion (:func:`~.ground.horizon_row` of the predicted motion, or of the true
     one with ``camera_motion_gt``; :func:`~.ground.ground_line_through`).
@@ -677,8 +727,12 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         if use_auto_mask:
             with torch.no_grad():
                 ident = identity_error(t_s, t1_s, cfg, tm1_s if with_prev else None, prev_ok if with_prev else None)
-                if w.contact_prior and cfg.contact_regions == "unexplained" and s == 0:
-                    regions = connected_regions(unexplained_pixels(err.detach(), ident, mask))
+                if w.contact_prior and cfg.contact_regions in ("unexplained", "unexplained_far") and s == 0:
+                    pixels = unexplained_pixels(err.detach(), ident, mask)
+                    if cfg.contact_regions == "unexplained_far":
+                        cam = camera_only(motion, tuple(d.shape[-2:])) if gt_next is None else None
+                        pixels = pixels & farther_static_pixels(d, t_s, t1_s, intr_s, cfg, cam, gt_next)
+                    regions = connected_regions(pixels)
                 mask = mask * (err.detach() < (1.0 - cfg.auto_mask_margin) * ident + AUTO_MASK_TIE_BREAK).to(mask.dtype)
         if cfg.photometric_trim:
             mask = trimmed_mask(err, mask, cfg.photometric_trim)
