@@ -15,7 +15,9 @@ training pairs of the first 12 training drives (in the checkpoint's hands, as th
 them: components of 20 pixels or more of the input scale's pixels auto-masking drops after
 min-reprojection, with a contact below the fitted horizon) against the true moving objects:
 the share of their pixels on moving objects (precision) and of the moving pixels they cover
-(recall), for every region and for those that pass ``contact_min_lift`` 0.1.
+(recall), for every region and for those that pass ``contact_min_lift`` 0.1; and the same for
+the regions of ``contact_regions="unexplained_far"`` (those pixels where a static point more
+than e times farther also explains frame t+1 better).
 
 With ``--horizons`` (sequence checkpoints) it also compares, on those training pairs, where the
 ground line could cross the horizon: the focus of expansion of the predicted camera motion (the
@@ -141,7 +143,7 @@ def region_precision(root: Path, model, cfg, drives: int = 12, lifts: tuple = (N
     from sfmbench.models.sfmnet.contact import connected_regions, pixel_lift, unexplained_pixels
     from sfmbench.models.sfmnet.ground import GROUND_QUANTILE, ground_line, ground_rows
 
-    hits = {lift: [0, 0] for lift in lifts}  # region pixels, of them on moving objects
+    hits = {}  # (region kind, min_lift) -> [region pixels, of them on moving objects]
     moving_total = n_pairs = 0
     for batch in training_batches(root, cfg, drives):
         n_pairs += len(batch["image_t"])
@@ -157,23 +159,28 @@ def region_precision(root: Path, model, cfg, drives: int = 12, lifts: tuple = (N
             err, valid = L.min_reprojection_error([err, L.photometric_error(img, geo_p.warped, cfg.ssim, cfg.ssim_alpha)],
                                                   [valid, geo_p.valid * ok])
             ident = L.identity_error(img, batch["image_t1"], cfg, batch["image_tm1"], ok)
-            regions = connected_regions(unexplained_pixels(err, ident, valid))
+            unexplained = unexplained_pixels(err, ident, valid)
+            regions = connected_regions(unexplained)
+            farther = L.farther_static_pixels(d, img, batch["image_t1"], intr, cfg, L.camera_only(motion, d.shape[-2:]))
+            regions_far = connected_regions(unexplained & farther)  # contact_regions="unexplained_far"
         moving = batch["masks_t"].amax(dim=1) > 0
         moving_total += int(moving.sum())
         line = ground_line(1.0 / d, ground_rows(cfg.height), GROUND_QUANTILE)  # the term's rules, per region
         lift_px = pixel_lift(1.0 / d, line)
         for b in range(regions.shape[0]):
-            for label in regions[b].unique()[1:]:
-                one = regions[b] == label
-                lowest = int(torch.nonzero(one)[:, 0].max())
-                if float(line[b, 0] * lowest + line[b, 1]) <= 0:
-                    continue  # a contact above the horizon: the term skips it
-                for lift in lifts:
-                    if lift is None or float(lift_px[b][one].mean()) > lift:
-                        hits[lift][0] += int(one.sum())
-                        hits[lift][1] += int((one & moving[b]).sum())
-    for lift, (n, on_moving) in hits.items():
-        print(f"unexplained regions (min_lift {lift}): {n} px, precision {on_moving / max(n, 1):.2f}, "
+            for kind, labels in (("unexplained", regions), ("unexplained_far", regions_far)):
+                for label in labels[b].unique()[1:]:
+                    one = labels[b] == label
+                    lowest = int(torch.nonzero(one)[:, 0].max())
+                    if float(line[b, 0] * lowest + line[b, 1]) <= 0:
+                        continue  # a contact above the horizon: the term skips it
+                    for lift in lifts if kind == "unexplained" else (None,):
+                        if lift is None or float(lift_px[b][one].mean()) > lift:
+                            count = hits.setdefault((kind, lift), [0, 0])
+                            count[0] += int(one.sum())
+                            count[1] += int((one & moving[b]).sum())
+    for (kind, lift), (n, on_moving) in hits.items():
+        print(f"{kind} regions (min_lift {lift}): {n} px, precision {on_moving / max(n, 1):.2f}, "
               f"recall {on_moving / max(moving_total, 1):.2f} ({n_pairs} training pairs)")
 
 

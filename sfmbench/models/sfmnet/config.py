@@ -449,8 +449,8 @@ class SfMNetConfig:
     #: connected components of the finest scale's pixels that the warp explains no better than
     #: standing still (those auto-masking drops), only while auto-masking is on; "unexplained_far" -
     #: those of them that a static point more than e times farther explains better (offline, under
-    #: the preset's seq_nomasks seed 0: precision 0.55 on the moving objects, recall 0.16, against
-    #: 0.33 / 0.47 for "unexplained"); "object_masks" -
+    #: the preset's seq_nomasks seed 0: precision 0.62 on the moving objects, recall 0.16, against
+    #: 0.35 / 0.46 for "unexplained"; benchmarks/sfmnet_contact_probe.py --regions); "object_masks" -
     #: seq_masks' masks above 0.5 (with ``object_masks_gt`` the true moving objects: with them,
     #: 1500 steps, seed 0, weight 0.1, the moving pixels scored 0.275, log bias +0.04, against
     #: 0.370 / +0.25 without the term, but the static scene 0.283 against 0.245: 0.286 in all)
