@@ -488,7 +488,10 @@ class SfMNetConfig:
     #: fitted (:func:`~.ground.ground_line_through`). On the training pairs of 12 drives under
     #: the preset's seq_nomasks seed 0 the predicted focus of expansion lies a median of 2.0 rows
     #: from the true one, the fitted line's horizon 7.1 rows above it (benchmarks/sfmnet_contact_probe.py
-    #: --horizons)
+    #: --horizons). Measured (1500 steps, weight 0.1): on the true moving objects, seeds 0 / 1 / 2,
+    #: 0.272 / 0.237 / 0.240 (moving 0.255 / 0.280 / 0.243) against the fitted line's 0.286 / 0.289 /
+    #: 0.311; on the unexplained regions (seed 0) 0.413 against 0.464, on "unexplained_far" 0.351:
+    #: the static scene still collapses without the true objects
     contact_horizon: str = "fitted"
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can

@@ -42,7 +42,12 @@ contact depth of a trained ``seq_nomasks``' own line halve their error (0.40 -> 
 training, the term on the true objects taught the depth network their depth (moving pixels
 0.275 against 0.370), but every run also met it by bending the line the term reads (its
 horizon rose from row 22 to rows 1-20 of 64), and the static scene got worse; on the
-unexplained regions (a third of them on moving objects) the static scene collapsed.
+unexplained regions (a third of them on moving objects) the static scene collapsed. With the
+line held at the camera motion's horizon (``contact_horizon="camera_motion"``) the term on the
+true objects no longer costs the static scene on average (seeds 0-2: 0.272 / 0.237 / 0.240 in
+all, moving pixels 0.255 / 0.280 / 0.243), but on the unexplained regions, or on those that a
+farther static point explains (``"unexplained_far"``), the static scene still collapsed (0.413,
+0.351; ``seq_nomasks`` 0.262).
 """
 from __future__ import annotations
 
