@@ -51,16 +51,13 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sfmnet_claims_probe import _share  # noqa: E402
 from sfmnet_contact_probe import training_batches  # noqa: E402
 
 THRESHOLDS = (0.5, 1.0, 1.5)
 MARGINS = (0.0, 0.1, 0.2)
 #: static flags are split by true depth (for the rule of losses.farther_static_pixels) from here on
 FAR_M = 40.0
-
-
-def _share(part: int, whole: int) -> str:
-    return f"{part / whole:.2f}" if whole else "-"
 
 
 def main(argv: list[str] | None = None) -> int:
