@@ -54,6 +54,28 @@ def ground_rows(height: int, frac: float = GROUND_ROWS_FRAC) -> int:
     return min(height, max(2, round(frac * height)))
 
 
+def _row_quantiles(disp: torch.Tensor, rows: int, quantile: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The points every ground fit goes through, without gradient: the ``quantile`` of each of the
+    lowest ``rows`` rows of ``disp`` (B, 1, H, W) over its W pixels (B, rows), and those rows'
+    indices (rows,), checked."""
+    _check_disp(disp)
+    h = disp.shape[2]
+    if not 2 <= rows <= h:
+        raise ValueError(f"need 2 <= rows <= {h} (the image's height), got {rows}")
+    if not 0.0 <= quantile <= 1.0:
+        raise ValueError(f"need 0 <= quantile <= 1, got {quantile!r}")
+    with torch.no_grad():
+        q = torch.quantile(disp.detach()[:, 0, h - rows:, :], quantile, dim=-1)
+        return q, torch.arange(h - rows, h, dtype=disp.dtype, device=disp.device)
+
+
+def _least_squares_line(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """(B, 2): the least-squares line (a, b) through the points (v, q) of each image."""
+    vc = v - v.mean()
+    slope = (q * vc).sum(dim=1) / (vc * vc).sum()
+    return torch.stack([slope, q.mean(dim=1) - slope * v.mean()], dim=1)
+
+
 def ground_line(disp: torch.Tensor, rows: int, quantile: float = GROUND_QUANTILE) -> torch.Tensor:
     """The ground's disparity line fitted to the image's lowest ``rows`` rows, without gradient.
 
@@ -62,18 +84,7 @@ def ground_line(disp: torch.Tensor, rows: int, quantile: float = GROUND_QUANTILE
     through those (row index v, pixel centres 0..H-1, quantile) points. Returns (B, 2): (a, b)
     per image, in the unit of ``disp`` per row and in that unit; g(v) <= 0 above the horizon.
     """
-    _check_disp(disp)
-    h = disp.shape[2]
-    if not 2 <= rows <= h:
-        raise ValueError(f"need 2 <= rows <= {h} (the image's height), got {rows}")
-    if not 0.0 <= quantile <= 1.0:
-        raise ValueError(f"need 0 <= quantile <= 1, got {quantile!r}")
-    with torch.no_grad():
-        q = torch.quantile(disp.detach()[:, 0, h - rows:, :], quantile, dim=-1)  # (B, rows)
-        v = torch.arange(h - rows, h, dtype=disp.dtype, device=disp.device)
-        vc = v - v.mean()
-        slope = (q * vc).sum(dim=1) / (vc * vc).sum()
-        return torch.stack([slope, q.mean(dim=1) - slope * v.mean()], dim=1)
+    return _least_squares_line(*_row_quantiles(disp, rows, quantile))
 
 
 #: a camera motion counts as moving along the ground (its focus of expansion on the horizon) only
@@ -122,16 +133,11 @@ def ground_line_through(disp: torch.Tensor, rows: int, horizon: torch.Tensor,
     ``horizon`` is NaN the free fit of :func:`ground_line` stands. Returns (B, 2): (a, b) with
     b = -a v_h, as :func:`ground_line` does.
     """
-    _check_disp(disp)
-    h = disp.shape[2]
-    if not 2 <= rows <= h:
-        raise ValueError(f"need 2 <= rows <= {h} (the image's height), got {rows}")
     if tuple(horizon.shape) != (disp.shape[0],):
         raise ValueError(f"horizon must be (B,) = ({disp.shape[0]},), got {tuple(horizon.shape)}")
-    free = ground_line(disp, rows, quantile)
+    q, v = _row_quantiles(disp, rows, quantile)  # the free fit's points, computed once for both lines
     with torch.no_grad():
-        q = torch.quantile(disp.detach()[:, 0, h - rows:, :], quantile, dim=-1)  # (B, rows)
-        v = torch.arange(h - rows, h, dtype=disp.dtype, device=disp.device)
+        free = _least_squares_line(q, v)
         vh = horizon.detach().to(disp.dtype).view(-1, 1)
         dv = v.view(1, -1) - torch.nan_to_num(vh)
         slope = (q * dv).sum(dim=1) / (dv * dv).sum(dim=1).clamp_min(1e-12)
