@@ -285,6 +285,15 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                                            "contact_horizon": "camera_motion", "weights": {"contact_prior": 0.1}}},
         "ground-truth moving-object masks in the loss; ground-contact prior 0.1 on them, its horizon at the "
         "predicted camera motion's"),
+    # the pixels whose best static explanation lies under the ground (losses.under_ground_static_pixels)
+    # dropped from the photometric term, and also as the contact prior's regions
+    "seq_nomasks_drop_under": _ablation("seq_nomasks", "auto-masking also drops pixels a static point under the ground "
+                                        "explains", auto_mask_under_ground=True),
+    "seq_nomasks_drop_under_contact": _ablation("seq_nomasks", "auto-masking also drops pixels a static point under the "
+                                                "ground explains; ground-contact prior 0.1 on them, its horizon at the "
+                                                "predicted camera motion's", auto_mask_under_ground=True,
+                                                weights={"contact_prior": 0.1}, contact_horizon="camera_motion",
+                                                contact_regions="under_ground"),
     # the motions compete per pixel instead of blending (SfMNetConfig.mask_competition), from the
     # step auto-masking starts at, the masks trained on the claims
     # (margin 0.05, before the object hypotheses detached the depth: at step 400 of seed 0 the objects

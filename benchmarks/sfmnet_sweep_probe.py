@@ -40,6 +40,14 @@ with the true depth too, the ceiling: 0.71 / 0.40 (0.59-0.73 / 0.34-0.51). So a 
 look-alike is a cue to the moving objects, but with the network's own motion and depth 62 % of
 what it flags is static.
 
+With ``--under-ground`` it also scores :func:`sfmbench.models.sfmnet.losses.under_ground_static_pixels`
+(the pixels flagged as above, log factor > 1, margin 0.2, whose best static depth moreover lies under
+the ground of their row: behind the ground a static point there would occlude) at parallax floors
+of 0, 0.5 and 1 px. Under the same checkpoint: 6 % of the pixels flagged, precision 0.63, recall 0.28
+(floor 0); 0.62 / 0.25 and 0.61 / 0.21 with the floors. The ground is the network's own, held at the
+focus of expansion of its camera motion. Most of those pixels auto-masking drops already: of the
+moving pixels that auto-masking against frame t+1 keeps (51 %), it flags 14 %.
+
     python benchmarks/sfmnet_sweep_probe.py --data-root runs/sfmnet_learning/data/kitti_raw \\
         --checkpoint runs/sfmnet_learning/checkpoints/sfmnet_seq_nomasks_<hash>/checkpoint.pt
 """
@@ -56,6 +64,8 @@ from sfmnet_contact_probe import training_batches  # noqa: E402
 
 THRESHOLDS = (0.5, 1.0, 1.5)
 MARGINS = (0.0, 0.1, 0.2)
+#: ``--under-ground``: the parallax floors (pixels per unit of log depth) it scores
+UNDER_GROUND_PARALLAX_PX = (0.0, 0.5, 1.0)
 #: static flags are split by true depth (for the rule of losses.farther_static_pixels) from here on
 FAR_M = 40.0
 
@@ -69,6 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--true-camera", action="store_true",
                     help="the true camera motion, the checkpoint's depth scaled to the true median")
     ap.add_argument("--true-depth", action="store_true", help="the true camera motion and the true depth")
+    ap.add_argument("--under-ground", action="store_true",
+                    help="also score losses.under_ground_static_pixels at several parallax floors")
     args = ap.parse_args(argv)
 
     import torch
@@ -88,6 +100,8 @@ def main(argv: list[str] | None = None) -> int:
     flagged = {(t, m): [0, 0] for t in THRESHOLDS for m in MARGINS}  # (flagged, flagged on moving)
     best_log = {"moving": [], "static": []}
     static_far = [0, 0, 0]  # static pixels >= FAR_M true depth: all, flagged by the report rule; static flagged
+    under = {px: [0, 0] for px in UNDER_GROUND_PARALLAX_PX} if args.under_ground else {}
+    kept_moving = [0, 0]  # moving pixels auto-masking (against t+1) keeps; of them flagged at floor 0
     for batch in training_batches(Path(args.data_root), cfg, args.drives):
         gt = batch["depth_t"]
         has = (gt > 0) & torch.isfinite(gt)
@@ -110,6 +124,9 @@ def main(argv: list[str] | None = None) -> int:
             camera = None if known else L.camera_only(motion, tuple(depth.shape[-2:]))
             lg, best, err1 = L.static_depth_sweep(depth, batch["image_t"], batch["image_t1"], batch["intr_n"], cfg,
                                                   camera, batch["cam1_from_cam0"] if known else None)
+            cam4 = batch["cam1_from_cam0"] if known else motion.cam1_from_cam0(cfg.pivot_mode)
+            flags = {px: L.under_ground_static_pixels(depth, batch["image_t"], batch["image_t1"], batch["intr_n"], cfg,
+                                                      cam4, camera, min_parallax_px=px) for px in under}
         valid = torch.isfinite(err1) & torch.isfinite(best)
         if known:
             valid &= has[:, 0]
@@ -120,6 +137,14 @@ def main(argv: list[str] | None = None) -> int:
         best_log["moving"].append(lg[moving])
         best_log["static"].append(lg[static])
         far = (gt[:, 0] >= FAR_M) & has[:, 0]
+        for px, count in under.items():
+            count[0] += int((flags[px] & valid).sum())
+            count[1] += int((flags[px] & moving).sum())
+        if under:
+            ident = L.photometric_error(batch["image_t"], batch["image_t1"], cfg.ssim, cfg.ssim_alpha)[:, 0]
+            kept = moving & (err1 < ident)
+            kept_moving[0] += int(kept.sum())
+            kept_moving[1] += int((kept & flags[0.0]).sum())
         for (t, m), count in flagged.items():
             f = valid & (lg > t) & (best < (1.0 - m) * err1)
             count[0] += int(f.sum())
@@ -142,6 +167,12 @@ def main(argv: list[str] | None = None) -> int:
     for (t, m), (f, fm) in flagged.items():
         print(f"log factor > {t:g}, margin {m:g}: flagged {_share(f, n_valid)} of the valid pixels, "
               f"precision {_share(fm, f)}, recall {_share(fm, n_moving)}")
+    for px, (f, fm) in under.items():
+        print(f"under the ground (losses.under_ground_static_pixels), parallax floor {px:g} px: flagged "
+              f"{_share(f, n_valid)}, precision {_share(fm, f)}, recall {_share(fm, n_moving)}")
+    if under:
+        print(f"auto-masking against frame t+1 keeps {_share(kept_moving[0], n_moving)} of the moving pixels; "
+              f"of those, floor 0 flags {_share(kept_moving[1], kept_moving[0])}")
     n_static = n_valid - n_moving
     print(f"static pixels at >= {FAR_M:g} m true depth: {_share(static_far[0], n_static)} of the static pixels, "
           f"{_share(static_far[1], static_far[2])} of those flagged at log factor > {report_rule[0]:g}, "

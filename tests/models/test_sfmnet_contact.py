@@ -9,7 +9,9 @@ import math
 import pytest
 import sfmbench_test_sfmnet as helpers
 import torch
+import torch.nn.functional as F
 
+from sfmbench.models.sfmnet import geometry as G
 from sfmbench.models.sfmnet import losses as L
 from sfmbench.models.sfmnet.config import make_config
 from sfmbench.models.sfmnet.contact import (
@@ -21,7 +23,12 @@ from sfmbench.models.sfmnet.contact import (
     unexplained_pixels,
 )
 from sfmbench.models.sfmnet.data import SequencePairs
-from sfmbench.models.sfmnet.ground import ground_line, ground_line_through, ground_rows, horizon_row
+from sfmbench.models.sfmnet.ground import (
+    ground_line,
+    ground_line_through,
+    ground_rows,
+    horizon_row,
+)
 from sfmbench.models.sfmnet.toy_scene import toy_street
 
 H, W = 32, 96  # the toy street's size (the loss term's test needs a multiple of 16 rows)
@@ -246,6 +253,14 @@ def test_refusals():
         make_config("cpu_small", "seq_nomasks", contact_regions="boxes")
     with pytest.raises(ValueError, match="contact_horizon must be one of"):
         make_config("cpu_small", "seq_nomasks", contact_horizon="sky")
+    # the under-ground sweep needs the temporal camera motion, auto-masking and the networks' resolution
+    for kw in ({"auto_mask_under_ground": True, "auto_mask": False},
+               {"auto_mask_under_ground": True, "photometric_upscale": 2},
+               {"contact_regions": "under_ground", "weights": {"contact_prior": 0.1}, "auto_mask": False}):
+        with pytest.raises(ValueError, match="sequence variant, auto_mask=True and photometric_upscale=1"):
+            make_config("cpu_small", "seq_nomasks", **kw)
+    with pytest.raises(ValueError, match="auto_mask_under_ground sweeps"):
+        make_config("cpu_small", "stereo", auto_mask_under_ground=True)
 
 
 def _toy_batch():
@@ -375,3 +390,100 @@ def test_the_loss_term_on_unexplained_pixels_that_a_farther_static_point_explain
     assert int((regions > 0).sum()) < int((connected_regions(unexplained) > 0).sum())
     assert abs(terms_far["contact_prior"] - float(contact_prior(1.0 / depth, regions))) < 1e-12
     assert abs(terms_all["contact_prior"] - float(contact_prior(1.0 / depth, connected_regions(unexplained)))) < 1e-12
+
+
+def test_a_static_scene_is_never_under_its_ground_and_what_moves_with_the_camera_is():
+    # the toy street under its true camera motion with its true depth: a static scene, (nearly)
+    # nothing stands behind its ground (18 pixels of 3072, near the horizon, where the ground
+    # moves a fraction of a pixel; with a parallax floor of 1 px one is left)
+    batch = _toy_batch()
+    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W)
+    args = (batch["image_t"], batch["image_t1"], batch["intr_n"], cfg)
+    known = batch["cam1_from_cam0"]
+    depth = batch["depth_t"]
+    static = L.under_ground_static_pixels(depth, *args, known)
+    assert float(static.double().mean()) < 0.01
+    floored = L.under_ground_static_pixels(depth, *args, known, min_parallax_px=1.0)
+    assert bool((floored <= static).all()) and int(floored.sum()) < int(static.sum())
+    # a patch e^1.25 times nearer than the truth: the sweep finds its true depth there, which
+    # farther_static_pixels flags, but which lies in front of the ground, so this does not where
+    # the ground has a pixel of parallax (inside the patch; at its lower edge the SSIM windows see
+    # both depths)
+    patch = depth.clone()
+    patch[..., 18:25, 20:40] *= math.exp(-1.25)
+    farther = L.farther_static_pixels(patch, *args, known_cam1_from_cam0=known)
+    assert float(farther[0, 18:23, 21:39].double().mean()) > 0.7
+    in_patch = L.under_ground_static_pixels(patch, *args, known, min_parallax_px=1.0)[0, 18:23, 21:39]
+    assert not bool(in_patch.any())
+    # a patch of the road that moves with the camera (frame t+1 shows it where frame t does): its
+    # best static explanation is the point at infinity, under the ground of its rows
+    lead = dict(batch)
+    source = batch["image_t1"].clone()
+    source[..., 20:28, 30:60] = batch["image_t"][..., 20:28, 30:60]
+    lead["image_t1"] = source
+    flagged = L.under_ground_static_pixels(depth, lead["image_t"], source, batch["intr_n"], cfg, known)
+    inside = torch.zeros(1, H, W, dtype=torch.bool)
+    inside[0, 21:27, 32:58] = True  # its inside (the SSIM windows at its border see both)
+    around = torch.ones(1, H, W, dtype=torch.bool)
+    around[0, 18:30, 28:62] = False  # away from the patch and the SSIM windows over its border
+    assert float(flagged[inside].double().mean()) > 0.8
+    assert float(flagged[around].double().mean()) < 0.01
+    assert flagged.shape == (1, H, W) and flagged.dtype == torch.bool
+
+    # in the loss: the contact prior's regions are those pixels' components
+    motion = helpers.camera_motion(known, H, W)
+    plain = make_config("cpu_small", "seq_nomasks", height=H, width=W, min_reprojection=False, multi_scale=False)
+    contact = dataclasses.replace(plain, contact_regions="under_ground",
+                                  weights=dataclasses.replace(plain.weights, contact_prior=1.0))
+    _, t_contact, _ = L.sfmnet_losses(contact, lead, [depth], motion, auto_mask=True)
+    regions = connected_regions(flagged)
+    assert int(regions.max()) >= 1
+    assert abs(t_contact["contact_prior"] - float(contact_prior(1.0 / depth, regions))) < 1e-12
+    _, t_early, _ = L.sfmnet_losses(contact, lead, [depth], motion, auto_mask=False)
+    assert t_early["contact_prior"] == 0.0  # before auto-masking starts there are no regions
+
+
+def test_auto_mask_under_ground_drops_the_flagged_pixels_at_every_scale(monkeypatch):
+    # the flags replaced by a known block (the lead patch above is auto-masked already: its warp is
+    # no better than standing still), to check the wiring: the input scale drops the block, the
+    # coarser scales every pixel that pools any of it
+    batch = _toy_batch()
+    depth = batch["depth_t"]
+    motion = helpers.camera_motion(batch["cam1_from_cam0"], H, W)
+    block = torch.zeros(1, H, W, dtype=torch.bool)
+    block[0, 20:27, 10:41] = True
+    monkeypatch.setattr(L, "under_ground_static_pixels", lambda *args, **kw: block)
+    plain = make_config("cpu_small", "seq_nomasks", height=H, width=W, min_reprojection=False, multi_scale=False)
+    drop = dataclasses.replace(plain, auto_mask_under_ground=True)
+    _, t_plain, _ = L.sfmnet_losses(plain, batch, [depth], motion, auto_mask=True)
+    _, t_drop, _ = L.sfmnet_losses(drop, batch, [depth], motion, auto_mask=True)
+    geo = L.pair_geometry(depth, batch["image_t1"], batch["intr_n"], plain, motion)
+    err = L.photometric_error(batch["image_t"], geo.warped, plain.ssim, plain.ssim_alpha)
+    ident = L.photometric_error(batch["image_t"], batch["image_t1"], plain.ssim, plain.ssim_alpha)
+    kept = geo.valid * (err < ident + L.AUTO_MASK_TIE_BREAK).to(err.dtype)
+    assert abs(t_plain["photometric"] - float(L.masked_mean(err, kept))) < 1e-12
+    expected = float(L.masked_mean(err, kept * (~block)[:, None].to(err.dtype)))
+    assert abs(t_drop["photometric"] - expected) < 1e-12 and abs(expected - float(t_plain["photometric"])) > 1e-4
+    # before auto-masking starts nothing is dropped
+    _, t_early, _ = L.sfmnet_losses(drop, batch, [depth], motion, auto_mask=False)
+    _, t_early_plain, _ = L.sfmnet_losses(plain, batch, [depth], motion, auto_mask=False)
+    assert t_early["photometric"] == t_early_plain["photometric"]
+    # at scale 1 (2 x 2 pooling) the block covers rows 10-13 and columns 5-20 of the 16 x 48 map
+    two = [F.avg_pool2d(depth, 2)]  # a depth map for scale 1
+    pooled = F.adaptive_max_pool2d(block[:, None].double(), (H // 2, W // 2))[:, 0] > 0
+    assert pooled[0].nonzero()[:, 0].unique().tolist() == [10, 11, 12, 13]
+    assert pooled[0].nonzero()[:, 1].unique().tolist() == list(range(5, 21))
+    multi = dataclasses.replace(drop, multi_scale=True, num_scales=2)
+    multi_plain = dataclasses.replace(plain, multi_scale=True, num_scales=2)
+    _, t_m, _ = L.sfmnet_losses(multi, batch, [depth, *two], motion, auto_mask=True)
+    _, t_mp, _ = L.sfmnet_losses(multi_plain, batch, [depth, *two], motion, auto_mask=True)
+    t1 = F.avg_pool2d(batch["image_t"], 2)
+    t11 = F.avg_pool2d(batch["image_t1"], 2)
+    intr1 = G.rescale_normalized_intrinsics(batch["intr_n"], (H, W), (H // 2, W // 2))
+    geo1 = L.pair_geometry(two[0], t11, intr1, plain, motion)
+    err1 = L.photometric_error(t1, geo1.warped, plain.ssim, plain.ssim_alpha)
+    ident1 = L.photometric_error(t1, t11, plain.ssim, plain.ssim_alpha)
+    kept1 = geo1.valid * (err1 < ident1 + L.AUTO_MASK_TIE_BREAK).to(err1.dtype)
+    scale1 = float(L.masked_mean(err1, kept1 * (~pooled)[:, None].to(err1.dtype)))
+    assert abs(t_m["photometric"] - (expected + scale1) / 2) < 1e-12
+    assert abs(t_m["photometric"] - t_mp["photometric"]) > 1e-4

@@ -1,6 +1,7 @@
 """The flat-ground bound (``ground_bound``): the ground line fitted to a rendered flat ground, the
 bound's value and gradient by hand, its scale invariance, the refusals, and the loss term; the
-horizon of a camera motion and the ground line held at it (``contact_horizon``)."""
+horizon of a camera motion and the ground line held at it (``contact_horizon``); which pixels lie
+under the ground (``under_ground``)."""
 from __future__ import annotations
 
 import dataclasses
@@ -21,6 +22,7 @@ from sfmbench.models.sfmnet.ground import (
     ground_line_through,
     ground_rows,
     horizon_row,
+    under_ground,
 )
 from sfmbench.models.sfmnet.toy_scene import toy_street
 
@@ -136,6 +138,50 @@ def test_the_ground_line_held_at_the_horizon():
         ground_line_through(disp, rows, torch.tensor([low, low]))
     with pytest.raises(ValueError, match="rows"):
         ground_line_through(disp, H + 1, torch.tensor([low]))
+
+
+def test_under_ground_flags_what_lies_beyond_the_ground_of_its_row_below_the_horizon():
+    disp = _ground_disparity()
+    rows = ground_rows(H)
+    line = ground_line(disp, rows)
+    horizon = float(-line[0, 1] / line[0, 0])
+    assert 13.8 < horizon < 14.0  # the rendered ground vanishes there
+    nan = torch.tensor([float("nan")], dtype=torch.float64)
+    # the ground itself and anything in front of it: nothing
+    assert not bool(under_ground(disp, line, nan).any())
+    assert not bool(under_ground(1.5 * disp, line, nan).any())
+    # within the margin (0.95 x the ground's disparity) nothing either; a patch at 0.8 x its row's
+    # ground disparity (1.25 x farther) in rows 26-28: flagged, and the far sky above the horizon
+    # (1e-6, above the line's negative values there) is not
+    assert not bool(under_ground(0.95 * disp, line, nan).any())
+    assert bool(under_ground(0.95 * disp, line, nan, margin=0.0)[:, 16:].all())
+    far = disp.clone()
+    far[0, 0, 26:29, 40:50] *= 0.8
+    far[0, 0, :10, :] = 1e-6
+    flagged = under_ground(far, line, nan)
+    expected = torch.zeros(1, H, W, dtype=torch.bool)
+    expected[0, 26:29, 40:50] = True
+    assert torch.equal(flagged, expected)
+    # rows within min_rows of the horizon do not count (a ray there meets the ground at any depth):
+    # a patch pushed away in rows 14-17 counts from row 16 on (> 13.9 + 2), or from 18 with 4
+    near_horizon = disp.clone()
+    near_horizon[0, 0, 14:18, 0:5] *= 0.5
+    got = under_ground(near_horizon, line, nan)
+    assert got[0, :, 0].nonzero().flatten().tolist() == [16, 17]
+    assert not bool(under_ground(near_horizon, line, nan, min_rows=4).any())
+    # a given horizon stands in for the line's own zero row (the held line of contact_horizon)
+    assert under_ground(near_horizon, line, torch.tensor([11.5], dtype=torch.float64))[0, :, 0] \
+        .nonzero().flatten().tolist() == [14, 15, 16, 17]
+    # a point at infinity (disparity 0) below the horizon is under the ground; shapes are checked
+    inf = disp.clone()
+    inf[0, 0, 30, 7] = 0.0
+    assert under_ground(inf, line, nan).nonzero().tolist() == [[0, 30, 7]]
+    with pytest.raises(ValueError, match=r"line \(B, 2\)"):
+        under_ground(disp, line[:, :1], nan)
+    with pytest.raises(ValueError, match=r"horizon \(B,\)"):
+        under_ground(disp, line, torch.tensor([1.0, 2.0]))
+    with pytest.raises(ValueError, match="margin"):
+        under_ground(disp, line, nan, margin=1.0)
 
 
 def test_the_bound_by_hand_and_its_gradient():

@@ -363,6 +363,21 @@ class SfMNetConfig:
     #: 0-2 against 0.262 / 0.271 / 0.276 (moving objects 0.370 / 0.460 / 0.386 against 0.400-0.402,
     #: the static scene worse in every seed: 0.247 / 0.271 / 0.262 against 0.237 / 0.249 / 0.254)
     auto_mask_margin: float = 0.0
+    #: auto-masking also drops the pixels whose best static explanation is impossible: a depth
+    #: sweep along the epipolar line under the camera motion alone puts them more than e times
+    #: beyond the network's depth and under the ground of their row
+    #: (:func:`~.losses.under_ground_static_pixels`, flags of the input scale pooled to the coarser
+    #: ones). Meant for the moving vehicles that the photometric term otherwise pushes away; the
+    #: static pixels it drops cost a little texture. Sequence variants, with ``auto_mask``. Offline
+    #: (benchmarks/sfmnet_sweep_probe.py --under-ground, the preset's seq_nomasks seed 0, 12 training
+    #: drives) it flags 6 % of the pixels, precision 0.63 on the moving objects, recall 0.28; but
+    #: most of those auto-masking drops already: of the moving pixels that auto-masking against
+    #: frame t+1 alone keeps (51 %) it drops 14 %.
+    #: Off in the presets: fully self-supervised seq_nomasks (1500 steps, seed 0) scored 0.277
+    #: against 0.262 (static 0.256 against 0.237, moving 0.379 against 0.402, log bias +0.20
+    #: against +0.26); with the contact prior on the same pixels (contact_regions="under_ground",
+    #: held horizon, weight 0.1) 0.288 (static 0.273, moving 0.335, bias +0.15)
+    auto_mask_under_ground: bool = False
     #: a trimmed photometric term: per image and scale, the fraction ``photometric_trim`` of the
     #: pixels left in the term (after min-reprojection and auto-masking) with the highest error
     #: drops out (:func:`~.losses.trimmed_mask`). On the built-in streets the moving vehicles'
@@ -450,7 +465,9 @@ class SfMNetConfig:
     #: standing still (those auto-masking drops), only while auto-masking is on; "unexplained_far" -
     #: those of them that a static point more than e times farther explains better (offline, under
     #: the preset's seq_nomasks seed 0: precision 0.62 on the moving objects, recall 0.16, against
-    #: 0.35 / 0.46 for "unexplained"; benchmarks/sfmnet_contact_probe.py --regions); "object_masks" -
+    #: 0.35 / 0.46 for "unexplained"; benchmarks/sfmnet_contact_probe.py --regions); "under_ground" -
+    #: components of the pixels ``auto_mask_under_ground`` drops (while auto-masking is on; with or
+    #: without that option; measured with it: there); "object_masks" -
     #: seq_masks' masks above 0.5 (with ``object_masks_gt`` the true moving objects: with them,
     #: 1500 steps, seed 0, weight 0.1, the moving pixels scored 0.275, log bias +0.04, against
     #: 0.370 / +0.25 without the term, but the static scene 0.283 against 0.245: 0.286 in all)
@@ -643,6 +660,13 @@ class SfMNetConfig:
         if self.weights.contact_prior and self.contact_regions.startswith("unexplained") and not self.auto_mask:
             raise ValueError(f"contact_regions={self.contact_regions!r} takes the pixels that auto-masking drops; "
                              "set auto_mask=True or contact_regions='object_masks'")
+        needs_sweep = [n for n, on in (("auto_mask_under_ground", self.auto_mask_under_ground),
+                                       ("contact_regions='under_ground'",
+                                        self.weights.contact_prior and self.contact_regions == "under_ground")) if on]
+        if needs_sweep and (self.variant is Variant.STEREO or not self.auto_mask or self.photometric_upscale > 1):
+            raise ValueError(f"{needs_sweep[0]} sweeps the depth under the temporal camera motion at the networks' "
+                             "resolution while auto-masking runs: it needs a sequence variant, auto_mask=True and "
+                             "photometric_upscale=1")
         if self.weights.contact_prior and self.contact_regions.startswith("unexplained") and self.photometric_upscale > 1:
             raise ValueError(f"contact_regions={self.contact_regions!r} labels the photometric error's pixels at the "
                              "networks' resolution; set photometric_upscale=1")

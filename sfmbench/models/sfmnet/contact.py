@@ -28,7 +28,9 @@ drops them: the photometric error under the predicted motion is at least the unw
 the photometric term's own evidence of independent motion or of no texture; ``"unexplained_far"``
 - the same pixels where, moreover, a static point more than e times farther than predicted
 explains frame t+1 better (:func:`~.losses.farther_static_pixels`: a moving object that two
-frames see as a far static point);
+frames see as a far static point); ``"under_ground"`` - components of the pixels whose farther
+static explanation would moreover lie under the ground of their own row
+(:func:`~.losses.under_ground_static_pixels`; no auto-mask test);
 ``"object_masks"`` - seq_masks' masks above 0.5 (with ``object_masks_gt`` the true moving
 objects: a diagnostic).
 
@@ -58,7 +60,7 @@ from .ground import GROUND_QUANTILE, GROUND_ROWS_FRAC, ground_line, ground_rows
 
 #: a region counts only with at least this many pixels (at the networks' resolution)
 CONTACT_MIN_PIXELS = 20
-CONTACT_REGIONS = ("unexplained", "unexplained_far", "object_masks")
+CONTACT_REGIONS = ("unexplained", "unexplained_far", "under_ground", "object_masks")
 #: where the ground line crosses the horizon (``SfMNetConfig.contact_horizon``)
 CONTACT_HORIZONS = ("fitted", "camera_motion")
 

@@ -145,6 +145,39 @@ def ground_line_through(disp: torch.Tensor, rows: int, horizon: torch.Tensor,
         return torch.where(torch.isfinite(vh), held, free)
 
 
+#: :func:`under_ground` looks only at rows at least this many below the horizon, where the
+#: ground's disparity is not yet near 0 (a ray near the horizon meets the ground at any depth)
+UNDER_GROUND_MIN_ROWS = 2
+
+
+def under_ground(disp: torch.Tensor, line: torch.Tensor, horizon: torch.Tensor,
+                 min_rows: float = UNDER_GROUND_MIN_ROWS, margin: float = GROUND_MARGIN) -> torch.Tensor:
+    """The pixels that lie under the ground of their own row, without gradient.
+
+    ``disp``: (B, 1, H, W) disparity (any unit, > 0 or +0 for a point at infinity); ``line``:
+    (B, 2) the ground line g(v) = a v + b of :func:`ground_line` or :func:`ground_line_through`,
+    in the unit of ``disp``; ``horizon``: (B,) its horizon row (NaN: the line's own zero row,
+    -b / a). Returns (B, H, W) bool: rows v more than ``min_rows`` below the horizon with g(v) > 0
+    and disp < (1 - margin) g(v), i.e. a point more than 1 / (1 - margin) times farther along its
+    ray than the ground it would have to stand on, which no static surface of a scene over flat
+    ground is (a static object seen in row v occludes the ground there, so it is nearer).
+    """
+    _check_disp(disp)
+    b, _, h, _ = disp.shape
+    if tuple(line.shape) != (b, 2) or tuple(horizon.shape) != (b,):
+        raise ValueError(f"need line (B, 2) and horizon (B,) for B = {b}, got {tuple(line.shape)} and "
+                         f"{tuple(horizon.shape)}")
+    if not 0.0 <= margin < 1.0:
+        raise ValueError(f"need 0 <= margin < 1, got {margin!r}")
+    with torch.no_grad():
+        line = line.detach().to(disp.dtype)
+        own = -line[:, 1] / torch.where(line[:, 0] != 0, line[:, 0], torch.ones_like(line[:, 0]))
+        hz = torch.where(torch.isfinite(horizon), horizon.detach().to(disp.dtype), own).view(b, 1, 1)
+        v = torch.arange(h, dtype=disp.dtype, device=disp.device).view(1, h, 1)
+        g = line[:, :1, None] * v + line[:, 1:, None]  # (B, H, 1)
+        return (v > hz + min_rows) & (g > 0) & (disp[:, 0] < (1.0 - margin) * g)
+
+
 def ground_disparity_fit(disp: torch.Tensor, rows: int, quantile: float = GROUND_QUANTILE) -> torch.Tensor:
     """The ground's disparity in the image's lowest ``rows`` rows, fitted, without gradient.
 

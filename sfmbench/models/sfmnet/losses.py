@@ -14,7 +14,13 @@ import torch.nn.functional as F
 from . import geometry as G
 from .config import SfMNetConfig, Variant
 from .contact import connected_regions, contact_prior, mask_regions, unexplained_pixels
-from .ground import ground_bound, ground_line_through, ground_rows, horizon_row
+from .ground import (
+    ground_bound,
+    ground_line_through,
+    ground_rows,
+    horizon_row,
+    under_ground,
+)
 
 SSIM_C1 = 0.01 ** 2
 SSIM_C2 = 0.03 ** 2
@@ -497,6 +503,13 @@ DEPTH_SWEEP_INFINITY = 1e4
 #: :func:`farther_static_pixels`: the best factor above e^this, its error below (1 - margin) x the depth's own
 FARTHER_STATIC_LOG = 1.0
 FARTHER_STATIC_MARGIN = 0.2
+#: :func:`under_ground_static_pixels` judges only pixels where a point at the ground's depth warps at
+#: least this many pixels per unit of log depth (:func:`warp_parallax`): about its displacement from
+#: the point at infinity, below which two frames cannot tell the ground from a point beyond it. 0:
+#: every pixel; floors of 0.5 / 1 px cost recall (0.25 / 0.21 against 0.28) and gained no precision
+#: (0.62 / 0.61 against 0.63; benchmarks/sfmnet_sweep_probe.py --under-ground, the preset's
+#: seq_nomasks seed 0): the lead vehicles sit near the focus of expansion too
+UNDER_GROUND_MIN_PARALLAX_PX = 0.0
 
 
 def static_depth_sweep(depth: torch.Tensor, target: torch.Tensor, source: torch.Tensor, intr_n: torch.Tensor,
@@ -528,8 +541,56 @@ def farther_static_pixels(depth: torch.Tensor, target: torch.Tensor, source: tor
     error below (1 - :data:`FARTHER_STATIC_MARGIN`) times the error at ``depth``: what a moving
     object that two frames see as a far static point looks like (benchmarks/sfmnet_sweep_probe.py:
     precision 0.38 on the moving objects of the built-in streets under a trained seq_nomasks)."""
-    best_log, best, at_depth = static_depth_sweep(depth, target, source, intr_n, cfg, camera, known_cam1_from_cam0)
+    return _farther(*static_depth_sweep(depth, target, source, intr_n, cfg, camera, known_cam1_from_cam0))
+
+
+def _farther(best_log: torch.Tensor, best: torch.Tensor, at_depth: torch.Tensor) -> torch.Tensor:
+    """:func:`farther_static_pixels`' rule on :func:`static_depth_sweep`'s three (B, h, w) maps."""
     return torch.isfinite(at_depth) & (best_log > FARTHER_STATIC_LOG) & (best < (1.0 - FARTHER_STATIC_MARGIN) * at_depth)
+
+
+def under_ground_static_pixels(depth: torch.Tensor, target: torch.Tensor, source: torch.Tensor,
+                               intr_n: torch.Tensor, cfg: SfMNetConfig, cam1_from_cam0: torch.Tensor,
+                               camera=None, min_parallax_px: float = UNDER_GROUND_MIN_PARALLAX_PX) -> torch.Tensor:
+    """(B, h, w) bool, no gradient: the pixels whose best static explanation is impossible.
+
+    The pixels of :func:`farther_static_pixels` (their best static depth along the epipolar
+    line, :func:`static_depth_sweep`, lies more than e^:data:`FARTHER_STATIC_LOG` times beyond
+    ``depth`` and explains frame t+1 better by :data:`FARTHER_STATIC_MARGIN`) where that depth
+    also lies under the ground of the pixel's row (:func:`~.ground.under_ground`, margin 0): the
+    network's own ground, :func:`~.ground.ground_line_through` of ``depth``'s disparity held at the
+    horizon of the camera motion (:func:`~.ground.horizon_row`). A static point there would stand
+    behind the ground it occludes, so the pixel moves (or its texture misleads the sweep). The
+    rule presumes a depth whose ground agrees with the camera motion (a trained network's road,
+    the best-seen part of a street); a depth uniformly too near for the motion puts the true
+    static scene beyond its ground, and the rule then flags static pixels. Only pixels where a point
+    at that ground's depth warps at least ``min_parallax_px`` per unit of log depth
+    (:func:`warp_parallax`) count: where it moves less, near the horizon, two frames cannot tell
+    the ground from a point beyond it.
+
+    ``depth``: (B, 1, h, w) metres; ``target`` / ``source``: (B, 3, h, w) frames t and t+1;
+    ``intr_n``: (B, 4); ``cam1_from_cam0``: (B, 4, 4) the camera motion of the pair (for the
+    horizon); ``camera``: the MotionOutput to warp with (None: ``cam1_from_cam0`` itself, a known
+    motion). Measured offline (benchmarks/sfmnet_sweep_probe.py --under-ground, the preset's
+    seq_nomasks seed 0, 12 training drives): precision 0.63 on the moving objects at recall 0.28,
+    against 0.38 / 0.35 for :func:`farther_static_pixels` alone.
+    """
+    best_log, best, at_depth = static_depth_sweep(depth, target, source, intr_n, cfg, camera,
+                                                  cam1_from_cam0 if camera is None else None)
+    h = depth.shape[2]
+    with torch.no_grad():
+        disp = 1.0 / depth.detach()
+        swept = disp / torch.exp(best_log).unsqueeze(1)  # the best static depth's disparity
+        horizon = horizon_row(cam1_from_cam0, intr_n, h)
+        line = ground_line_through(disp, ground_rows(h), horizon)
+        # margin 0: the swept depth is already more than e times the network's, on a grid of
+        # factors 1.28 apart; any point beyond the ground's depth counts
+        v = torch.arange(h, dtype=disp.dtype, device=disp.device).view(1, 1, h, 1)
+        ground = line[:, 0].view(-1, 1, 1, 1) * v + line[:, 1].view(-1, 1, 1, 1)  # (B, 1, h, 1)
+        ground_depth = (1.0 / ground.clamp_min(1.0 / DEPTH_SWEEP_INFINITY)).expand_as(depth)
+        seen = warp_parallax(ground_depth, intr_n, cfg, camera, cam1_from_cam0 if camera is None else None)[:, 0] \
+            >= min_parallax_px
+        return _farther(best_log, best, at_depth) & seen & under_ground(swept, line, horizon, margin=0.0)
 
 
 def camera_only(motion, hw: tuple[int, int]):
@@ -727,6 +788,13 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         if use_auto_mask:
             with torch.no_grad():
                 ident = identity_error(t_s, t1_s, cfg, tm1_s if with_prev else None, prev_ok if with_prev else None)
+                under_regions = bool(w.contact_prior) and cfg.contact_regions == "under_ground"
+                if s == 0 and (cfg.auto_mask_under_ground or under_regions):
+                    cam = camera_only(motion, tuple(d.shape[-2:])) if gt_next is None else None
+                    cam4 = gt_next if gt_next is not None else motion.cam1_from_cam0(cfg.pivot_mode)
+                    impossible0 = under_ground_static_pixels(d, t_s, t1_s, intr_s, cfg, cam4, cam)
+                    if under_regions:
+                        regions = connected_regions(impossible0)
                 if w.contact_prior and cfg.contact_regions in ("unexplained", "unexplained_far") and s == 0:
                     pixels = unexplained_pixels(err.detach(), ident, mask)
                     if cfg.contact_regions == "unexplained_far":
@@ -734,6 +802,10 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
                         pixels = pixels & farther_static_pixels(d, t_s, t1_s, intr_s, cfg, cam, gt_next)
                     regions = connected_regions(pixels)
                 mask = mask * (err.detach() < (1.0 - cfg.auto_mask_margin) * ident + AUTO_MASK_TIE_BREAK).to(mask.dtype)
+                if cfg.auto_mask_under_ground:  # the input scale's flags, pooled (any) to this scale
+                    drop = impossible0 if s == 0 else \
+                        F.adaptive_max_pool2d(impossible0[:, None].to(mask.dtype), tuple(mask.shape[-2:]))[:, 0] > 0
+                    mask = mask * (~drop)[:, None].to(mask.dtype)
         if cfg.photometric_trim:
             mask = trimmed_mask(err, mask, cfg.photometric_trim)
         photo.append(masked_mean(err, mask))
