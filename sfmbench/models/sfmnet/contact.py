@@ -49,7 +49,8 @@ line held at the camera motion's horizon (``contact_horizon="camera_motion"``) t
 true objects no longer costs the static scene on average (seeds 0-2: 0.272 / 0.237 / 0.240 in
 all, moving pixels 0.255 / 0.280 / 0.243), but on the unexplained regions, or on those that a
 farther static point explains (``"unexplained_far"``), the static scene still collapsed (0.413,
-0.351; ``seq_nomasks`` 0.262).
+0.351; ``seq_nomasks`` 0.262); on the ``"under_ground"`` regions (with those pixels also out of
+the photometric term) it held better but still lost: 0.288 (static 0.273, moving 0.335).
 """
 from __future__ import annotations
 
