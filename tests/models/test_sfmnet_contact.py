@@ -326,14 +326,19 @@ def test_the_loss_term_with_the_horizon_of_the_camera_motion():
     assert abs(terms_held["contact_prior"] - terms_free["contact_prior"]) > 1e-3
 
 
+def _toy_sweep():
+    """The toy street's pair, a seq_nomasks configuration, the sweep's image arguments, the true
+    camera motion and the true depth."""
+    batch = _toy_batch()
+    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W)
+    return batch, cfg, (batch["image_t"], batch["image_t1"], batch["intr_n"], cfg), batch["cam1_from_cam0"], \
+        batch["depth_t"]
+
+
 def test_the_depth_sweep_finds_the_true_depth_scale():
     # the toy street under its true camera motion: with the true depth the best static factor
     # is 1 (log 0) at most pixels, and with the depth e^2 times too near it is e^2
-    batch = _toy_batch()
-    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W)
-    args = (batch["image_t"], batch["image_t1"], batch["intr_n"], cfg)
-    known = batch["cam1_from_cam0"]
-    depth = batch["depth_t"]
+    batch, cfg, args, known, depth = _toy_sweep()
     best_log, best, at_depth = L.static_depth_sweep(depth, *args, known_cam1_from_cam0=known)
     assert best_log.shape == best.shape == at_depth.shape == (1, H, W)
     ok = torch.isfinite(at_depth)
@@ -396,11 +401,7 @@ def test_a_static_scene_is_never_under_its_ground_and_what_moves_with_the_camera
     # the toy street under its true camera motion with its true depth: a static scene, (nearly)
     # nothing stands behind its ground (18 pixels of 3072, near the horizon, where the ground
     # moves a fraction of a pixel; with a parallax floor of 1 px one is left)
-    batch = _toy_batch()
-    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W)
-    args = (batch["image_t"], batch["image_t1"], batch["intr_n"], cfg)
-    known = batch["cam1_from_cam0"]
-    depth = batch["depth_t"]
+    batch, cfg, args, known, depth = _toy_sweep()
     static = L.under_ground_static_pixels(depth, *args, known)
     assert float(static.double().mean()) < 0.01
     floored = L.under_ground_static_pixels(depth, *args, known, min_parallax_px=1.0)
