@@ -585,12 +585,14 @@ def under_ground_static_pixels(depth: torch.Tensor, target: torch.Tensor, source
         line = ground_line_through(disp, ground_rows(h), horizon)
         # margin 0: the swept depth is already more than e times the network's, on a grid of
         # factors 1.28 apart; any point beyond the ground's depth counts
+        flagged = _farther(best_log, best, at_depth) & under_ground(swept, line, horizon, margin=0.0)
+        if min_parallax_px <= 0.0:
+            return flagged
         v = torch.arange(h, dtype=disp.dtype, device=disp.device).view(1, 1, h, 1)
         ground = line[:, 0].view(-1, 1, 1, 1) * v + line[:, 1].view(-1, 1, 1, 1)  # (B, 1, h, 1)
         ground_depth = (1.0 / ground.clamp_min(1.0 / DEPTH_SWEEP_INFINITY)).expand_as(depth)
-        seen = warp_parallax(ground_depth, intr_n, cfg, camera, cam1_from_cam0 if camera is None else None)[:, 0] \
-            >= min_parallax_px
-        return _farther(best_log, best, at_depth) & seen & under_ground(swept, line, horizon, margin=0.0)
+        known = cam1_from_cam0 if camera is None else None
+        return flagged & (warp_parallax(ground_depth, intr_n, cfg, camera, known)[:, 0] >= min_parallax_px)
 
 
 def camera_only(motion, hw: tuple[int, int]):
