@@ -376,7 +376,8 @@ class SfMNetConfig:
     #: Off in the presets: fully self-supervised seq_nomasks (1500 steps, seed 0) scored 0.277
     #: against 0.262 (static 0.256 against 0.237, moving 0.379 against 0.402, log bias +0.20
     #: against +0.26); with the contact prior on the same pixels (contact_regions="under_ground",
-    #: held horizon, weight 0.1) 0.288 (static 0.273, moving 0.335, bias +0.15)
+    #: held horizon, weight 0.1), seeds 0 / 1 / 2: 0.288 / 0.329 / 0.318 against 0.262 / 0.271 /
+    #: 0.276 (static 0.273 / 0.311 / 0.301, moving 0.335 / 0.418 / 0.374 against 0.400-0.402)
     auto_mask_under_ground: bool = False
     #: a trimmed photometric term: per image and scale, the fraction ``photometric_trim`` of the
     #: pixels left in the term (after min-reprojection and auto-masking) with the highest error

@@ -50,7 +50,8 @@ true objects no longer costs the static scene on average (seeds 0-2: 0.272 / 0.2
 all, moving pixels 0.255 / 0.280 / 0.243), but on the unexplained regions, or on those that a
 farther static point explains (``"unexplained_far"``), the static scene still collapsed (0.413,
 0.351; ``seq_nomasks`` 0.262); on the ``"under_ground"`` regions (with those pixels also out of
-the photometric term) it held better but still lost: 0.288 (static 0.273, moving 0.335).
+the photometric term) it lost on every seed: 0.288 / 0.329 / 0.318 (static 0.273 / 0.311 / 0.301,
+moving 0.335 / 0.418 / 0.374; seq_nomasks 0.262 / 0.271 / 0.276).
 """
 from __future__ import annotations
 
