@@ -364,7 +364,8 @@ class SfMNetConfig:
     #: the static scene worse in every seed: 0.247 / 0.271 / 0.262 against 0.237 / 0.249 / 0.254)
     auto_mask_margin: float = 0.0
     #: auto-masking also drops the pixels whose best static explanation is impossible: a depth
-    #: sweep along the epipolar line under the camera motion alone puts them more than e times
+    #: sweep along the epipolar line to frame t+1 (with ``min_reprojection`` too: frame t-1 is not
+    #: swept) under the camera motion alone puts them more than e times
     #: beyond the network's depth and under the ground of their row
     #: (:func:`~.losses.under_ground_static_pixels`, flags of the input scale pooled to the coarser
     #: ones). Meant for the moving vehicles that the photometric term otherwise pushes away; the
