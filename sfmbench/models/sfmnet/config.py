@@ -374,11 +374,11 @@ class SfMNetConfig:
     #: drives) it flags 6 % of the pixels, precision 0.63 on the moving objects, recall 0.28; but
     #: most of those auto-masking drops already: of the moving pixels that auto-masking against
     #: frame t+1 alone keeps (51 %) it drops 14 %.
-    #: Off in the presets: fully self-supervised seq_nomasks (1500 steps, seed 0) scored 0.277
-    #: against 0.262 (static 0.256 against 0.237, moving 0.379 against 0.402, log bias +0.20
-    #: against +0.26); with the contact prior on the same pixels (contact_regions="under_ground",
-    #: held horizon, weight 0.1), seeds 0 / 1 / 2: 0.288 / 0.329 / 0.318 against 0.262 / 0.271 /
-    #: 0.276 (static 0.273 / 0.311 / 0.301, moving 0.335 / 0.418 / 0.374 against 0.400-0.402)
+    #: Off in the presets: fully self-supervised seq_nomasks (1500 steps, seeds 0 / 1 / 2) scored
+    #: 0.277 / 0.346 / 0.290 against 0.262 / 0.271 / 0.276 (static 0.256 / 0.326 / 0.266, moving
+    #: 0.379 / 0.451 / 0.418 against 0.400-0.402); with the contact prior on the same pixels
+    #: (contact_regions="under_ground", held horizon, weight 0.1) 0.288 / 0.329 / 0.318 (static
+    #: 0.273 / 0.311 / 0.301, moving 0.335 / 0.418 / 0.374)
     auto_mask_under_ground: bool = False
     #: a trimmed photometric term: per image and scale, the fraction ``photometric_trim`` of the
     #: pixels left in the term (after min-reprojection and auto-masking) with the highest error
