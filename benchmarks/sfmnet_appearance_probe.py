@@ -79,8 +79,9 @@ def flags_and_images(root: Path, model, cfg, drives: int):
             depth = depths[0]
             camera = L.camera_only(motion, tuple(depth.shape[-2:]))
             args = (depth, batch["image_t"], batch["image_t1"], batch["intr_n"], cfg)
-            flagged = L.under_ground_static_pixels(*args, motion.cam1_from_cam0(cfg.pivot_mode), camera)
-            best_log, _, at_depth = L.static_depth_sweep(*args, camera)
+            sweep = L.static_depth_sweep(*args, camera)
+            flagged = L.under_ground_static_pixels(*args, motion.cam1_from_cam0(cfg.pivot_mode), camera, sweep=sweep)
+            best_log, _, at_depth = sweep
         valid = torch.isfinite(at_depth)
         images.append(batch["image_t"])
         pos.append(flagged & valid)

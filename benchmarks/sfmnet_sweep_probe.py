@@ -126,7 +126,8 @@ def main(argv: list[str] | None = None) -> int:
                                                   camera, batch["cam1_from_cam0"] if known else None)
             cam4 = batch["cam1_from_cam0"] if known else motion.cam1_from_cam0(cfg.pivot_mode)
             flags = {px: L.under_ground_static_pixels(depth, batch["image_t"], batch["image_t1"], batch["intr_n"], cfg,
-                                                      cam4, camera, min_parallax_px=px) for px in under}
+                                                      cam4, camera, min_parallax_px=px, sweep=(lg, best, err1))
+                     for px in under}
         valid = torch.isfinite(err1) & torch.isfinite(best)
         if known:
             valid &= has[:, 0]

@@ -406,6 +406,12 @@ def test_a_static_scene_is_never_under_its_ground_and_what_moves_with_the_camera
     assert float(static.double().mean()) < 0.01
     floored = L.under_ground_static_pixels(depth, *args, known, min_parallax_px=1.0)
     assert bool((floored <= static).all()) and int(floored.sum()) < int(static.sum())
+    # a sweep the caller has already is used as it is: the same flags, and a different sweep changes them
+    sweep = L.static_depth_sweep(depth, *args, known_cam1_from_cam0=known)
+    assert torch.equal(L.under_ground_static_pixels(depth, *args, known, sweep=sweep), static)
+    at_infinity = (torch.full_like(sweep[0], math.log(L.DEPTH_SWEEP_INFINITY)), sweep[1] * 0.0, sweep[2])
+    everywhere = L.under_ground_static_pixels(depth, *args, known, sweep=at_infinity)
+    assert int(everywhere.sum()) > 10 * int(static.sum())
     # a patch e^1.25 times nearer than the truth: the sweep finds its true depth there, which
     # farther_static_pixels flags, but which lies in front of the ground, so this does not where
     # the ground has a pixel of parallax (inside the patch; at its lower edge the SSIM windows see

@@ -551,7 +551,8 @@ def _farther(best_log: torch.Tensor, best: torch.Tensor, at_depth: torch.Tensor)
 
 def under_ground_static_pixels(depth: torch.Tensor, target: torch.Tensor, source: torch.Tensor,
                                intr_n: torch.Tensor, cfg: SfMNetConfig, cam1_from_cam0: torch.Tensor,
-                               camera=None, min_parallax_px: float = UNDER_GROUND_MIN_PARALLAX_PX) -> torch.Tensor:
+                               camera=None, min_parallax_px: float = UNDER_GROUND_MIN_PARALLAX_PX,
+                               sweep: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
     """(B, h, w) bool, no gradient: the pixels whose best static explanation is impossible.
 
     The pixels of :func:`farther_static_pixels` (their best static depth along the epipolar
@@ -571,12 +572,15 @@ def under_ground_static_pixels(depth: torch.Tensor, target: torch.Tensor, source
     ``depth``: (B, 1, h, w) metres; ``target`` / ``source``: (B, 3, h, w) frames t and t+1;
     ``intr_n``: (B, 4); ``cam1_from_cam0``: (B, 4, 4) the camera motion of the pair (for the
     horizon); ``camera``: the MotionOutput to warp with (None: ``cam1_from_cam0`` itself, a known
-    motion). Measured offline (benchmarks/sfmnet_sweep_probe.py --under-ground, the preset's
-    seq_nomasks seed 0, 12 training drives): precision 0.63 on the moving objects at recall 0.28,
-    against 0.38 / 0.35 for :func:`farther_static_pixels` alone.
+    motion); ``sweep``: :func:`static_depth_sweep`'s result for these same arguments, when the
+    caller has it already (it is the costly part: a warp per depth factor). Measured offline
+    (benchmarks/sfmnet_sweep_probe.py --under-ground, the preset's seq_nomasks seed 0, 12
+    training drives): precision 0.63 on the moving objects at recall 0.28, against 0.38 / 0.35
+    for :func:`farther_static_pixels` alone.
     """
-    best_log, best, at_depth = static_depth_sweep(depth, target, source, intr_n, cfg, camera,
-                                                  cam1_from_cam0 if camera is None else None)
+    known = cam1_from_cam0 if camera is None else None
+    best_log, best, at_depth = sweep if sweep is not None else \
+        static_depth_sweep(depth, target, source, intr_n, cfg, camera, known)
     h = depth.shape[2]
     with torch.no_grad():
         disp = 1.0 / depth.detach()
@@ -591,7 +595,6 @@ def under_ground_static_pixels(depth: torch.Tensor, target: torch.Tensor, source
         v = torch.arange(h, dtype=disp.dtype, device=disp.device).view(1, 1, h, 1)
         ground = line[:, 0].view(-1, 1, 1, 1) * v + line[:, 1].view(-1, 1, 1, 1)  # (B, 1, h, 1)
         ground_depth = (1.0 / ground.clamp_min(1.0 / DEPTH_SWEEP_INFINITY)).expand_as(depth)
-        known = cam1_from_cam0 if camera is None else None
         return flagged & (warp_parallax(ground_depth, intr_n, cfg, camera, known)[:, 0] >= min_parallax_px)
 
 
