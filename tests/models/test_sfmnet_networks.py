@@ -6,7 +6,7 @@ import torch
 
 from sfmbench.models.sfmnet import geometry as G
 from sfmbench.models.sfmnet.config import (DepthHead, config_from_dict, config_to_dict, make_config)
-from sfmbench.models.sfmnet.networks import DepthOutput, MotionNet, SfMNet, StructureNet
+from sfmbench.models.sfmnet.networks import DepthOutput, MotionNet, SfMNet, StructureNet, normalized_depth
 
 H, W = 32, 96
 
@@ -228,6 +228,54 @@ def test_normalized_disparity_fixes_the_mean_disparity_at_every_scale():
     for d in depths:
         assert float(d.std()) > 0.0
         torch.testing.assert_close((1.0 / d).mean(dim=(1, 2, 3)), torch.full((3,), 1.0 / cfg.init_depth_m))
+
+
+@pytest.mark.parametrize("statistic, depth, expected", [
+    # mean disparity (1 + 1/4) / 2 = 0.625 -> x 0.625 x 10
+    ("mean_disparity", [1.0, 4.0], [6.25, 25.0]),
+    # geometric mean 2 -> x 10 / 2
+    ("mean_log_depth", [1.0, 4.0], [5.0, 20.0]),
+    # median 2 of (1, 2, 8) -> x 10 / 2; the 8 m pixel does not move the scale
+    ("median_log_depth", [1.0, 2.0, 8.0], [5.0, 10.0, 40.0]),
+])
+def test_normalized_depth_by_hand(statistic, depth, expected):
+    d = torch.tensor(depth).view(1, 1, 1, -1)
+    out = normalized_depth(d, statistic, 10.0)
+    torch.testing.assert_close(out, torch.tensor(expected).view(1, 1, 1, -1))
+    # a map and any multiple of it normalise to the same depth (depth is up to scale)
+    torch.testing.assert_close(normalized_depth(3.7 * d, statistic, 10.0), out)
+
+
+def test_normalized_depth_is_per_map_and_checks_its_input():
+    d = torch.stack([torch.tensor([[1.0, 4.0]]), torch.tensor([[30.0, 30.0]])])[:, None]  # (2, 1, 1, 2)
+    out = normalized_depth(d, "mean_log_depth", 10.0)
+    torch.testing.assert_close(out[1], torch.full((1, 1, 2), 10.0))  # the second map alone sets its scale
+    torch.testing.assert_close(torch.log(out).mean(dim=(1, 2, 3)), torch.full((2,), torch.log(torch.tensor(10.0)).item()))
+    with pytest.raises(ValueError, match="normalize_statistic"):
+        normalized_depth(d, "mean_depth", 10.0)
+    with pytest.raises(ValueError, match=r"\(B, 1, h, w\)"):
+        normalized_depth(d[:, 0], "mean_log_depth", 10.0)
+    with pytest.raises(ValueError, match="normalize_statistic must be one of"):
+        make_config("cpu_small", "seq_nomasks", normalize_statistic="mean_depth")
+
+
+def test_normalized_log_depth_gradient():
+    d = (torch.rand(2, 1, 3, 4, dtype=torch.float64) * 20 + 0.5).requires_grad_()
+    assert torch.autograd.gradcheck(lambda x: normalized_depth(x, "mean_log_depth", 10.0), (d,))
+    assert torch.autograd.gradcheck(lambda x: normalized_depth(x, "mean_disparity", 10.0), (d,))
+
+
+def test_structure_net_uses_the_configured_statistic():
+    torch.manual_seed(0)
+    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, normalize_statistic="mean_log_depth")
+    assert cfg.normalize_disparity  # the preset's switch; the statistic is what it holds fixed
+    net = StructureNet(cfg)
+    with torch.no_grad():
+        for p in net.heads.parameters():
+            p.normal_(0.0, 0.5)
+        depths = net(torch.rand(3, 3, H, W))
+    for d in depths:
+        torch.testing.assert_close(torch.log(d).mean(dim=(1, 2, 3)), torch.full((3,), float(torch.log(torch.tensor(10.0)))))
 
 
 def test_structure_coords_feed_the_row_as_a_fourth_channel():

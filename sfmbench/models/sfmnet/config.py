@@ -47,6 +47,7 @@ POSE_NETS = ("unet_fc", "conv_encoder", "corr_encoder")
 #: torch's padding modes for the structure net's 3x3 convolutions
 PADDINGS = ("zeros", "reflect", "replicate")
 OBJECT_MOTION_HEADS = ("global", "mask_pooled", "dense_translation")
+NORMALIZE_STATISTICS = ("mean_disparity", "mean_log_depth", "median_log_depth")
 OBJECT_MOTION_FRAMES = ("scene", "camera")
 
 
@@ -156,6 +157,16 @@ class SfMNetConfig:
     #: 0.48); with it, seeds 0 / 1 / 2 scored 0.262 / 0.271 / 0.276 against 0.393 / 0.407 /
     #: 0.369 (SI log RMSE), slope 0.76 on seed 0
     normalize_disparity: bool = False
+    #: what ``normalize_disparity`` holds fixed in each map: "mean_disparity" - its mean
+    #: disparity at 1 / init_depth_m (the presets); "mean_log_depth" - its mean log depth at
+    #: log(init_depth_m) (the geometric mean of depth at init_depth_m), which a near object of
+    #: large disparity moves less; "median_log_depth" - its median log depth there. Measured on
+    #: the built-in streets (fully self-supervised seq_nomasks, 1500 steps, against the preset's
+    #: 0.262 / 0.271): "mean_log_depth" 0.278 / 0.280 on seeds 0 / 1 (static 0.254 / 0.263, moving
+    #: 0.427 / 0.375), "median_log_depth" 0.311 on seed 0 (static 0.293); the near pixels
+    #: (0-3 m) came out as far with every statistic (log bias +0.94 to +1.03 against the preset's
+    #: +0.97 / +1.00)
+    normalize_statistic: str = "mean_disparity"
     #: give the structure network the image row as a fourth input channel (-1 at the top, 1 at
     #: the bottom; CoordConv, Liu et al. 2018): a monocular depth network leans on the vertical
     #: position (van Dijk & de Croon 2019); the channel is meant to let it learn "lower is
@@ -572,6 +583,8 @@ class SfMNetConfig:
             raise ValueError(f"pose_net must be one of {POSE_NETS}, got {self.pose_net!r}")
         if not self.pose_widths or not self.corr_pose_widths:
             raise ValueError("pose_widths and corr_pose_widths must name at least one layer")
+        if self.normalize_statistic not in NORMALIZE_STATISTICS:
+            raise ValueError(f"normalize_statistic must be one of {NORMALIZE_STATISTICS}, got {self.normalize_statistic!r}")
         if self.object_motion_head not in OBJECT_MOTION_HEADS:
             raise ValueError(f"object_motion_head must be one of {OBJECT_MOTION_HEADS}, got {self.object_motion_head!r}")
         if self.object_motion_head != "global" and self.variant is not Variant.SEQ_MASKS:

@@ -26,6 +26,8 @@ image, t_k(x) = the global head's t_k + a per-pixel residual from those features
 """
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 
 import torch
@@ -123,6 +125,26 @@ class DepthOutput(nn.Module):
         return (F.relu(z) + 1.0).clamp(max=self.max_depth)
 
 
+def normalized_depth(depth: torch.Tensor, statistic: str, init_depth_m: float) -> torch.Tensor:
+    """``depth`` (B, 1, h, w) metres rescaled per map so that ``statistic`` of it is fixed
+    (``SfMNetConfig.normalize_statistic``): "mean_disparity" - mean of 1 / depth at
+    1 / ``init_depth_m``; "mean_log_depth" - mean of log depth at log ``init_depth_m``;
+    "median_log_depth" - its median there (the gradient passes through the median pixel).
+    Depth must be positive; the result has the input's shape."""
+    if depth.ndim != 4 or depth.shape[1] != 1:
+        raise ValueError(f"depth must be (B, 1, h, w), got {tuple(depth.shape)}")
+    if statistic == "mean_disparity":
+        return depth * (1.0 / depth).mean(dim=(2, 3), keepdim=True) * init_depth_m
+    log_d = torch.log(depth)
+    if statistic == "mean_log_depth":
+        centre = log_d.mean(dim=(2, 3), keepdim=True)
+    elif statistic == "median_log_depth":
+        centre = log_d.flatten(1).median(dim=1).values.view(-1, 1, 1, 1)
+    else:
+        raise ValueError(f"unknown normalize_statistic {statistic!r}")
+    return torch.exp(log_d - centre + math.log(init_depth_m))
+
+
 class StructureNet(nn.Module):
     """Image (B, 3, H, W) in [0, 1] -> list of depths, scale s: (B, 1, H/2^s, W/2^s) metres."""
 
@@ -132,6 +154,7 @@ class StructureNet(nn.Module):
         self.trunk = UNet(4 if self.coords else 3, cfg.structure_widths, norm=True, padding=cfg.structure_padding)
         self.heads = nn.ModuleList(DepthOutput(cfg.structure_widths[s], cfg) for s in range(cfg.scales))
         self.normalize = cfg.normalize_disparity
+        self.normalize_statistic = cfg.normalize_statistic
         self.init_depth = cfg.init_depth_m
         self.flip_average = cfg.test_flip_average
 
@@ -144,8 +167,7 @@ class StructureNet(nn.Module):
         _, feats = self.trunk(x)
         depths = [head(feats[s]) for s, head in enumerate(self.heads)]
         if self.normalize:
-            # mean disparity of every map fixed at 1 / init_depth_m (see SfMNetConfig)
-            depths = [d * (1.0 / d).mean(dim=(2, 3), keepdim=True) * self.init_depth for d in depths]
+            depths = [normalized_depth(d, self.normalize_statistic, self.init_depth) for d in depths]
         return depths
 
     def test_depth(self, image: torch.Tensor) -> torch.Tensor:
