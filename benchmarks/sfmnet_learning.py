@@ -130,6 +130,8 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                                           normalize_statistic="mean_log_depth"),
     "seq_nomasks_norm_median": _ablation("seq_nomasks", "each depth map's median log depth fixed (not its mean disparity)",
                                          normalize_statistic="median_log_depth"),
+    "seq_nomasks_gtdrop": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "moving_pixels_gt_dropped": True}},
+                           "true moving pixels out of the photometric term (diagnostic)"),
     "seq_nomasks_lr_x2": _ablation("seq_nomasks", "learning rate 2e-3", lr=2e-3),
     "seq_nomasks_lr_x05": _ablation("seq_nomasks", "learning rate 5e-4", lr=5e-4),
     "seq_nomasks_smooth_x03": _ablation("seq_nomasks", "disparity smoothness 3e-4", weights={"smooth_disp_edge": 3e-4}),
@@ -709,7 +711,7 @@ def main(argv: list[str] | None = None) -> int:
                 if "warm_start" in cfg:
                     cfg["warm_start_steps"] = args.steps
             train_set = train_stereo if name.startswith("stereo") else train_seq
-            if config.get("overrides", {}).get("object_masks_gt"):
+            if any(config.get("overrides", {}).get(k) for k in ("object_masks_gt", "moving_pixels_gt_dropped")):
                 train_set = with_moving_instances(train_set, root)
             run_method(f"sfmnet_{name}", model_name, cfg, uses, train_set, seed)
 

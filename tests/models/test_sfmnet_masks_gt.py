@@ -125,3 +125,66 @@ def test_configuration_refusals_and_a_short_run_that_names_the_supervision(stree
         train(cfg, [street], tmp_path / "none", seed=0, steps=1, progress=False)
     method = SfMNetSeqMasks(overrides={"object_masks_gt": True})
     assert method.supervision == frozenset({Supervision.MASKS})
+
+
+def test_moving_pixels_gt_dropped_leaves_the_photometric_term_at_every_scale(street):
+    """The ``moving_pixels_gt_dropped`` diagnostic: the true moving pixels of frame t (a known
+    block here) leave the photometric term; the coarser scale drops each pixel that pools any."""
+    import dataclasses
+
+    import torch.nn.functional as F
+
+    from sfmbench.models.sfmnet import geometry as G
+
+    sample = SequencePairs([_with_instances(street)], H, W, masks_k=1)[0]
+    batch = {k: v.unsqueeze(0).double() for k, v in sample.items()}
+    assert float(batch["masks_t"].sum()) == 12 * 30 + 4 * 10  # both instances in the one channel
+    depth = batch["depth_t"]
+    motion = helpers.camera_motion(batch["cam1_from_cam0"], H, W)
+    plain = make_config("cpu_small", "seq_nomasks", height=H, width=W, min_reprojection=False, multi_scale=False)
+    drop = dataclasses.replace(plain, moving_pixels_gt_dropped=True)
+    _, t_plain, _ = L.sfmnet_losses(plain, batch, [depth], motion, auto_mask=False)
+    _, t_drop, _ = L.sfmnet_losses(drop, batch, [depth], motion, auto_mask=False)
+    geo = L.pair_geometry(depth, batch["image_t1"], batch["intr_n"], plain, motion)
+    err = L.photometric_error(batch["image_t"], geo.warped, plain.ssim, plain.ssim_alpha)
+    static = 1.0 - batch["masks_t"]
+    assert abs(t_plain["photometric"] - float(L.masked_mean(err, geo.valid))) < 1e-12
+    expected = float(L.masked_mean(err, geo.valid * static))
+    assert abs(t_drop["photometric"] - expected) < 1e-12 and abs(expected - t_plain["photometric"]) > 1e-5
+    # with auto-masking too, both masks apply
+    ident = L.photometric_error(batch["image_t"], batch["image_t1"], plain.ssim, plain.ssim_alpha)
+    kept = geo.valid * (err < ident + L.AUTO_MASK_TIE_BREAK).to(err.dtype)
+    _, t_auto, _ = L.sfmnet_losses(drop, batch, [depth], motion, auto_mask=True)
+    assert abs(t_auto["photometric"] - float(L.masked_mean(err, kept * static))) < 1e-12
+    # scale 1: a 2 x 2 pixel is dropped where any of its four pixels moves (rows 1-2 of instance 9: 2..5 -> 1..2)
+    pooled = L.moving_gt_at(batch, (H // 2, W // 2))
+    assert pooled.shape == (1, 1, H // 2, W // 2) and float(pooled.sum()) == 6 * 15 + 2 * 5
+    two = [F.avg_pool2d(depth, 2)]
+    multi = dataclasses.replace(drop, multi_scale=True, num_scales=2)
+    _, t_m, _ = L.sfmnet_losses(multi, batch, [depth, *two], motion, auto_mask=False)
+    t1, t11 = F.avg_pool2d(batch["image_t"], 2), F.avg_pool2d(batch["image_t1"], 2)
+    intr1 = G.rescale_normalized_intrinsics(batch["intr_n"], (H, W), (H // 2, W // 2))
+    geo1 = L.pair_geometry(two[0], t11, intr1, plain, motion)
+    err1 = L.photometric_error(t1, geo1.warped, plain.ssim, plain.ssim_alpha)
+    scale1 = float(L.masked_mean(err1, geo1.valid * (1.0 - pooled)))
+    assert abs(t_m["photometric"] - (expected + scale1) / 2) < 1e-12
+    # refusals: a batch without masks, a stereo configuration
+    with pytest.raises(ValueError, match="masks_t"):
+        L.sfmnet_losses(drop, {k: v for k, v in batch.items() if k != "masks_t"}, [depth], motion)
+    with pytest.raises(ValueError, match="moving_pixels_gt_dropped"):
+        make_config("cpu_small", "stereo", moving_pixels_gt_dropped=True)
+
+
+def test_moving_pixels_gt_dropped_trains_on_frames_with_instances_and_names_the_supervision(street, tmp_path):
+    from sfmbench.models.sfmnet.method import SfMNetSeqNoMasks
+    from sfmbench.models.sfmnet.train import read_checkpoint, train
+    from sfmbench.types import Supervision
+
+    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, moving_pixels_gt_dropped=True, batch_size=2)
+    ckpt = read_checkpoint(train(cfg, [_with_instances(street)], tmp_path / "drop", seed=0, steps=2, progress=False))
+    assert '"moving_pixels_gt_dropped": true' in ckpt["config_json"]
+    assert all(np.isfinite(v) for v in ckpt["history"]["photometric"])
+    with pytest.raises(DatasetError, match="moving_pixels_gt_dropped"):
+        train(cfg, [street], tmp_path / "none", seed=0, steps=1, progress=False)
+    assert SfMNetSeqNoMasks(overrides={"moving_pixels_gt_dropped": True}).supervision == frozenset({Supervision.MASKS})
+    assert SfMNetSeqNoMasks().supervision == frozenset({Supervision.NONE})

@@ -463,6 +463,19 @@ class SfMNetConfig:
     #: still too far (log bias +0.25 / +0.32 / +0.32): a freely moving object's depth scale is
     #: not observable from two frames
     object_masks_gt: bool = False
+    #: a diagnostic, not a self-supervised recipe: the true moving-object pixels of frame t (its
+    #: ``instance_mask``, the batch's ``masks_t``) leave the photometric term of both sources at
+    #: every scale (a coarser scale drops each pixel that pools any of them), so no wrong static
+    #: explanation reaches their depth and it comes from the rest of the image alone (smoothness,
+    #: and what the network generalises from the parked vehicles). It answers whether finding the
+    #: moving pixels and dropping them, without a prior on their depth, would be enough. It is
+    #: supervision (the method names Supervision.MASKS); every training frame t needs an instance
+    #: mask. Measured on the built-in streets (fully self-supervised seq_nomasks, 1500 steps, seeds
+    #: 0 / 1): 0.329 / 0.319 against the preset's 0.262 / 0.271, static 0.304 / 0.294 against 0.237 /
+    #: 0.249, moving 0.471 / 0.471 against 0.402 / 0.400 (log bias +0.34 / +0.36 against +0.26):
+    #: with no photometric signal at all the vehicles come out farther still, and the static scene
+    #: loses too
+    moving_pixels_gt_dropped: bool = False
     #: ``min_reprojection``'s t-1 source: False - the motion net runs on (t-1, t) in time order
     #: and the inverse of its camera motion warps frame t-1 (no object motions: its masks sit
     #: on frame t-1's pixels); True - it runs on (t, t-1), so its masks sit on frame t's pixels
@@ -687,6 +700,8 @@ class SfMNetConfig:
                              "networks' resolution; set photometric_upscale=1")
         if self.weights.contact_prior and self.contact_regions == "object_masks" and self.variant is not Variant.SEQ_MASKS:
             raise ValueError(f"contact_regions='object_masks' takes seq_masks' masks; variant {self.variant.value} has none")
+        if self.moving_pixels_gt_dropped and self.variant is Variant.STEREO:
+            raise ValueError("moving_pixels_gt_dropped applies to the sequence variants (a stereo pair sees no motion)")
         if self.object_masks_gt and self.variant is not Variant.SEQ_MASKS:
             raise ValueError(f"object_masks_gt replaces seq_masks' predicted masks; variant {self.variant.value} has none")
         if self.camera_motion_gt and self.weights.egomotion_sup:

@@ -236,8 +236,9 @@ class SequencePairs(_PairDataset):
                         from ...errors import DatasetError
 
                         raise DatasetError(f"{seq.name}: frame {f0.name} has no instance mask, which object_masks_gt "
-                                           "needs for every frame t of a training pair (the built-in data keep them "
-                                           "in <root>/sfmbench_gt/<sequence>/<frame>.npz, key instance_mask)")
+                                           "and moving_pixels_gt_dropped need for every frame t of a training pair "
+                                           "(the built-in data keep them in <root>/sfmbench_gt/<sequence>/<frame>.npz, "
+                                           "key instance_mask)")
                     masks = instance_channels(f0.instance_mask, masks_k, width, height)
                 self._add(f0.image, f1.image, intr_n, relative_pose(f0, f1), f0.depth, f0.flow, right, prev, masks)
 

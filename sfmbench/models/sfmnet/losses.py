@@ -653,6 +653,20 @@ def _ground_truth_cameras(cfg: SfMNetConfig, batch: dict) -> tuple[torch.Tensor,
     return batch["cam1_from_cam0"], batch["tm1_from_t"]
 
 
+def moving_gt_at(batch: dict, hw: tuple[int, int]) -> torch.Tensor:
+    """(B, 1, h, w) {0, 1}: the batch's true moving-object masks ``masks_t`` (B, K, H, W) merged
+    over K and pooled to ``hw`` by maximum (a pixel of ``hw`` is moving where any pixel it pools
+    is: ``moving_pixels_gt_dropped``)."""
+    if "masks_t" not in batch:
+        raise ValueError("moving_pixels_gt_dropped needs the true moving-object masks masks_t in the batch "
+                         "(a dataset built with masks_k >= 1 from frames with an instance_mask)")
+    m = batch["masks_t"]
+    if m.ndim != 4:
+        raise ValueError(f"masks_t must be (B, K, H, W), got {tuple(m.shape)}")
+    merged = m.amax(dim=1, keepdim=True)
+    return merged if tuple(merged.shape[-2:]) == tuple(hw) else F.adaptive_max_pool2d(merged, hw)
+
+
 def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], motion, depths_t1=None, motion_prev=None,
                   auto_mask: bool | None = None, competition: bool | None = None
                   ) -> tuple[torch.Tensor, dict[str, float], ScaleResult]:
@@ -701,6 +715,9 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     resolution; the returned geometry is then the upsampled one's. With
     ``cfg.multi_scale_full_res`` every scale's photometric terms warp the finest images with that
     scale's depth upsampled to them (by u 2^s).
+
+    ``cfg.moving_pixels_gt_dropped`` (a diagnostic) drops the batch's true moving pixels
+    (:func:`moving_gt_at`) from the photometric term of every scale, after auto-masking.
 
     ``cfg.photometric_trim`` drops each image's highest-error pixels from the photometric term of
     every scale, after min-reprojection and auto-masking (:func:`trimmed_mask`).
@@ -811,6 +828,8 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
                     drop = impossible0 if s == 0 else \
                         F.adaptive_max_pool2d(impossible0[:, None].to(mask.dtype), tuple(mask.shape[-2:]))[:, 0] > 0
                     mask = mask * (~drop)[:, None].to(mask.dtype)
+        if cfg.moving_pixels_gt_dropped:  # a diagnostic: the true moving pixels of frame t, pooled (any)
+            mask = mask * (moving_gt_at(batch, tuple(mask.shape[-2:])) == 0).to(mask.dtype)
         if cfg.photometric_trim:
             mask = trimmed_mask(err, mask, cfg.photometric_trim)
         photo.append(masked_mean(err, mask))

@@ -126,7 +126,7 @@ class _SfMNetMethod(Method):
             if self.net_config.camera_motion_gt:
                 self.supervision = (self.supervision - {Supervision.NONE}) | {Supervision.EGOMOTION}
             # so are the ground-truth moving-object masks in the loss (segmentation supervision)
-            if self.net_config.object_masks_gt:
+            if self.net_config.object_masks_gt or self.net_config.moving_pixels_gt_dropped:
                 self.supervision = (self.supervision - {Supervision.NONE}) | {Supervision.MASKS}
 
     def config(self) -> dict[str, Any]:

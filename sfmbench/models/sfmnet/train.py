@@ -228,7 +228,8 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
         dataset = make_dataset(config.variant.value, train_sequences, config.height, config.width,
                                with_right=config.weights.photometric_stereo > 0, with_prev=config.min_reprojection,
                                upscale=config.photometric_upscale, need_poses=config.camera_motion_gt,
-                               masks_k=config.k if config.object_masks_gt else 0, stride=config.frame_stride)
+                               masks_k=config.k if config.object_masks_gt else int(config.moving_pixels_gt_dropped),
+                               stride=config.frame_stride)
         batches = StepBatches(len(dataset), config.batch_size, seed, rank, world)
         model = SfMNet(config).to(device)
         init_sha = ""
