@@ -471,8 +471,9 @@ class SfMNetConfig:
     #: moving pixels and dropping them, without a prior on their depth, would be enough. It is
     #: supervision (the method names Supervision.MASKS); every training frame t needs an instance
     #: mask. Measured on the built-in streets (fully self-supervised seq_nomasks, 1500 steps, seeds
-    #: 0 / 1): 0.329 / 0.319 against the preset's 0.262 / 0.271, static 0.304 / 0.294 against 0.237 /
-    #: 0.249, moving 0.471 / 0.471 against 0.402 / 0.400 (log bias +0.34 / +0.36 against +0.26):
+    #: 0 / 1 / 2): 0.329 / 0.319 / 0.300 against the preset's 0.262 / 0.271 / 0.276, static 0.304 /
+    #: 0.294 / 0.270 against 0.237 / 0.249 / 0.254, moving 0.471 / 0.471 / 0.468 against 0.402 /
+    #: 0.400 / 0.400 (log bias +0.34 to +0.36 against +0.26):
     #: with no photometric signal at all the vehicles come out farther still, and the static scene
     #: loses too
     moving_pixels_gt_dropped: bool = False
