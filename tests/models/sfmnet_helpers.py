@@ -23,3 +23,18 @@ def flipping_seed() -> int:
     """The first generator seed for which :func:`~sfmbench.models.sfmnet.data.augment_pair` flips
     the sample (its first uniform draw below ``FLIP_PROBABILITY``)."""
     return next(s for s in range(100) if torch.rand(4, generator=torch.Generator().manual_seed(s))[0] < FLIP_PROBABILITY)
+
+
+def pooled_photometric(batch: dict, depth: torch.Tensor, cfg, motion, factor: int):
+    """The photometric error (B, 1, h, w) of frame t against frame t+1 warped with ``depth`` (at
+    the images' size pooled by ``factor``) and ``motion``, and the warp's validity: what the loss
+    computes at that scale before any masking (the intrinsics rescaled to that size)."""
+    import torch.nn.functional as F
+
+    from sfmbench.models.sfmnet import geometry as G
+    from sfmbench.models.sfmnet import losses as L
+
+    t, t1 = F.avg_pool2d(batch["image_t"], factor), F.avg_pool2d(batch["image_t1"], factor)
+    intr = G.rescale_normalized_intrinsics(batch["intr_n"], tuple(batch["image_t"].shape[-2:]), tuple(t.shape[-2:]))
+    geo = L.pair_geometry(depth, t1, intr, cfg, motion)
+    return L.photometric_error(t, geo.warped, cfg.ssim, cfg.ssim_alpha), geo.valid

@@ -11,7 +11,6 @@ import sfmbench_test_sfmnet as helpers
 import torch
 import torch.nn.functional as F
 
-from sfmbench.models.sfmnet import geometry as G
 from sfmbench.models.sfmnet import losses as L
 from sfmbench.models.sfmnet.config import make_config
 from sfmbench.models.sfmnet.contact import (
@@ -484,13 +483,10 @@ def test_auto_mask_under_ground_drops_the_flagged_pixels_at_every_scale(monkeypa
     multi_plain = dataclasses.replace(plain, multi_scale=True, num_scales=2)
     _, t_m, _ = L.sfmnet_losses(multi, batch, [depth, *two], motion, auto_mask=True)
     _, t_mp, _ = L.sfmnet_losses(multi_plain, batch, [depth, *two], motion, auto_mask=True)
-    t1 = F.avg_pool2d(batch["image_t"], 2)
-    t11 = F.avg_pool2d(batch["image_t1"], 2)
-    intr1 = G.rescale_normalized_intrinsics(batch["intr_n"], (H, W), (H // 2, W // 2))
-    geo1 = L.pair_geometry(two[0], t11, intr1, plain, motion)
-    err1 = L.photometric_error(t1, geo1.warped, plain.ssim, plain.ssim_alpha)
+    err1, valid1 = helpers.pooled_photometric(batch, two[0], plain, motion, 2)
+    t1, t11 = F.avg_pool2d(batch["image_t"], 2), F.avg_pool2d(batch["image_t1"], 2)
     ident1 = L.photometric_error(t1, t11, plain.ssim, plain.ssim_alpha)
-    kept1 = geo1.valid * (err1 < ident1 + L.AUTO_MASK_TIE_BREAK).to(err1.dtype)
+    kept1 = valid1 * (err1 < ident1 + L.AUTO_MASK_TIE_BREAK).to(err1.dtype)
     scale1 = float(L.masked_mean(err1, kept1 * (~pooled)[:, None].to(err1.dtype)))
     assert abs(t_m["photometric"] - (expected + scale1) / 2) < 1e-12
     assert abs(t_m["photometric"] - t_mp["photometric"]) > 1e-4

@@ -134,8 +134,6 @@ def test_moving_pixels_gt_dropped_leaves_the_photometric_term_at_every_scale(str
 
     import torch.nn.functional as F
 
-    from sfmbench.models.sfmnet import geometry as G
-
     sample = SequencePairs([_with_instances(street)], H, W, masks_k=1)[0]
     batch = {k: v.unsqueeze(0).double() for k, v in sample.items()}
     assert float(batch["masks_t"].sum()) == 12 * 30 + 4 * 10  # both instances in the one channel
@@ -162,11 +160,8 @@ def test_moving_pixels_gt_dropped_leaves_the_photometric_term_at_every_scale(str
     two = [F.avg_pool2d(depth, 2)]
     multi = dataclasses.replace(drop, multi_scale=True, num_scales=2)
     _, t_m, _ = L.sfmnet_losses(multi, batch, [depth, *two], motion, auto_mask=False)
-    t1, t11 = F.avg_pool2d(batch["image_t"], 2), F.avg_pool2d(batch["image_t1"], 2)
-    intr1 = G.rescale_normalized_intrinsics(batch["intr_n"], (H, W), (H // 2, W // 2))
-    geo1 = L.pair_geometry(two[0], t11, intr1, plain, motion)
-    err1 = L.photometric_error(t1, geo1.warped, plain.ssim, plain.ssim_alpha)
-    scale1 = float(L.masked_mean(err1, geo1.valid * (1.0 - pooled)))
+    err1, valid1 = helpers.pooled_photometric(batch, two[0], plain, motion, 2)
+    scale1 = float(L.masked_mean(err1, valid1 * (1.0 - pooled)))
     assert abs(t_m["photometric"] - (expected + scale1) / 2) < 1e-12
     # refusals: a batch without masks, a stereo configuration
     with pytest.raises(ValueError, match="masks_t"):

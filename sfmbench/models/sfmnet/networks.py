@@ -27,7 +27,6 @@ image, t_k(x) = the global head's t_k + a per-pixel residual from those features
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass
 
 import torch
