@@ -162,8 +162,9 @@ class SfMNetConfig:
     #: log(init_depth_m) (the geometric mean of depth at init_depth_m), which a near object of
     #: large disparity moves less; "median_log_depth" - its median log depth there. Measured on
     #: the built-in streets (fully self-supervised seq_nomasks, 1500 steps, against the preset's
-    #: 0.262 / 0.271): "mean_log_depth" 0.278 / 0.280 on seeds 0 / 1 (static 0.254 / 0.263, moving
-    #: 0.427 / 0.375), "median_log_depth" 0.311 on seed 0 (static 0.293); the near pixels
+    #: 0.262 / 0.271 / 0.276, mean 0.270): "mean_log_depth" 0.278 / 0.280 / 0.264 on seeds 0 / 1 / 2
+    #: (mean 0.274; static 0.254 / 0.263 / 0.243, moving 0.427 / 0.375 / 0.393), "median_log_depth"
+    #: 0.311 on seed 0 (static 0.293): no better; the near pixels
     #: (0-3 m) came out as far with every statistic (log bias +0.94 to +1.03 against the preset's
     #: +0.97 / +1.00)
     normalize_statistic: str = "mean_disparity"
