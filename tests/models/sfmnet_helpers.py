@@ -27,8 +27,9 @@ def flipping_seed() -> int:
 
 def pooled_photometric(batch: dict, depth: torch.Tensor, cfg, motion, factor: int):
     """The photometric error (B, 1, h, w) of frame t against frame t+1 warped with ``depth`` (at
-    the images' size pooled by ``factor``) and ``motion``, and the warp's validity: what the loss
-    computes at that scale before any masking (the intrinsics rescaled to that size)."""
+    the images' size pooled by ``factor``; 1: the input scale) and ``motion``, and the warp's
+    validity: what the loss computes at that scale before any masking (the intrinsics rescaled
+    to that size)."""
     import torch.nn.functional as F
 
     from sfmbench.models.sfmnet import geometry as G

@@ -463,10 +463,9 @@ def test_auto_mask_under_ground_drops_the_flagged_pixels_at_every_scale(monkeypa
     drop = dataclasses.replace(plain, auto_mask_under_ground=True)
     _, t_plain, _ = L.sfmnet_losses(plain, batch, [depth], motion, auto_mask=True)
     _, t_drop, _ = L.sfmnet_losses(drop, batch, [depth], motion, auto_mask=True)
-    geo = L.pair_geometry(depth, batch["image_t1"], batch["intr_n"], plain, motion)
-    err = L.photometric_error(batch["image_t"], geo.warped, plain.ssim, plain.ssim_alpha)
+    err, valid = helpers.pooled_photometric(batch, depth, plain, motion, 1)
     ident = L.photometric_error(batch["image_t"], batch["image_t1"], plain.ssim, plain.ssim_alpha)
-    kept = geo.valid * (err < ident + L.AUTO_MASK_TIE_BREAK).to(err.dtype)
+    kept = valid * (err < ident + L.AUTO_MASK_TIE_BREAK).to(err.dtype)
     assert abs(t_plain["photometric"] - float(L.masked_mean(err, kept))) < 1e-12
     expected = float(L.masked_mean(err, kept * (~block)[:, None].to(err.dtype)))
     assert abs(t_drop["photometric"] - expected) < 1e-12 and abs(expected - float(t_plain["photometric"])) > 1e-4

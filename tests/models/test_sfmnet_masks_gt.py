@@ -143,15 +143,14 @@ def test_moving_pixels_gt_dropped_leaves_the_photometric_term_at_every_scale(str
     drop = dataclasses.replace(plain, moving_pixels_gt_dropped=True)
     _, t_plain, _ = L.sfmnet_losses(plain, batch, [depth], motion, auto_mask=False)
     _, t_drop, _ = L.sfmnet_losses(drop, batch, [depth], motion, auto_mask=False)
-    geo = L.pair_geometry(depth, batch["image_t1"], batch["intr_n"], plain, motion)
-    err = L.photometric_error(batch["image_t"], geo.warped, plain.ssim, plain.ssim_alpha)
+    err, valid = helpers.pooled_photometric(batch, depth, plain, motion, 1)
     static = 1.0 - batch["masks_t"]
-    assert abs(t_plain["photometric"] - float(L.masked_mean(err, geo.valid))) < 1e-12
-    expected = float(L.masked_mean(err, geo.valid * static))
+    assert abs(t_plain["photometric"] - float(L.masked_mean(err, valid))) < 1e-12
+    expected = float(L.masked_mean(err, valid * static))
     assert abs(t_drop["photometric"] - expected) < 1e-12 and abs(expected - t_plain["photometric"]) > 1e-5
     # with auto-masking too, both masks apply
     ident = L.photometric_error(batch["image_t"], batch["image_t1"], plain.ssim, plain.ssim_alpha)
-    kept = geo.valid * (err < ident + L.AUTO_MASK_TIE_BREAK).to(err.dtype)
+    kept = valid * (err < ident + L.AUTO_MASK_TIE_BREAK).to(err.dtype)
     _, t_auto, _ = L.sfmnet_losses(drop, batch, [depth], motion, auto_mask=True)
     assert abs(t_auto["photometric"] - float(L.masked_mean(err, kept * static))) < 1e-12
     # scale 1: a 2 x 2 pixel is dropped where any of its four pixels moves (rows 1-2 of instance 9: 2..5 -> 1..2)
