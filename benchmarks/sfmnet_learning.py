@@ -105,6 +105,12 @@ def _gtcam(variant: str, what: str | None, base: dict, **overrides) -> tuple[str
     return f"sfmnet_{variant}", {"overrides": {**base, **overrides}}, uses
 
 
+#: the true moving objects in the loss with the ground-contact prior on them, its horizon held at the
+#: predicted camera motion's focus of expansion (the ceiling of a segmentation; a diagnostic)
+_GT_CONTACT_FOE = {**_NO_PRIOR, "object_masks_gt": True, "contact_regions": "object_masks",
+                   "contact_horizon": "camera_motion", "weights": {"contact_prior": 0.1}}
+_GT_CONTACT_FOE_USES = ("ground-truth moving-object masks in the loss; ground-contact prior 0.1 on them, its horizon at "
+                        "the predicted camera motion's")
 RUNS: dict[str, tuple[str, dict, str]] = {
     "stereo": ("sfmnet_stereo", {}, "stereo baseline (known)"),
     "seq_nomasks": ("sfmnet_seq_nomasks", {"overrides": _NO_PRIOR}, "none (fully self-supervised)"),
@@ -286,11 +292,9 @@ RUNS: dict[str, tuple[str, dict, str]] = {
                                              "farther static point explains, its horizon at the predicted camera "
                                              "motion's", weights={"contact_prior": 0.1}, contact_horizon="camera_motion",
                                              contact_regions="unexplained_far"),
-    "seq_masks_gtmasks_contact_foe": (
-        "sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True, "contact_regions": "object_masks",
-                                           "contact_horizon": "camera_motion", "weights": {"contact_prior": 0.1}}},
-        "ground-truth moving-object masks in the loss; ground-contact prior 0.1 on them, its horizon at the "
-        "predicted camera motion's"),
+    "seq_masks_gtmasks_contact_foe": ("sfmnet_seq_masks", {"overrides": _GT_CONTACT_FOE}, _GT_CONTACT_FOE_USES),
+    "seq_masks_gtmasks_contact_foe_no_lr_decay": ("sfmnet_seq_masks", {"overrides": {**_GT_CONTACT_FOE, "lr_decay_at": 0.0}},
+                                                  f"{_GT_CONTACT_FOE_USES}; a constant learning rate"),
     # the pixels whose best static explanation lies under the ground (losses.under_ground_static_pixels)
     # dropped from the photometric term, and also as the contact prior's regions
     "seq_nomasks_drop_under": _ablation("seq_nomasks", "auto-masking also drops pixels a static point under the ground "
