@@ -156,6 +156,11 @@ def test_moving_pixels_gt_dropped_leaves_the_photometric_term_at_every_scale(str
     # scale 1: a 2 x 2 pixel is dropped where any of its four pixels moves (rows 1-2 of instance 9: 2..5 -> 1..2)
     pooled = L.moving_gt_at(batch, (H // 2, W // 2))
     assert pooled.shape == (1, 1, H // 2, W // 2) and float(pooled.sum()) == 6 * 15 + 2 * 5
+    # the instances in channels of their own (object_masks_gt's layout) merge to the same pixels
+    split = SequencePairs([_with_instances(street)], H, W, masks_k=2)[0]["masks_t"].unsqueeze(0).double()
+    assert split.shape[1] == 2 and float(split[0, 1].sum()) == 4 * 10
+    for hw in ((H, W), (H // 2, W // 2)):
+        torch.testing.assert_close(L.moving_gt_at({"masks_t": split}, hw), L.moving_gt_at(batch, hw), rtol=0, atol=0)
     two = [F.avg_pool2d(depth, 2)]
     multi = dataclasses.replace(drop, multi_scale=True, num_scales=2)
     _, t_m, _ = L.sfmnet_losses(multi, batch, [depth, *two], motion, auto_mask=False)
