@@ -184,10 +184,13 @@ def region_precision(root: Path, model, cfg, drives: int = 12, lifts: tuple = (N
               f"recall {on_moving / max(moving_total, 1):.2f} ({n_pairs} training pairs)")
 
 
-def training_batches(root: Path, cfg, drives: int = 12, batch_size: int = 8, with_flow: bool = False):
+def training_batches(root: Path, cfg, drives: int = 12, batch_size: int = 8, with_flow: bool = False,
+                     stride: int = 1):
     """Batches (collated, in order, no augmentation) of the training pairs of the first ``drives``
     training drives under ``root``, with frame t-1 and the true moving-object masks ``masks_t``
-    (B, 3, H, W) at the configuration's resolution (and with ``with_flow`` the true ``flow``)."""
+    (B, 3, H, W) at the configuration's resolution (and with ``with_flow`` the true ``flow``).
+    ``stride``: pairs of frames that many apart, (t, t+stride) with t-stride as "frame t-1"
+    (``make_dataset``'s ``stride``; the true ``cam1_from_cam0`` then spans the whole gap)."""
     from sfmbench.data import load_dataset
     from sfmbench.models.sfmnet.data import make_dataset
     from sfmbench.models.sfmnet.train import collate
@@ -195,7 +198,7 @@ def training_batches(root: Path, cfg, drives: int = 12, batch_size: int = 8, wit
 
     train = with_moving_instances(load_dataset("kitti_raw", root, split="train", with_next=True), root,
                                   with_flow)[:drives]
-    ds = make_dataset("seq_nomasks", train, cfg.height, cfg.width, with_prev=True, masks_k=3)
+    ds = make_dataset("seq_nomasks", train, cfg.height, cfg.width, with_prev=True, masks_k=3, stride=stride)
     for i0 in range(0, len(ds), batch_size):
         yield collate([ds[i] for i in range(i0, min(len(ds), i0 + batch_size))], "cpu")
 

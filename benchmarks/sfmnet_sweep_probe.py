@@ -48,8 +48,17 @@ of 0, 0.5 and 1 px. Under the same checkpoint: 6 % of the pixels flagged, precis
 focus of expansion of its camera motion. Most of those pixels auto-masking drops already: of the
 moving pixels that auto-masking against frame t+1 keeps (51 %), it flags 14 %.
 
+With ``--stride K`` the pairs are K frames apart (with the true camera motion over the gap: the
+checkpoint's motion network knows consecutive frames only). A longer baseline does not sharpen
+the cue; it blurs it, even with the true depth. Under the same checkpoint, under the ground
+(floor 0), precision / recall: the true depth and motion 0.82 / 0.34 (K = 1) and 0.69 / 0.30
+(K = 3); the checkpoint's depth with the true motion 0.67 / 0.30 and 0.51 / 0.30 (flagged: 7 %
+and 10 % of the valid pixels). The recall stays where it was; what grows is the static share of
+the flags. Which static pixels those are was not measured.
+
     python benchmarks/sfmnet_sweep_probe.py --data-root runs/sfmnet_learning/data/kitti_raw \\
-        --checkpoint runs/sfmnet_learning/checkpoints/sfmnet_seq_nomasks_<hash>/checkpoint.pt
+        --checkpoint runs/sfmnet_learning/checkpoints/sfmnet_seq_nomasks_<hash>/checkpoint.pt \\
+        [--under-ground] [--true-camera | --true-depth] [--stride K]
 """
 from __future__ import annotations
 
@@ -81,7 +90,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--true-depth", action="store_true", help="the true camera motion and the true depth")
     ap.add_argument("--under-ground", action="store_true",
                     help="also score losses.under_ground_static_pixels at several parallax floors")
+    ap.add_argument("--stride", type=int, default=1,
+                    help="pairs of frames this many apart (t, t+stride); above 1 only with --true-camera or "
+                         "--true-depth: the motion network was trained on consecutive frames")
     args = ap.parse_args(argv)
+    if args.stride < 1:
+        ap.error(f"--stride must be >= 1, got {args.stride}")
+    if args.stride > 1 and not (args.true_camera or args.true_depth):
+        ap.error("--stride above 1 needs --true-camera or --true-depth: the checkpoint's motion network predicts "
+                 "the motion of consecutive frames")
 
     import torch
 
@@ -102,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     static_far = [0, 0, 0]  # static pixels >= FAR_M true depth: all, flagged by the report rule; static flagged
     under = {px: [0, 0] for px in UNDER_GROUND_PARALLAX_PX} if args.under_ground else {}
     kept_moving = [0, 0]  # moving pixels auto-masking (against t+1) keeps; of them flagged at floor 0
-    for batch in training_batches(Path(args.data_root), cfg, args.drives):
+    for batch in training_batches(Path(args.data_root), cfg, args.drives, stride=args.stride):
         gt = batch["depth_t"]
         has = (gt > 0) & torch.isfinite(gt)
         if known:
@@ -157,7 +174,8 @@ def main(argv: list[str] | None = None) -> int:
     source = ("the true depth and camera motion" if args.true_depth else
               "the true camera motion, the checkpoint's depth at the true median" if known else
               "the checkpoint's depth and camera motion")
-    print(f"{n_pairs} training pairs of {args.drives} drives, {source}; {n_valid} valid pixels, "
+    gap = "" if args.stride == 1 else f", frames {args.stride} apart"
+    print(f"{n_pairs} training pairs of {args.drives} drives{gap}, {source}; {n_valid} valid pixels, "
           f"{n_moving} on moving objects ({_share(n_moving, n_valid)})")
     for name, parts in best_log.items():
         lg = torch.cat(parts) if parts else torch.zeros(0)
