@@ -68,7 +68,7 @@ Choices where the paper leaves one open (all named options in :class:`.config.Sf
   (with an earlier pose encoder), but covered a smaller share of the moving pixels than of the
   static ones, so they did not segment the moving objects; with the CPU preset's
   ``min_reprojection`` they collapse (no test pixel above 0.5) and ``seq_masks`` has the higher
-  moving-pixel error (README, Known limits).
+  moving-pixel error (docs/sfmnet_learning.md).
 * Stereo pairs in the loss of the sequence variants (``weights.photometric_stereo``,
   monodepth2's "MS" training): off in the presets (the paper's rows are monocular); a row that
   uses it is named ``stereo``-supervised.

@@ -38,7 +38,7 @@ It assumes what :mod:`.ground` does (a forward-looking camera without roll over 
 its lower rows) and that the regions stand on that ground; it is wrong for indoor or hand-held
 recordings.
 
-Measured (README, Known limits; benchmarks/sfmnet_contact_probe.py and the ``*_contact*`` runs
+Measured (docs/sfmnet_learning.md; benchmarks/sfmnet_contact_probe.py and the ``*_contact*`` runs
 of benchmarks/sfmnet_learning.py): the true moving objects of the test frames set to the
 contact depth of a trained ``seq_nomasks``' own line halve their error (0.40 -> 0.20). In
 training, the term on the true objects taught the depth network their depth (moving pixels
