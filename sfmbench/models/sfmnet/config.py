@@ -793,7 +793,8 @@ def cpu_small(variant: str | Variant = Variant.SEQ_NOMASKS, mode: str = "self",
         # learning rate x 0.1 for the last 30 % of the steps: stereo SI log RMSE 0.276 -> 0.269
         # after 1500 steps on the 40 built-in training drives; fully self-supervised seq_nomasks
         # did better without it (0.258 / 0.261 / 0.254 over seeds 0-2 against 0.262 / 0.271 /
-        # 0.276), seq_masks did not (0.275 / 0.295 on seeds 0 / 1 against 0.271 / 0.304)
+        # 0.276) but not over 3000 steps (0.306 / 0.250 / 0.280 against 0.258 / 0.245 / 0.243);
+        # seq_masks did not (0.275 / 0.295 / 0.301 against 0.271 / 0.304 / 0.292)
         lr_decay_at=CPU_LR_DECAY_AT,
         translation_prior_m=STREET_TRANSLATION_PRIOR_M if variant is not Variant.STEREO else (0.0, 0.0, 0.0),
         # with 0.01 x output (monodepth2's pose scaling) the motion head stayed constant over
