@@ -134,6 +134,7 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "stereo_no_ssim": ("sfmnet_stereo", {"overrides": {"ssim": False}},
                        "stereo baseline (known); plain L1 photometric error"),
     "seq_nomasks_no_ssim": _ablation("seq_nomasks", "plain L1 photometric error", ssim=False),
+    "seq_masks_no_ssim": _ablation("seq_masks", "plain L1 photometric error", ssim=False),
     "stereo_no_smooth": ("sfmnet_stereo", {"overrides": {"weights": {"smooth_disp_edge": 0.0}}},
                          "stereo baseline (known); no disparity smoothness"),
     "seq_nomasks_no_smooth": _ablation("seq_nomasks", "no disparity smoothness", weights={"smooth_disp_edge": 0.0}),
