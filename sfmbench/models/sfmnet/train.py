@@ -211,6 +211,15 @@ def train(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], out_dir:
                        init_structure_from)[0]
 
 
+def _true_mask_channels(config: SfMNetConfig) -> int:
+    """How many channels of frame t's true moving-object masks the training pairs carry: K for
+    ``object_masks_gt`` (one per object, as the masks it replaces), 1 for
+    ``moving_pixels_gt_dropped`` (only which pixels move), else none."""
+    if config.object_masks_gt:
+        return config.k
+    return 1 if config.moving_pixels_gt_dropped else 0
+
+
 def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], out_dir: str | Path, seed: int = 0,
                 device: str = "cpu", steps: int | None = None, resume: bool = False, progress: bool = True,
                 checkpoint_every: int = DEFAULT_CHECKPOINT_EVERY, log: Callable[[str], None] | None = None,
@@ -228,8 +237,7 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
         dataset = make_dataset(config.variant.value, train_sequences, config.height, config.width,
                                with_right=config.weights.photometric_stereo > 0, with_prev=config.min_reprojection,
                                upscale=config.photometric_upscale, need_poses=config.camera_motion_gt,
-                               masks_k=config.k if config.object_masks_gt else int(config.moving_pixels_gt_dropped),
-                               stride=config.frame_stride)
+                               masks_k=_true_mask_channels(config), stride=config.frame_stride)
         batches = StepBatches(len(dataset), config.batch_size, seed, rank, world)
         model = SfMNet(config).to(device)
         init_sha = ""
