@@ -252,3 +252,24 @@ def test_si_log_if_right_scores_the_scene_with_the_open_parts_set_right(bench):
     assert bench.si_log_if_right([pred[:, :1]], [gt[:, :1]], [moving[:, :1]])["moving"] == pytest.approx(0.0, abs=1e-12)
     with pytest.raises(ValueError, match="far_m"):
         bench.si_log_if_right([pred], [gt], [moving], far_m=0.0)
+
+
+def test_upright_probe_carries_a_leaning_face_up_to_its_lowest_row():
+    import torch
+
+    probe = _sibling("sfmnet_upright_probe")
+    # one column over the ground line g(v) = 0.01 (v - 8): a face over rows 20..24 leaning back
+    # upward by 0.05 in log disparity a row from 0.2 at row 24 (all lifted, steps below 0.1)
+    disp = (0.01 * (torch.arange(32, dtype=torch.float64) - 8.0)).clamp_min(1e-3).view(1, 1, 32, 1).clone()
+    for k, v in enumerate(range(24, 19, -1)):
+        disp[0, 0, v, 0] = 0.2 * math.exp(-0.05 * k)
+    line = torch.tensor([[0.01, -0.08]], dtype=torch.float64)
+    out, changed = probe.carried_up(disp, line, torch.tensor([float("nan")], dtype=torch.float64), 0.2, 0.1)
+    torch.testing.assert_close(out[0, 0, 20:25, 0], torch.full((5,), 0.2, dtype=torch.float64))
+    torch.testing.assert_close(out[0, 0, 25:, 0], disp[0, 0, 25:, 0])  # the ground is left alone
+    assert abs(changed - 4 / 32) < 1e-12  # rows 20..23 took the value of the row under them
+    # a step of 0.35 between rows 22 and 23 (an occlusion edge, with rows 20..22 now at about
+    # their ground's level) stops the carry: row 22 keeps its own depth
+    disp[0, 0, 20:23, 0] *= math.exp(-0.3)
+    out, _ = probe.carried_up(disp, line, torch.tensor([float("nan")], dtype=torch.float64), 0.2, 0.1)
+    assert float(out[0, 0, 23, 0]) == 0.2 and float(out[0, 0, 22, 0]) < 0.2 * math.exp(-0.29)

@@ -10,6 +10,8 @@ Modules, one job each:
 * :mod:`.ground` - the flat-ground bound on depth (the ``ground_bound`` term, off in the presets).
 * :mod:`.contact` - the ground-contact prior on objects' depth (the ``contact_prior`` term, off
   in the presets) and the regions it applies to.
+* :mod:`.upright` - the upright-faces prior on off-ground depth (the ``upright_faces`` term, off
+  in the presets).
 * :mod:`.config` - :class:`.config.SfMNetConfig`, presets ``cpu_small`` / ``paper``, modes
   ``self`` / ``depth`` / ``egomotion``.
 * :mod:`.data` - torch datasets of frame pairs / stereo pairs from :class:`sfmbench.types.Sequence`.

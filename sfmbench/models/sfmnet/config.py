@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from .contact import CONTACT_HORIZONS, CONTACT_REGIONS
+from .upright import UPRIGHT_MAX_STEP, UPRIGHT_MIN_LIFT
 from .geometry import PivotMode
 
 
@@ -114,6 +115,15 @@ class LossWeights:
     #: objects), and a line fitted to the prediction itself lets the network meet the term by
     #: flattening the ground as well as by moving the objects
     contact_prior: float = 0.0
+    #: an upright-faces prior (:func:`~.upright.upright_faces`): below the horizon of the pair's
+    #: camera motion, each pixel that stands up from the ground of its row (the line of
+    #: :mod:`.ground` held at that horizon, no gradient) takes the log disparity of the lifted
+    #: pixel under it, unless the two differ by an occlusion edge (``upright_min_lift``,
+    #: ``upright_max_step``): vertical faces keep their depth up a column; scale-free, no label,
+    #: for forward-looking street cameras without roll, sequence variants; off in the presets:
+    #: fully self-supervised seq_nomasks on the built-in streets (1500 steps, seed 0) scored 0.303
+    #: (weight 0.03; moving pixels 0.480) and 0.398 (0.3) against 0.262 (moving 0.402)
+    upright_faces: float = 0.0
     #: ``SfMNetConfig.mask_competition``: binary cross-entropy of each predicted mask against the
     #: pixels its object motion claims (:func:`~.losses.mask_assignment_loss`); the masks' only
     #: photometric signal in that mode
@@ -538,6 +548,12 @@ class SfMNetConfig:
     #: 0.311; on the unexplained regions (seed 0) 0.413 against 0.464, on "unexplained_far" 0.351:
     #: the static scene still collapses without the true objects
     contact_horizon: str = "fitted"
+    #: the ``upright_faces`` term's pixels stand up from the ground of their row by at least this
+    #: log factor (:func:`~.upright.lifted_pixels`'s ``min_lift``)
+    upright_min_lift: float = UPRIGHT_MIN_LIFT
+    #: the ``upright_faces`` term leaves alone vertical steps of log disparity at least this large
+    #: (occlusion edges; :func:`~.upright.upright_faces`' ``max_step``)
+    upright_max_step: float = UPRIGHT_MAX_STEP
     #: drop pixels whose warp leaves the source image from the photometric terms (True), or
     #: keep them with the border-padded sample (False, monodepth2): with the mask a network can
     #: lower the loss by pushing hard pixels out of view (near road at the bottom of a forward-
@@ -687,6 +703,12 @@ class SfMNetConfig:
         if self.weights.contact_prior and self.variant is Variant.STEREO:
             raise ValueError("weights.contact_prior applies to the sequence variants (its regions come from the "
                              "temporal warp or the motion masks)")
+        if self.weights.upright_faces and self.variant is Variant.STEREO:
+            raise ValueError("weights.upright_faces applies to the sequence variants (its ground line is held at the "
+                             "horizon of the temporal camera motion)")
+        if not self.upright_min_lift > 0.0 or not self.upright_max_step > 0.0:
+            raise ValueError(f"need upright_min_lift > 0 and upright_max_step > 0, got {self.upright_min_lift!r} and "
+                             f"{self.upright_max_step!r}")
         if self.weights.contact_prior and self.contact_regions.startswith("unexplained") and not self.auto_mask:
             raise ValueError(f"contact_regions={self.contact_regions!r} takes the pixels that auto-masking drops; "
                              "set auto_mask=True or contact_regions='object_masks'")

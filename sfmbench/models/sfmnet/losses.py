@@ -21,6 +21,7 @@ from .ground import (
     horizon_row,
     under_ground,
 )
+from .upright import upright_faces
 
 SSIM_C1 = 0.01 ** 2
 SSIM_C2 = 0.03 ** 2
@@ -737,6 +738,10 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     (a training loop passes ``train.mask_competition_on(cfg, step)``; while off, the camera motion
     alone warps and ``mask_assignment`` is 0); None takes ``cfg.mask_competition`` as it is.
 
+    ``upright_faces`` is :func:`~.upright.upright_faces` of the finest disparity, its ground line
+    held at the horizon row of the pair's camera motion (the predicted one, or the true one with
+    ``camera_motion_gt``), as ``contact_horizon="camera_motion"`` holds it.
+
     ``contact_prior`` is :func:`~.contact.contact_prior` of the finest disparity over the regions
     of ``cfg.contact_regions``: "unexplained" - :func:`~.contact.connected_regions` of the
     input scale's :func:`~.contact.unexplained_pixels` (after min-reprojection, against the
@@ -894,6 +899,12 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
                                                 min_lift=cfg.contact_min_lift, per_column=cfg.contact_per_column,
                                                 fitted_rows_only=cfg.contact_fitted_rows_only, line=line)
                                   if regions is not None else depths[0].sum() * 0.0)
+    if w.upright_faces:
+        cam = gt_next if gt_next is not None else motion.cam1_from_cam0(cfg.pivot_mode)
+        horizon = horizon_row(cam, intr, h)
+        line = ground_line_through(1.0 / depths[0], ground_rows(h), horizon)
+        terms["upright_faces"] = upright_faces(1.0 / depths[0], line, horizon, cfg.upright_min_lift,
+                                               cfg.upright_max_step)
     if w.fb_consistency and depths_t1 is not None:
         terms["fb_consistency"] = fb_depth_consistency(depths[0], full.w_z, depths_t1[0], full.coords, full.valid)
     if w.depth_sup and batch.get("depth_t") is not None:

@@ -1,0 +1,121 @@
+"""Does the upright-faces prior hold on the built-in streets, and what would it fix? An offline probe.
+
+For each test frame of the built-in KITTI-format data (or a --data-root with sfmbench_gt and
+poses), at the networks' resolution, with the ground line held at the drive's horizon (the
+median over its pairs of :func:`sfmbench.models.sfmnet.ground.horizon_row` of the true camera
+motion) and its slope fitted (:func:`~sfmbench.models.sfmnet.ground.ground_line_through`):
+
+* the ``upright_faces`` term's value (:func:`sfmbench.models.sfmnet.upright.upright_faces`,
+  the mean |step| of log disparity over its pixel pairs) and the share of pixels it counts as
+  lifted, for the checkpoint's depth (flip-averaged as in predict) and for the true depth
+  (resized by nearest neighbour, invalid pixels at 80 m);
+* both depth maps scored (benchmarks/sfmnet_learning.py's SI log RMSE over the whole image, the
+  static and the moving pixels, the moving pixels' log bias) as they are and *carried up*: in
+  each column, from the bottom row upward, each pixel of a qualifying pair takes the log
+  disparity of the pixel under it (already carried), the fixed point the term pulls towards;
+* the checkpoint's depth with its log range stretched by k about each image's mean log depth
+  (log d' = m + k (log d - m)), for k from 0.9 to 1.5: how much of the gap the compressed depth
+  range alone explains (the learned slope of log prediction on log truth is about 0.75).
+
+    python benchmarks/sfmnet_upright_probe.py --data-root runs/sfmnet_learning/data/kitti_raw \\
+        --checkpoint runs/sfmnet_learning/checkpoints/sfmnet_seq_nomasks_<hash>/checkpoint.pt
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sfmnet_learning import MAX_DEPTH_M, _moving_instances, score  # noqa: E402
+
+STRETCHES = (0.9, 1.0, 1.1, 1.2, 1.33, 1.5)
+
+
+def carried_up(disp, line, horizon, min_lift: float, max_step: float):
+    """(1, 1, H, W) disparity with every qualifying pixel pair of ``upright_faces`` carried up
+    from the bottom (module docstring), and the share of pixels changed."""
+    import torch
+
+    from sfmbench.models.sfmnet.upright import lifted_pixels
+
+    lifted = lifted_pixels(disp, line, horizon, min_lift)[0]
+    logd0 = torch.log(disp[0, 0])
+    logd = logd0.clone()
+    changed = torch.zeros_like(lifted)
+    for v in range(disp.shape[2] - 2, -1, -1):
+        ok = lifted[v] & lifted[v + 1] & ((logd0[v] - logd0[v + 1]).abs() < max_step)
+        logd[v, ok] = logd[v + 1, ok]
+        changed[v] = ok
+    return torch.exp(logd)[None, None], float(changed.double().mean())
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data-root", required=True, help="kitti_raw root with splits/test.txt and sfmbench_gt")
+    ap.add_argument("--checkpoint", required=True, help="an SfM-Net checkpoint.pt")
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args(argv)
+
+    import cv2
+    import torch
+
+    from sfmbench.data import load_dataset
+    from sfmbench.models.sfmnet.data import normalized_intrinsics, resize_image
+    from sfmbench.models.sfmnet.ground import GROUND_QUANTILE, ground_line_through, ground_rows, horizon_row
+    from sfmbench.models.sfmnet.train import load_model
+    from sfmbench.models.sfmnet.upright import lifted_pixels, upright_faces
+
+    torch.set_num_threads(args.threads)
+    root = Path(args.data_root)
+    model, cfg, _ = load_model(args.checkpoint)
+    h, w = cfg.height, cfg.width
+    maps = {"checkpoint": [], "true depth": []}  # per frame: (1, 1, h, w) float64 disparity, line, horizon
+    gts, movings = [], []
+    for seq in load_dataset("kitti_raw", root, split="test"):
+        intr_n = torch.from_numpy(normalized_intrinsics(seq.intrinsics, w, h)).double()[None]
+        rows = [float(horizon_row(torch.from_numpy(np.linalg.inv(f1.world_from_cam) @ f0.world_from_cam)[None],
+                                  intr_n, h)[0]) for f0, f1 in zip(seq.frames[:-1], seq.frames[1:])]
+        horizon = torch.tensor([float(np.nanmedian(rows))], dtype=torch.float64)
+        for f in seq.frames:
+            x = torch.from_numpy(resize_image(f.image, w, h)).permute(2, 0, 1)[None].float() / 255
+            with torch.no_grad():
+                pred = 1.0 / model.structure.test_depth(x).double()
+            true = cv2.resize(np.nan_to_num(f.depth, nan=0.0).astype(np.float32), (w, h), interpolation=cv2.INTER_NEAREST)
+            true = torch.from_numpy(1.0 / np.where(true > 0, np.minimum(true, MAX_DEPTH_M), MAX_DEPTH_M))[None, None]
+            for name, disp in (("checkpoint", pred), ("true depth", true.double())):
+                maps[name].append((disp, ground_line_through(disp, ground_rows(h), horizon, GROUND_QUANTILE), horizon))
+            inst, _ = _moving_instances(root, seq.name, f.name)
+            gts.append(f.depth)
+            movings.append(None if inst is None else inst > 0)
+
+    def full_res(disp, gt):
+        return cv2.resize((1.0 / disp[0, 0]).numpy().astype(np.float32), (gt.shape[1], gt.shape[0]),
+                          interpolation=cv2.INTER_LINEAR)
+
+    def line_of(s):
+        return (f"SI log {s['si_log']:.3f}  static {s['si_log_static']:.3f}  moving {s['si_log_moving']:.3f}  "
+                f"moving bias {s['moving_log_bias']:+.3f}")
+
+    lift, step = cfg.upright_min_lift, cfg.upright_max_step
+    print(f"{len(gts)} test frames at {w}x{h}; upright_min_lift {lift}, upright_max_step {step}; ground line held "
+          "at each drive's true-motion horizon")
+    for name, frames in maps.items():
+        term = np.mean([float(upright_faces(d, ln, hz, lift, step)) for d, ln, hz in frames])
+        lifted = np.mean([float(lifted_pixels(d, ln, hz, lift).double().mean()) for d, ln, hz in frames])
+        carried = [carried_up(d, ln, hz, lift, step) for d, ln, hz in frames]
+        print(f"{name}: upright_faces {term:.4f}, lifted {lifted:.2f} of the pixels, carried up {np.mean([c[1] for c in carried]):.2f}")
+        print(f"  as it is: {line_of(score([full_res(d, g) for (d, _, _), g in zip(frames, gts)], gts, movings))}")
+        print(f"  carried up: {line_of(score([full_res(c[0], g) for c, g in zip(carried, gts)], gts, movings))}")
+    preds = [full_res(d, g) for (d, _, _), g in zip(maps["checkpoint"], gts)]
+    print("checkpoint's log depth range stretched by k about each image's mean:")
+    for k in STRETCHES:
+        stretched = [np.exp(np.log(p).mean() + k * (np.log(p) - np.log(p).mean())) for p in preds]
+        print(f"  k {k:.2f}: {line_of(score(stretched, gts, movings))}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,154 @@
+"""The upright-faces prior (``upright_faces``): which pixels stand up from the ground
+(``lifted_pixels``), the term's value and one-sided gradient by hand, zero on a flat ground with
+upright boxes, occlusion edges and rows near the horizon left alone, scale invariance, the
+refusals, and the loss term."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+import sfmbench_test_sfmnet as helpers
+import torch
+
+from sfmbench.models.sfmnet import losses as L
+from sfmbench.models.sfmnet.config import make_config
+from sfmbench.models.sfmnet.data import SequencePairs
+from sfmbench.models.sfmnet.ground import ground_line_through, ground_rows, horizon_row
+from sfmbench.models.sfmnet.toy_scene import toy_street
+from sfmbench.models.sfmnet.upright import UPRIGHT_MIN_ROWS, lifted_pixels, upright_faces
+
+H, W = 32, 96
+HORIZON = 8.0  # the ground line's zero row in the hand-made maps below
+LINE = torch.tensor([[0.01, -0.01 * HORIZON]], dtype=torch.float64)  # g(v) = 0.01 (v - 8), disparity 1 / m
+
+
+def _ground() -> torch.Tensor:
+    """(1, 1, H, W) float64 disparity of the ground line above; far sky (1e-3) above the horizon."""
+    v = torch.arange(H, dtype=torch.float64)
+    return (0.01 * (v - HORIZON)).clamp_min(1e-3).view(1, 1, H, 1).expand(1, 1, H, W).clone()
+
+
+def _with_box(disp: torch.Tensor, bottom: int, top: int, cols: slice, depth_m: float) -> torch.Tensor:
+    """An upright face at ``depth_m`` over rows top..bottom (inclusive) and columns ``cols``,
+    standing on the ground: its bottom row's ground is at that depth (bottom = 8 + 100 / depth)."""
+    out = disp.clone()
+    out[0, 0, top:bottom + 1, cols] = 1.0 / depth_m
+    return out
+
+
+NO_HORIZON = torch.tensor([float("nan")], dtype=torch.float64)
+
+
+def test_lifted_pixels_are_those_nearer_than_the_ground_of_their_row():
+    disp = _ground()
+    assert not lifted_pixels(disp, LINE, NO_HORIZON).any()  # the ground itself has lift 0
+    # a face at 5 m over rows 16..28 (its contact row 28 = 8 + 100 / 5): in row v its lift is
+    # log(0.2 / (0.01 (v - 8))) = log(20 / (v - 8)) >= 0.2 for v - 8 <= 16.37, i.e. rows <= 24
+    box = _with_box(disp, 28, 16, slice(10, 20), 5.0)
+    lifted = lifted_pixels(box, LINE, NO_HORIZON)
+    rows = torch.nonzero(lifted[0, :, 12]).flatten().tolist()
+    assert rows == list(range(16, 25))
+    assert not lifted[0, :, 30].any()  # the ground beside it
+    # rows up to UPRIGHT_MIN_ROWS below the horizon never count (near it any depth is "on the ground")
+    box_high = _with_box(disp, 28, 0, slice(10, 20), 5.0)
+    rows_high = torch.nonzero(lifted_pixels(box_high, LINE, NO_HORIZON)[0, :, 12]).flatten().tolist()
+    assert rows_high[0] == int(HORIZON + UPRIGHT_MIN_ROWS) + 1
+    # a given horizon overrides the line's zero row
+    rows_held = torch.nonzero(lifted_pixels(box_high, LINE, torch.tensor([12.0], dtype=torch.float64))[0, :, 12])
+    assert int(rows_held.min()) == 15
+
+
+def test_a_flat_ground_with_upright_faces_costs_nothing():
+    disp = _with_box(_with_box(_ground(), 28, 12, slice(10, 20), 5.0), 18, 11, slice(50, 70), 10.0)
+    assert lifted_pixels(disp, LINE, NO_HORIZON).sum() > 100  # the faces are lifted, yet upright
+    assert float(upright_faces(disp, LINE, NO_HORIZON)) == 0.0
+
+
+def test_a_leaning_face_by_hand():
+    # one column: a face at 5 m over rows 20..24 that leans back upward by 0.05 in log disparity
+    # a row (row 24 at 0.2, row 23 at 0.2 e^-0.05, ...): every pixel is lifted (lift >= 0.2 down
+    # to 0.2 e^-0.2 at row 20, whose ground is 0.12: log(0.1637 / 0.12) = 0.31), so the 4 pairs
+    # (20, 21) .. (23, 24) count, each with |step| = 0.05: the term is 0.05
+    disp = _ground()[..., :1].clone()
+    for k, v in enumerate(range(24, 19, -1)):
+        disp[0, 0, v, 0] = 0.2 * math.exp(-0.05 * k)
+    disp.requires_grad_(True)
+    value = upright_faces(disp, LINE, NO_HORIZON)
+    assert abs(float(value.detach()) - 0.05) < 1e-12
+    value.backward()
+    # d/d disp(v) of |log disp(v) - sg(log disp(v+1))| / 4 = sign / (4 disp(v)): the upper pixel of
+    # each pair (rows 20..23) is pulled nearer (negative gradient: larger disparity lowers it), the
+    # lowest (row 24) gets nothing, nor does the ground
+    grad = disp.grad[0, 0, :, 0]
+    for v in range(20, 24):
+        assert abs(float(grad[v]) + 1.0 / (4 * float(disp.detach()[0, 0, v, 0]))) < 1e-9
+    assert float(grad[24]) == 0.0 and float(grad[:20].abs().sum()) == 0.0 and float(grad[25:].abs().sum()) == 0.0
+
+
+def test_occlusion_edges_and_ground_pairs_are_left_alone():
+    # one column: a near face at 4 m over rows 25..30 (its contact row, 33, lies under the image)
+    # with a farther face at 8 m right above it over rows 20..24 (ground there 0.12-0.16, so
+    # lifted): the step log(0.25 / 0.125) = 0.69 between rows 24 and 25 is an occlusion edge
+    disp = _ground()
+    disp[0, 0, 25:31, 5] = 0.25
+    disp[0, 0, 20:25, 5] = 0.125
+    pairs_edge = upright_faces(disp, LINE, NO_HORIZON)
+    assert float(pairs_edge) == 0.0
+    # the same with a small step (0.25 e^-0.04 over rows 20..24: 0.04 < max_step) counts. The
+    # near face's rows 29 and 30 lie too close to their ground (lift log(0.25 / 0.21) = 0.17 and
+    # log(0.25 / 0.22) = 0.13, below 0.2), so the lifted rows are 20..28: 8 pairs, one with a step
+    disp2 = disp.clone()
+    disp2[0, 0, 20:25, 5] = 0.25 * math.exp(-0.04)
+    assert torch.nonzero(lifted_pixels(disp2, LINE, NO_HORIZON)[0, :, 5]).flatten().tolist() == list(range(20, 29))
+    value = upright_faces(disp2, LINE, NO_HORIZON)
+    assert abs(float(value) - 0.04 / 8) < 1e-12
+    # a max_step below 0.04 drops that pair too
+    assert float(upright_faces(disp2, LINE, NO_HORIZON, max_step=0.03)) == 0.0
+
+
+def test_scale_invariance_and_refusals():
+    disp = _ground()
+    disp[0, 0, 20:25, 30:40] = 0.2 * torch.exp(-0.03 * torch.arange(5, 0, -1, dtype=torch.float64)).view(5, 1)
+    a = float(upright_faces(disp, LINE, NO_HORIZON))
+    assert a > 0
+    assert abs(float(upright_faces(disp * 7.3, LINE * 7.3, NO_HORIZON)) - a) < 1e-12
+    with pytest.raises(ValueError, match="B, 1, H, W"):
+        upright_faces(disp[0], LINE, NO_HORIZON)
+    with pytest.raises(ValueError, match="line"):
+        upright_faces(disp, LINE[0], NO_HORIZON)
+    with pytest.raises(ValueError, match="positive"):
+        upright_faces(disp * 0, LINE, NO_HORIZON)
+    with pytest.raises(ValueError, match="positive"):
+        upright_faces(torch.full_like(disp, float("nan")), LINE, NO_HORIZON)
+    with pytest.raises(ValueError, match="min_lift"):
+        upright_faces(disp, LINE, NO_HORIZON, min_lift=0.0)
+    with pytest.raises(ValueError, match="max_step"):
+        upright_faces(disp, LINE, NO_HORIZON, max_step=0.0)
+
+
+def test_the_loss_term_and_the_configuration():
+    street = toy_street(3, H, W, seed=5)
+    batch = {k: v.unsqueeze(0).double() for k, v in SequencePairs([street], H, W)[0].items()}
+    disp = _ground()
+    disp[0, 0, 20:25, 30:40] = 0.2 * torch.exp(-0.03 * torch.arange(5, 0, -1, dtype=torch.float64)).view(5, 1)
+    depth = 1.0 / disp
+    motion = helpers.camera_motion(batch["cam1_from_cam0"], H, W)
+    off = make_config("cpu_small", "seq_nomasks", height=H, width=W, min_reprojection=False, auto_mask=False,
+                      multi_scale=False)
+    on = dataclasses.replace(off, weights=dataclasses.replace(off.weights, upright_faces=2.0))
+    total_off, terms_off, _ = L.sfmnet_losses(off, batch, [depth], motion)
+    total_on, terms_on, _ = L.sfmnet_losses(on, batch, [depth], motion)
+    assert "upright_faces" not in terms_off
+    # the loss holds the line at the horizon of the pair's camera motion
+    cam = motion.cam1_from_cam0(off.pivot_mode)
+    horizon = horizon_row(cam, batch["intr_n"], H)
+    expected = float(upright_faces(disp, ground_line_through(disp, ground_rows(H), horizon), horizon))
+    assert abs(terms_on["upright_faces"] - expected) < 1e-12
+    assert abs(float(total_on - total_off) - 2.0 * expected) < 1e-9
+    assert make_config("cpu_small", "seq_nomasks").weights.upright_faces == 0.0  # off in the presets
+    with pytest.raises(ValueError, match="sequence variants"):
+        base = make_config("cpu_small", "stereo")
+        dataclasses.replace(base, weights=dataclasses.replace(base.weights, upright_faces=1.0))
+    with pytest.raises(ValueError, match="upright_min_lift"):
+        dataclasses.replace(off, upright_min_lift=0.0)
