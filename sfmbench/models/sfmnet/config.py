@@ -24,8 +24,8 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from .contact import CONTACT_HORIZONS, CONTACT_REGIONS
-from .upright import UPRIGHT_MAX_STEP, UPRIGHT_MIN_LIFT
 from .geometry import PivotMode
+from .upright import UPRIGHT_MAX_STEP, UPRIGHT_MIN_LIFT
 
 
 class Variant(str, enum.Enum):
