@@ -39,3 +39,25 @@ def pooled_photometric(batch: dict, depth: torch.Tensor, cfg, motion, factor: in
     intr = G.rescale_normalized_intrinsics(batch["intr_n"], tuple(batch["image_t"].shape[-2:]), tuple(t.shape[-2:]))
     geo = L.pair_geometry(depth, t1, intr, cfg, motion)
     return L.photometric_error(t, geo.warped, cfg.ssim, cfg.ssim_alpha), geo.valid
+
+
+def losses_with_term(term: str, weight: float, depth: torch.Tensor, height: int, width: int, seed: int = 5):
+    """The SfM-Net loss of ``depth`` (1, 1, height, width) float64 on the first pair of a toy street
+    (its true camera motion, one scale, no min-reprojection or auto-masking), with the weight of
+    ``term`` at 0 and at ``weight``: (total_off, terms_off, total_on, terms_on, batch, motion)."""
+    import dataclasses
+
+    from sfmbench.models.sfmnet import losses as L
+    from sfmbench.models.sfmnet.config import make_config
+    from sfmbench.models.sfmnet.data import SequencePairs
+    from sfmbench.models.sfmnet.toy_scene import toy_street
+
+    street = toy_street(3, height, width, seed=seed)
+    batch = {k: v.unsqueeze(0).double() for k, v in SequencePairs([street], height, width)[0].items()}
+    motion = camera_motion(batch["cam1_from_cam0"], height, width)
+    off = make_config("cpu_small", "seq_nomasks", height=height, width=width, min_reprojection=False, auto_mask=False,
+                      multi_scale=False)
+    on = dataclasses.replace(off, weights=dataclasses.replace(off.weights, **{term: weight}))
+    total_off, terms_off, _ = L.sfmnet_losses(off, batch, [depth], motion)
+    total_on, terms_on, _ = L.sfmnet_losses(on, batch, [depth], motion)
+    return total_off, terms_off, total_on, terms_on, batch, motion

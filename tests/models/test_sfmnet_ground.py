@@ -4,16 +4,13 @@ horizon of a camera motion and the ground line held at it (``contact_horizon``);
 under the ground (``under_ground``)."""
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import pytest
 import sfmbench_test_sfmnet as helpers
 import torch
 
-from sfmbench.models.sfmnet import losses as L
 from sfmbench.models.sfmnet.config import make_config
-from sfmbench.models.sfmnet.data import SequencePairs
 from sfmbench.models.sfmnet.ground import (
     GROUND_MARGIN,
     ground_bound,
@@ -24,7 +21,6 @@ from sfmbench.models.sfmnet.ground import (
     horizon_row,
     under_ground,
 )
-from sfmbench.models.sfmnet.toy_scene import toy_street
 
 H, W = 32, 96  # the toy street's size (the loss term's test needs a multiple of 16 rows)
 INTR = (0.5, 0.5, 0.6, 1.9)  # cx, cy, fx, fy (normalised)
@@ -248,17 +244,9 @@ def test_refusals():
 
 
 def test_the_loss_term():
-    street = toy_street(3, H, W, seed=5)
-    batch = {k: v.unsqueeze(0).double() for k, v in SequencePairs([street], H, W)[0].items()}
     disp = _ground_disparity()
     disp[0, 0, H - 1, 10:14] *= 0.5
-    depth = 1.0 / disp
-    motion = helpers.camera_motion(batch["cam1_from_cam0"], H, W)
-    off = make_config("cpu_small", "seq_nomasks", height=H, width=W, min_reprojection=False, auto_mask=False,
-                      multi_scale=False)
-    on = dataclasses.replace(off, weights=dataclasses.replace(off.weights, ground_bound=2.0))
-    total_off, terms_off, _ = L.sfmnet_losses(off, batch, [depth], motion)
-    total_on, terms_on, _ = L.sfmnet_losses(on, batch, [depth], motion)
+    total_off, terms_off, total_on, terms_on, _, _ = helpers.losses_with_term("ground_bound", 2.0, 1.0 / disp, H, W)
     assert "ground_bound" not in terms_off
     expected = float(ground_bound(disp))
     assert expected > 0 and abs(terms_on["ground_bound"] - expected) < 1e-12

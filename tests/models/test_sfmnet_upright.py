@@ -11,11 +11,8 @@ import pytest
 import sfmbench_test_sfmnet as helpers
 import torch
 
-from sfmbench.models.sfmnet import losses as L
 from sfmbench.models.sfmnet.config import make_config
-from sfmbench.models.sfmnet.data import SequencePairs
 from sfmbench.models.sfmnet.ground import ground_line_through, ground_rows, horizon_row
-from sfmbench.models.sfmnet.toy_scene import toy_street
 from sfmbench.models.sfmnet.upright import UPRIGHT_MIN_ROWS, lifted_pixels, upright_faces
 
 H, W = 32, 96
@@ -128,17 +125,12 @@ def test_scale_invariance_and_refusals():
 
 
 def test_the_loss_term_and_the_configuration():
-    street = toy_street(3, H, W, seed=5)
-    batch = {k: v.unsqueeze(0).double() for k, v in SequencePairs([street], H, W)[0].items()}
     disp = _ground()
     disp[0, 0, 20:25, 30:40] = 0.2 * torch.exp(-0.03 * torch.arange(5, 0, -1, dtype=torch.float64)).view(5, 1)
-    depth = 1.0 / disp
-    motion = helpers.camera_motion(batch["cam1_from_cam0"], H, W)
+    total_off, terms_off, total_on, terms_on, batch, motion = helpers.losses_with_term("upright_faces", 2.0,
+                                                                                      1.0 / disp, H, W)
     off = make_config("cpu_small", "seq_nomasks", height=H, width=W, min_reprojection=False, auto_mask=False,
                       multi_scale=False)
-    on = dataclasses.replace(off, weights=dataclasses.replace(off.weights, upright_faces=2.0))
-    total_off, terms_off, _ = L.sfmnet_losses(off, batch, [depth], motion)
-    total_on, terms_on, _ = L.sfmnet_losses(on, batch, [depth], motion)
     assert "upright_faces" not in terms_off
     # the loss holds the line at the horizon of the pair's camera motion
     cam = motion.cam1_from_cam0(off.pivot_mode)
