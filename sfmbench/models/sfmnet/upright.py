@@ -5,9 +5,10 @@ Geometry. In a street scene over flat ground nearly everything that stands up fr
 pitch, a point of a vertical face keeps its depth (camera z) along the image column: a face
 seen from behind is at one distance from its bottom to its top, and a facade along the street
 (x = const) has Z = f x / (u - c_x), constant in the row. The ground instead gets farther
-upward, at the rate of its disparity line (:mod:`.ground`). The built-in streets' cameras pitch
-by up to 2.5 degrees; that tilts a face's depth by about tan(2.5 deg) / f_y_n of its log per
-normalised row, 0.02 % a row at 64 rows, far below what the term looks at.
+upward, at the rate of its disparity line (:mod:`.ground`). A camera pitched by theta sees a
+vertical face's depth change up the column by d log Z / d row = sin(theta) / f_y (f_y in
+pixels): for the built-in streets' pitch of up to 2.5 degrees and f_y = 121 px at the networks'
+64 rows, 0.0004 a row, far below what the term looks at.
 
 The term. With g(v) the ground's disparity line (:func:`~.ground.ground_line_through`, held at
 the pair's camera-motion horizon, no gradient) and D the finest disparity map, a pixel is
