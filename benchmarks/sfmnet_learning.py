@@ -266,9 +266,10 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_nomasks_ground": _ablation("seq_nomasks", "flat-ground bound 1", weights={"ground_bound": 1.0}),
     "seq_nomasks_ground10": _ablation("seq_nomasks", "flat-ground bound 10", weights={"ground_bound": 10.0}),
     # the upright-faces prior (sfmbench/models/sfmnet/upright.py): lifted pixels take the depth of
-    # the lifted pixel under them (vertical faces), at two weights (0.03: about the photometric
+    # the lifted pixel under them (vertical faces), at three weights (0.03: about the photometric
     # term's gradient on those pixels)
     "seq_nomasks_upright": _ablation("seq_nomasks", "upright-faces prior 0.03", weights={"upright_faces": 0.03}),
+    "seq_nomasks_upright003": _ablation("seq_nomasks", "upright-faces prior 0.003", weights={"upright_faces": 0.003}),
     "seq_nomasks_upright03": _ablation("seq_nomasks", "upright-faces prior 0.3", weights={"upright_faces": 0.3}),
     "seq_nomasks_reflect": _ablation("seq_nomasks", "structure net padded by reflection", structure_padding="reflect"),
     "seq_nomasks_batch8_no_lr_decay": _ablation("seq_nomasks", "batch 8; constant learning rate", batch_size=8,

@@ -121,8 +121,9 @@ class LossWeights:
     #: pixel under it, unless the two differ by an occlusion edge (``upright_min_lift``,
     #: ``upright_max_step``): vertical faces keep their depth up a column; scale-free, no label,
     #: for forward-looking street cameras without roll, sequence variants; off in the presets:
-    #: fully self-supervised seq_nomasks on the built-in streets (1500 steps, seed 0) scored 0.303
-    #: (weight 0.03; moving pixels 0.480) and 0.398 (0.3) against 0.262 (moving 0.402)
+    #: fully self-supervised seq_nomasks on the built-in streets (1500 steps) scored 0.398 (weight
+    #: 0.3, seed 0), 0.303 / 0.294 (0.03, seeds 0 / 1) and 0.258 / 0.329 / 0.253 (0.003, seeds
+    #: 0 / 1 / 2) against 0.262 / 0.271 / 0.276
     upright_faces: float = 0.0
     #: ``SfMNetConfig.mask_competition``: binary cross-entropy of each predicted mask against the
     #: pixels its object motion claims (:func:`~.losses.mask_assignment_loss`); the masks' only

@@ -37,11 +37,12 @@ by +0.002. Carrying the predictions up (the term's fixed point) would take them 
 -> +0.23 / +0.21): a small gain at most, as the vehicles' lowest rows are too far already.
 
 Measured (the ``seq_nomasks_upright*`` runs of benchmarks/sfmnet_learning.py, fully
-self-supervised, 1500 steps, seed 0): it did not help. Weight 0.03 (about the photometric
-term's gradient on those pixels) scored 0.303 against the preset's 0.262 (static 0.276 against
-0.237, moving 0.480 against 0.402, log bias +0.29 against +0.26); weight 0.3 0.398 (static
-0.386, depth range slope 0.58 against 0.75). The network met the term by flattening the depth
-of whatever it counts as lifted, not by carrying the vehicles' contact depth up.
+self-supervised, 1500 steps, against the preset's 0.262 / 0.271 / 0.276 on seeds 0 / 1 / 2): it
+lost on the mean at every weight tried. Weight 0.3 scored 0.398 (seed 0; depth range slope
+0.58 against 0.75: the network met the term by flattening the depth of whatever it counts as
+lifted). Weight 0.03 (about the photometric term's gradient on those pixels) scored 0.303 /
+0.294 on seeds 0 / 1, the static scene worse on both. Weight 0.003 scored 0.258 / 0.329 / 0.253
+(mean 0.280 against 0.270; seed 1 lost its heading).
 
 It assumes what :mod:`.ground` does (a forward-looking camera without roll over flat ground in
 its lower rows); it is wrong for indoor or hand-held recordings.
