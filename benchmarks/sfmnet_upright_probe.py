@@ -75,6 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     maps = {"checkpoint": [], "true depth": []}  # per frame: (1, 1, h, w) float64 disparity, line, horizon
     gts, movings = [], []
     for seq in load_dataset("kitti_raw", root, split="test"):
+        if any(f.world_from_cam is None for f in seq.frames):
+            raise SystemExit(f"{seq.name}: the probe holds the ground line at the true camera motion's horizon, "
+                             f"but some frames of this test drive under {root} have no pose (oxts)")
         intr_n = torch.from_numpy(normalized_intrinsics(seq.intrinsics, w, h)).double()[None]
         rows = [float(horizon_row(torch.from_numpy(np.linalg.inv(f1.world_from_cam) @ f0.world_from_cam)[None],
                                   intr_n, h)[0]) for f0, f1 in zip(seq.frames[:-1], seq.frames[1:])]
