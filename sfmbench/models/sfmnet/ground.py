@@ -150,6 +150,24 @@ def ground_line_through(disp: torch.Tensor, rows: int, horizon: torch.Tensor,
 UNDER_GROUND_MIN_ROWS = 2
 
 
+def ground_by_row(line: torch.Tensor, horizon: torch.Tensor, height: int, like: torch.Tensor
+                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The ground line row by row, without gradient, in the dtype and device of ``like``.
+
+    ``line``: (B, 2) the ground line g(v) = a v + b (:func:`ground_line` or
+    :func:`ground_line_through`); ``horizon``: (B,) rows, NaN where the line's own zero row
+    -b / a stands instead. Returns the row indices v (1, height, 1), the horizon rows (B, 1, 1)
+    and g(v) (B, height, 1).
+    """
+    b = line.shape[0]
+    with torch.no_grad():
+        line = line.detach().to(like.dtype)
+        own = -line[:, 1] / torch.where(line[:, 0] != 0, line[:, 0], torch.ones_like(line[:, 0]))
+        hz = torch.where(torch.isfinite(horizon), horizon.detach().to(like.dtype), own).view(b, 1, 1)
+        v = torch.arange(height, dtype=like.dtype, device=like.device).view(1, height, 1)
+        return v, hz, line[:, :1, None] * v + line[:, 1:, None]
+
+
 def under_ground(disp: torch.Tensor, line: torch.Tensor, horizon: torch.Tensor,
                  min_rows: float = UNDER_GROUND_MIN_ROWS, margin: float = GROUND_MARGIN) -> torch.Tensor:
     """The pixels that lie under the ground of their own row, without gradient.
@@ -170,11 +188,7 @@ def under_ground(disp: torch.Tensor, line: torch.Tensor, horizon: torch.Tensor,
     if not 0.0 <= margin < 1.0:
         raise ValueError(f"need 0 <= margin < 1, got {margin!r}")
     with torch.no_grad():
-        line = line.detach().to(disp.dtype)
-        own = -line[:, 1] / torch.where(line[:, 0] != 0, line[:, 0], torch.ones_like(line[:, 0]))
-        hz = torch.where(torch.isfinite(horizon), horizon.detach().to(disp.dtype), own).view(b, 1, 1)
-        v = torch.arange(h, dtype=disp.dtype, device=disp.device).view(1, h, 1)
-        g = line[:, :1, None] * v + line[:, 1:, None]  # (B, H, 1)
+        v, hz, g = ground_by_row(line, horizon, h, disp)
         return (v > hz + min_rows) & (g > 0) & (disp[:, 0] < (1.0 - margin) * g)
 
 

@@ -51,6 +51,8 @@ from __future__ import annotations
 
 import torch
 
+from .ground import ground_by_row
+
 #: a pixel counts as lifted only this many rows below the horizon, where the ground's disparity
 #: is not yet near 0 (near the horizon any depth is "on the ground")
 UPRIGHT_MIN_ROWS = 2
@@ -81,11 +83,7 @@ def lifted_pixels(disp: torch.Tensor, line: torch.Tensor, horizon: torch.Tensor,
         d = disp.detach()[:, 0]
         if not bool(torch.isfinite(d).all()) or not bool((d > 0).all()):
             raise ValueError("disparity must be positive and finite everywhere")
-        line = line.detach().to(d.dtype)
-        own = -line[:, 1] / torch.where(line[:, 0] != 0, line[:, 0], torch.ones_like(line[:, 0]))
-        hz = torch.where(torch.isfinite(horizon), horizon.detach().to(d.dtype), own).view(b, 1, 1)
-        v = torch.arange(h, dtype=d.dtype, device=d.device).view(1, h, 1)
-        g = line[:, :1, None] * v + line[:, 1:, None]  # (B, H, 1)
+        v, hz, g = ground_by_row(line, horizon, h, d)
         return (v > hz + min_rows) & (g > 0) & (torch.log(d / g.clamp_min(1e-30)) >= min_lift)
 
 
