@@ -30,7 +30,12 @@ test frames (moving objects 9 % of the pixels) precision 0.38 / 0.53 / 0.66 and 
 0.270 / 0.263 / 0.263 (moving pixels 0.377 / 0.389 / 0.410 against 0.402, static 0.254 / 0.240 /
 0.237 against 0.237). The true moving objects set so score 0.20 on the moving pixels
 (benchmarks/sfmnet_contact_probe.py): appearance learned from these flags finds about half of
-the objects mixed with as much static scene, and that gains nothing.
+the objects mixed with as much static scene, and that gains nothing. A much stronger classifier
+(``--arch unet``: a U-Net of 0.91 M parameters with a 75-pixel receptive field, which sees a
+vehicle with its lane; 3000 steps, 1582 s on 2 threads) does worse on the test frames:
+precision 0.25 / 0.26 / 0.27 and recall 0.45 / 0.42 / 0.38 at the three thresholds, its regions
+at the contact depth 0.260 / 0.262 / 0.264 (moving 0.382 / 0.385 / 0.390). It learns the
+flags' static share as readily as the vehicles.
 
     python benchmarks/sfmnet_appearance_probe.py --data-root runs/sfmnet_learning/data/kitti_raw \\
         --checkpoint runs/sfmnet_learning/checkpoints/sfmnet_seq_nomasks_<hash>/checkpoint.pt
@@ -54,15 +59,51 @@ THRESHOLDS = (0.3, 0.5, 0.7)
 EXPLAINED_LOG = 0.25
 
 
-def classifier():
-    """The appearance net: (B, 3, H, W) images in [0, 1] -> (B, 1, H, W) logits."""
+ARCHS = ("dilated", "unet")
+#: the U-Net's channels per level (input resolution first); three stride-2 levels below the input
+UNET_WIDTHS = (32, 64, 96, 128)
+
+
+def classifier(arch: str = "dilated"):
+    """The appearance net: (B, 3, H, W) images in [0, 1] (H, W divisible by 8 for "unet") ->
+    (B, 1, H, W) logits. "dilated": 3x3 convolutions dilated 1, 2, 4, 8 (16-32 channels,
+    receptive field 31 pixels); "unet": a U-Net with two 3x3 convolutions a level, batch norm,
+    widths :data:`UNET_WIDTHS` and three stride-2 levels (receptive field 75 pixels, more than
+    the 64 rows: a vehicle 10 m ahead, about 22 pixels wide, with its lane and the road)."""
+    import torch
     import torch.nn as nn
 
-    layers, width = [], 3
-    for out, dilation in ((16, 1), (32, 2), (32, 4), (32, 8)):
-        layers += [nn.Conv2d(width, out, 3, padding=dilation, dilation=dilation), nn.ReLU()]
-        width = out
-    return nn.Sequential(*layers, nn.Conv2d(width, 1, 1))
+    if arch not in ARCHS:
+        raise ValueError(f"unknown classifier {arch!r}; expected one of {ARCHS}")
+    if arch == "dilated":
+        layers, width = [], 3
+        for out, dilation in ((16, 1), (32, 2), (32, 4), (32, 8)):
+            layers += [nn.Conv2d(width, out, 3, padding=dilation, dilation=dilation), nn.ReLU()]
+            width = out
+        return nn.Sequential(*layers, nn.Conv2d(width, 1, 1))
+
+    def block(cin: int, cout: int, stride: int = 1):
+        return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, 1), nn.BatchNorm2d(cout), nn.ReLU(),
+                             nn.Conv2d(cout, cout, 3, 1, 1), nn.BatchNorm2d(cout), nn.ReLU())
+
+    class UNet(nn.Module):
+        def __init__(self):
+            super().__init__()
+            w = UNET_WIDTHS
+            self.down = nn.ModuleList([block(3, w[0])] + [block(w[i], w[i + 1], 2) for i in range(len(w) - 1)])
+            self.up = nn.ModuleList([block(w[i + 1] + w[i], w[i]) for i in reversed(range(len(w) - 1))])
+            self.head = nn.Conv2d(w[0], 1, 1)
+
+        def forward(self, x):
+            skips = []
+            for layer in self.down:
+                x = layer(x)
+                skips.append(x)
+            for layer, skip in zip(self.up, reversed(skips[:-1])):
+                x = layer(torch.cat([nn.functional.interpolate(x, size=skip.shape[-2:], mode="nearest"), skip], 1))
+            return self.head(x)
+
+    return UNet()
 
 
 def flags_and_images(root: Path, model, cfg, drives: int):
@@ -90,12 +131,12 @@ def flags_and_images(root: Path, model, cfg, drives: int):
     return torch.cat(images), torch.cat(pos), torch.cat(neg), torch.cat(moving)
 
 
-def train_classifier(images, pos, neg, steps: int, pos_weight: float, seed: int):
+def train_classifier(images, pos, neg, steps: int, pos_weight: float, seed: int, arch: str = "dilated"):
     import torch
     import torch.nn.functional as F
 
     torch.manual_seed(seed)
-    net = classifier()
+    net = classifier(arch)
     opt = torch.optim.Adam(net.parameters(), 1e-3)
     gen = torch.Generator().manual_seed(seed)
     for _ in range(steps):
@@ -132,6 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pos-weight", type=float, default=2.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--arch", choices=ARCHS, default="dilated", help="the classifier (see classifier())")
     args = ap.parse_args(argv)
 
     import cv2
@@ -153,8 +195,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{_share(int((pos & moving).sum()), int(pos.sum()))}, recall {_share(int((pos & moving).sum()), int(moving.sum()))}), "
           f"negatives {_share(int(neg.sum()), neg.numel())} ({_share(int((neg & moving).sum()), int(neg.sum()))} on moving objects)")
     t0 = time.time()
-    net = train_classifier(images, pos, neg, args.steps, args.pos_weight, args.seed)
-    print(f"classifier: {args.steps} steps in {time.time() - t0:.0f} s")
+    net = train_classifier(images, pos, neg, args.steps, args.pos_weight, args.seed, args.arch)
+    print(f"classifier ({args.arch}, {sum(p.numel() for p in net.parameters())} parameters): {args.steps} steps in "
+          f"{time.time() - t0:.0f} s")
 
     frames = []  # (test disparity (H, W), classifier probability (H, W), true depth, moving (full res), moving (net res))
     for seq in load_dataset("kitti_raw", root, split="test"):
