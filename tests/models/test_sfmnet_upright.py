@@ -83,25 +83,23 @@ def test_a_leaning_face_by_hand():
     assert float(grad[24]) == 0.0 and float(grad[:20].abs().sum()) == 0.0 and float(grad[25:].abs().sum()) == 0.0
 
 
-def test_occlusion_edges_and_ground_pairs_are_left_alone():
-    # one column: a near face at 4 m over rows 25..30 (its contact row, 33, lies under the image)
-    # with a farther face at 8 m right above it over rows 20..24 (ground there 0.12-0.16, so
-    # lifted): the step log(0.25 / 0.125) = 0.69 between rows 24 and 25 is an occlusion edge
+def test_occlusion_edges_are_left_alone():
+    # one column: a near face at 4 m over rows 20..30 (its contact row, 33, lies under the image)
+    # and a farther face at 4 e^0.5 = 6.6 m right above it over rows 15..19. Lifted: rows 15..19
+    # (ground 0.07..0.11, lift log(0.152 / 0.11) = 0.32 and more) and 20..28; rows 29 and 30 lie
+    # too close to their ground (lift log(0.25 / 0.21) = 0.17 and log(0.25 / 0.22) = 0.13, below
+    # 0.2). So 13 pairs (15, 16) .. (27, 28) qualify by lift; all have step 0 except (19, 20),
+    # whose step 0.5 is an occlusion edge
     disp = _ground()
-    disp[0, 0, 25:31, 5] = 0.25
-    disp[0, 0, 20:25, 5] = 0.125
-    pairs_edge = upright_faces(disp, LINE, NO_HORIZON)
-    assert float(pairs_edge) == 0.0
-    # the same with a small step (0.25 e^-0.04 over rows 20..24: 0.04 < max_step) counts. The
-    # near face's rows 29 and 30 lie too close to their ground (lift log(0.25 / 0.21) = 0.17 and
-    # log(0.25 / 0.22) = 0.13, below 0.2), so the lifted rows are 20..28: 8 pairs, one with a step
-    disp2 = disp.clone()
-    disp2[0, 0, 20:25, 5] = 0.25 * math.exp(-0.04)
-    assert torch.nonzero(lifted_pixels(disp2, LINE, NO_HORIZON)[0, :, 5]).flatten().tolist() == list(range(20, 29))
-    value = upright_faces(disp2, LINE, NO_HORIZON)
-    assert abs(float(value) - 0.04 / 8) < 1e-12
-    # a max_step below 0.04 drops that pair too
-    assert float(upright_faces(disp2, LINE, NO_HORIZON, max_step=0.03)) == 0.0
+    disp[0, 0, 20:31, 5] = 0.25
+    disp[0, 0, 15:20, 5] = 0.25 * math.exp(-0.5)
+    assert torch.nonzero(lifted_pixels(disp, LINE, NO_HORIZON)[0, :, 5]).flatten().tolist() == list(range(15, 29))
+    assert float(upright_faces(disp, LINE, NO_HORIZON)) == 0.0  # the edge is left alone
+    assert abs(float(upright_faces(disp, LINE, NO_HORIZON, max_step=1.0)) - 0.5 / 13) < 1e-12  # unless allowed
+    # a small step (0.04 < max_step) is a leaning face, not an edge: it counts
+    disp[0, 0, 15:20, 5] = 0.25 * math.exp(-0.04)
+    assert abs(float(upright_faces(disp, LINE, NO_HORIZON)) - 0.04 / 13) < 1e-12
+    assert float(upright_faces(disp, LINE, NO_HORIZON, max_step=0.03)) == 0.0
 
 
 def test_scale_invariance_and_refusals():
@@ -129,18 +127,17 @@ def test_the_loss_term_and_the_configuration():
     disp[0, 0, 20:25, 30:40] = 0.2 * torch.exp(-0.03 * torch.arange(5, 0, -1, dtype=torch.float64)).view(5, 1)
     total_off, terms_off, total_on, terms_on, batch, motion = helpers.losses_with_term("upright_faces", 2.0,
                                                                                       1.0 / disp, H, W)
-    off = make_config("cpu_small", "seq_nomasks", height=H, width=W, min_reprojection=False, auto_mask=False,
-                      multi_scale=False)
+    seq = make_config("cpu_small", "seq_nomasks")
     assert "upright_faces" not in terms_off
     # the loss holds the line at the horizon of the pair's camera motion
-    cam = motion.cam1_from_cam0(off.pivot_mode)
+    cam = motion.cam1_from_cam0(seq.pivot_mode)
     horizon = horizon_row(cam, batch["intr_n"], H)
     expected = float(upright_faces(disp, ground_line_through(disp, ground_rows(H), horizon), horizon))
     assert abs(terms_on["upright_faces"] - expected) < 1e-12
     assert abs(float(total_on - total_off) - 2.0 * expected) < 1e-9
-    assert make_config("cpu_small", "seq_nomasks").weights.upright_faces == 0.0  # off in the presets
+    assert seq.weights.upright_faces == 0.0  # off in the presets
     with pytest.raises(ValueError, match="sequence variants"):
         base = make_config("cpu_small", "stereo")
         dataclasses.replace(base, weights=dataclasses.replace(base.weights, upright_faces=1.0))
     with pytest.raises(ValueError, match="upright_min_lift"):
-        dataclasses.replace(off, upright_min_lift=0.0)
+        dataclasses.replace(seq, upright_min_lift=0.0)
