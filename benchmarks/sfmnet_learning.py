@@ -271,6 +271,10 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_nomasks_upright": _ablation("seq_nomasks", "upright-faces prior 0.03", weights={"upright_faces": 0.03}),
     "seq_nomasks_upright003": _ablation("seq_nomasks", "upright-faces prior 0.003", weights={"upright_faces": 0.003}),
     "seq_nomasks_upright03": _ablation("seq_nomasks", "upright-faces prior 0.3", weights={"upright_faces": 0.3}),
+    # the same priors with the motion masks: a mask with its own motion lets the depth meet the prior at
+    # no photometric cost on a vehicle that rides along, where the camera motion alone cannot
+    "seq_masks_upright": _ablation("seq_masks", "upright-faces prior 0.03", weights={"upright_faces": 0.03}),
+    "seq_masks_ground": _ablation("seq_masks", "flat-ground bound 1", weights={"ground_bound": 1.0}),
     "seq_nomasks_reflect": _ablation("seq_nomasks", "structure net padded by reflection", structure_padding="reflect"),
     "seq_nomasks_batch8_no_lr_decay": _ablation("seq_nomasks", "batch 8; constant learning rate", batch_size=8,
                                                 lr_decay_at=0.0),

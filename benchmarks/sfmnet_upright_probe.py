@@ -13,6 +13,9 @@ motion) and its slope fitted (:func:`~sfmbench.models.sfmnet.ground.ground_line_
   static and the moving pixels, the moving pixels' log bias) as they are and *carried up*: in
   each column, from the bottom row upward, each pixel of a qualifying pair takes the log
   disparity of the pixel under it (already carried), the fixed point the term pulls towards;
+* the true moving objects' pixels more than ``UPRIGHT_MIN_ROWS`` below the horizon, split by
+  their lift over the ground of their row in each map (behind the ground, like it, lifted):
+  whether the network stands the vehicles up at all;
 * the checkpoint's depth with its log range stretched by k about each image's mean log depth
   (log d' = m + k (log d - m)), for k from 0.9 to 1.5: how much of the gap the compressed depth
   range alone explains (the learned slope of log prediction on log truth is about 0.75).
@@ -64,9 +67,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from sfmbench.data import load_dataset
     from sfmbench.models.sfmnet.data import normalized_intrinsics, resize_image
-    from sfmbench.models.sfmnet.ground import GROUND_QUANTILE, ground_line_through, ground_rows, horizon_row
+    from sfmbench.models.sfmnet.ground import GROUND_QUANTILE, ground_by_row, ground_line_through, ground_rows, horizon_row
     from sfmbench.models.sfmnet.train import load_model
-    from sfmbench.models.sfmnet.upright import lifted_pixels, upright_faces
+    from sfmbench.models.sfmnet.upright import UPRIGHT_MIN_ROWS, lifted_pixels, upright_faces
 
     torch.set_num_threads(args.threads)
     root = Path(args.data_root)
@@ -112,6 +115,26 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: upright_faces {term:.4f}, lifted {lifted:.2f} of the pixels, carried up {np.mean([c[1] for c in carried]):.2f}")
         print(f"  as it is: {line_of(score([full_res(d, g) for (d, _, _), g in zip(frames, gts)], gts, movings))}")
         print(f"  carried up: {line_of(score([full_res(c[0], g) for c, g in zip(carried, gts)], gts, movings))}")
+    # how the true moving objects stand in each map: their pixels at the networks' resolution (any
+    # pixel of the 2x2.. block on an object, nearest neighbour), more than UPRIGHT_MIN_ROWS below the
+    # horizon, split by lift = log(disp / g(row)): behind the ground (< -0.1), like the ground
+    # (-0.1 .. 0.2), lifted (>= 0.2)
+    moving_small = [None if m is None else cv2.resize(m.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+                    for m in movings]
+    for name, frames in maps.items():
+        lifts = []
+        for (d, ln, hz), m in zip(frames, moving_small):
+            if m is None:
+                continue
+            v, hzr, g = ground_by_row(ln, hz, h, d[:, 0])
+            ok = (v > hzr + UPRIGHT_MIN_ROWS) & (g > 0)
+            lift_map = torch.log(d[:, 0] / g.clamp_min(1e-30))[0]
+            lifts.append(lift_map[ok[0] & torch.from_numpy(m)].numpy())
+        lv = np.concatenate(lifts) if lifts else np.zeros(0)
+        if lv.size:
+            print(f"{name}: moving pixels below the horizon {lv.size}: behind the ground {np.mean(lv < -0.1):.2f}, "
+                  f"like the ground {np.mean((lv >= -0.1) & (lv < lift)):.2f}, lifted {np.mean(lv >= lift):.2f}; "
+                  f"median lift {np.median(lv):+.2f}")
     preds = [full_res(d, g) for (d, _, _), g in zip(maps["checkpoint"], gts)]
     print("checkpoint's log depth range stretched by k about each image's mean:")
     for k in STRETCHES:
