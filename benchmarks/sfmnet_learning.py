@@ -271,6 +271,11 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_nomasks_upright": _ablation("seq_nomasks", "upright-faces prior 0.03", weights={"upright_faces": 0.03}),
     "seq_nomasks_upright003": _ablation("seq_nomasks", "upright-faces prior 0.003", weights={"upright_faces": 0.003}),
     "seq_nomasks_upright03": _ablation("seq_nomasks", "upright-faces prior 0.3", weights={"upright_faces": 0.3}),
+    # the straight-ground prior (sfmbench/models/sfmnet/ground.py): the road's row quantiles pulled to
+    # the line held at the camera motion's horizon, against the compressed depth range
+    "seq_nomasks_straight": _ablation("seq_nomasks", "straight-ground prior 0.1", weights={"ground_straight": 0.1}),
+    "seq_nomasks_straight001": _ablation("seq_nomasks", "straight-ground prior 0.01",
+                                         weights={"ground_straight": 0.01}),
     # the same priors with the motion masks: a mask with its own motion lets the depth meet the prior at
     # no photometric cost on a vehicle that rides along, where the camera motion alone cannot
     "seq_masks_upright": _ablation("seq_masks", "upright-faces prior 0.03", weights={"upright_faces": 0.03}),

@@ -7,7 +7,8 @@ Modules, one job each:
   :class:`.geometry.PivotMode`), projection, flow, backward warping.
 * :mod:`.networks` - structure and motion networks (:class:`.networks.SfMNet`).
 * :mod:`.losses` - every loss term and the weighted total :func:`.losses.sfmnet_losses`.
-* :mod:`.ground` - the flat-ground bound on depth (the ``ground_bound`` term, off in the presets).
+* :mod:`.ground` - the flat-ground bound and the straight-ground prior on depth (the ``ground_bound``
+  and ``ground_straight`` terms, off in the presets).
 * :mod:`.contact` - the ground-contact prior on objects' depth (the ``contact_prior`` term, off
   in the presets) and the regions it applies to.
 * :mod:`.upright` - the upright-faces prior on off-ground depth (the ``upright_faces`` term, off

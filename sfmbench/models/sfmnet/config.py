@@ -104,6 +104,13 @@ class LossWeights:
     #: (fully self-supervised, 1500 steps, seed 0: weight 1 0.274, 10 0.293, against 0.262;
     #: moving 0.445 / 0.459 against 0.402)
     ground_bound: float = 0.0
+    #: a straight-ground prior (:func:`~.ground.ground_straightness`): the row quantiles of the
+    #: finest disparity map's lower rows (the ground's disparity, row by row) are pulled to the
+    #: line held at the horizon of the pair's camera motion (no gradient), so that the road's
+    #: disparity stays linear in the row and vanishes at the focus of expansion; scale-free, no
+    #: label, for forward-looking street cameras without roll, sequence variants; off in the
+    #: presets
+    ground_straight: float = 0.0
     #: a ground-contact prior (:func:`~.contact.contact_prior`): each region of frame t
     #: (``SfMNetConfig.contact_regions``) has its mean log disparity pulled to the ground's at
     #: its lowest row (the line of :mod:`.ground`, fitted to the prediction, no gradient);
@@ -704,6 +711,9 @@ class SfMNetConfig:
         if self.weights.contact_prior and self.variant is Variant.STEREO:
             raise ValueError("weights.contact_prior applies to the sequence variants (its regions come from the "
                              "temporal warp or the motion masks)")
+        if self.weights.ground_straight and self.variant is Variant.STEREO:
+            raise ValueError("weights.ground_straight applies to the sequence variants (its ground line is held at "
+                             "the horizon of the temporal camera motion)")
         if self.weights.upright_faces and self.variant is Variant.STEREO:
             raise ValueError("weights.upright_faces applies to the sequence variants (its ground line is held at the "
                              "horizon of the temporal camera motion)")

@@ -21,6 +21,15 @@ disparity of a pixel that lies farther up to the line. It is scale-free (a commo
 on every disparity leaves it unchanged), so it does not fix the metric scale, and it uses
 no label: a geometric prior like the smoothness terms, which a table row still names.
 
+A straight-ground prior (the ``ground_straight`` loss term, off in the presets).
+:func:`ground_straightness` takes the same row quantiles, with their gradient, and the line held
+at the horizon of the pair's camera motion (:func:`ground_line_through`, no gradient): the mean
+over the rows below that horizon of |log q(v) - log g(v)|. A flat ground's disparity is linear
+in the row and vanishes at the horizon, which a vehicle's camera, travelling parallel to the
+ground, sees at its focus of expansion; a depth range compressed in log (disparity ~ truth^k,
+k < 1) bends the road's disparity (concave in the row) and lifts the free line's zero above the
+horizon. The term pulls the road straight towards the held line: scale-free, no label.
+
 It assumes a forward-looking camera without roll whose lower rows see mostly flat ground
 (KITTI, the built-in streets); it is wrong for indoor or hand-held recordings.
 
@@ -226,3 +235,39 @@ def ground_bound(disp: torch.Tensor, rows_frac: float = GROUND_ROWS_FRAC, quanti
     above = (g > 0).to(disp.dtype).expand(-1, 1, -1, disp.shape[3])
     shortfall = torch.relu(1.0 - disp[:, :, h - rows:, :] / ((1.0 - margin) * g.clamp_min(1e-12)))
     return (shortfall * above).sum() / above.sum()
+
+
+def ground_straightness(disp: torch.Tensor, horizon: torch.Tensor, rows_frac: float = GROUND_ROWS_FRAC,
+                        quantile: float = GROUND_QUANTILE, min_rows: float = UNDER_GROUND_MIN_ROWS) -> torch.Tensor:
+    """Scalar: how far the ground's row quantiles bend away from the line held at the horizon.
+
+    ``disp``: (B, 1, H, W) positive finite disparity (1 / depth, any unit); ``horizon``: (B,) image
+    rows of the horizon (:func:`horizon_row` of the pair's camera motion; NaN: no horizon, the
+    image does not count). Over the lowest :func:`ground_rows` rows, q(v) is the ``quantile`` of
+    row v's W disparities (with its gradient, which reaches the one or two pixels that the
+    quantile interpolates) and g(v) = a (v - v_h) the line of :func:`ground_line_through` held at
+    the horizon (no gradient). The term is the mean of |log q(v) - log g(v)| over the rows more
+    than ``min_rows`` below the horizon (where g > 0) of the images with a horizon; 0 (with a
+    graph) when no row counts. Scale-free: a common factor on ``disp`` leaves it unchanged.
+    """
+    _check_disp(disp)
+    if not bool(torch.isfinite(disp).all()) or not bool((disp > 0).all()):
+        raise ValueError("disparity must be positive and finite everywhere")
+    b, _, h, _ = disp.shape
+    if tuple(horizon.shape) != (b,):
+        raise ValueError(f"horizon must be (B,) = ({b},), got {tuple(horizon.shape)}")
+    rows = ground_rows(h, rows_frac)
+    if not 0.0 <= quantile <= 1.0:
+        raise ValueError(f"need 0 <= quantile <= 1, got {quantile!r}")
+    q = torch.quantile(disp[:, 0, h - rows:, :], quantile, dim=-1)  # (B, rows), with gradient
+    line = ground_line_through(disp, rows, horizon, quantile)
+    with torch.no_grad():
+        v = torch.arange(h - rows, h, dtype=disp.dtype, device=disp.device).view(1, -1)
+        g = line[:, :1] * v + line[:, 1:]
+        hz = horizon.detach().to(disp.dtype).view(-1, 1)
+        counted = torch.isfinite(hz) & (v > torch.nan_to_num(hz) + min_rows) & (g > 0)
+    n = int(counted.sum())
+    if n == 0:
+        return disp.sum() * 0.0
+    resid = (torch.log(q) - torch.log(g.clamp_min(1e-30))).abs()
+    return (resid * counted.to(disp.dtype)).sum() / n

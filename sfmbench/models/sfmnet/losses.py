@@ -18,6 +18,7 @@ from .ground import (
     ground_bound,
     ground_line_through,
     ground_rows,
+    ground_straightness,
     horizon_row,
     under_ground,
 )
@@ -738,6 +739,10 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
     (a training loop passes ``train.mask_competition_on(cfg, step)``; while off, the camera motion
     alone warps and ``mask_assignment`` is 0); None takes ``cfg.mask_competition`` as it is.
 
+    ``ground_straight`` is :func:`~.ground.ground_straightness` of the finest disparity at the
+    horizon row of the pair's camera motion (the predicted one, or the true one with
+    ``camera_motion_gt``).
+
     ``upright_faces`` is :func:`~.upright.upright_faces` of the finest disparity, its ground line
     held at the horizon row of the pair's camera motion (the predicted one, or the true one with
     ``camera_motion_gt``), as ``contact_horizon="camera_motion"`` holds it.
@@ -899,6 +904,9 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
                                                 min_lift=cfg.contact_min_lift, per_column=cfg.contact_per_column,
                                                 fitted_rows_only=cfg.contact_fitted_rows_only, line=line)
                                   if regions is not None else depths[0].sum() * 0.0)
+    if w.ground_straight:
+        cam = gt_next if gt_next is not None else motion.cam1_from_cam0(cfg.pivot_mode)
+        terms["ground_straight"] = ground_straightness(1.0 / depths[0], horizon_row(cam, intr, h))
     if w.upright_faces:
         cam = gt_next if gt_next is not None else motion.cam1_from_cam0(cfg.pivot_mode)
         horizon = horizon_row(cam, intr, h)
