@@ -109,7 +109,9 @@ class LossWeights:
     #: line held at the horizon of the pair's camera motion (no gradient), so that the road's
     #: disparity stays linear in the row and vanishes at the focus of expansion; scale-free, no
     #: label, for forward-looking street cameras without roll, sequence variants; off in the
-    #: presets
+    #: presets: it lost (fully self-supervised seq_nomasks, built-in streets, 1500 steps, seed 0:
+    #: weight 0.1 0.365, depth range slope 0.57; 0.01 0.275, the term left at the preset's 0.063;
+    #: against 0.262 and slope 0.75)
     ground_straight: float = 0.0
     #: a ground-contact prior (:func:`~.contact.contact_prior`): each region of frame t
     #: (``SfMNetConfig.contact_regions``) has its mean log disparity pulled to the ground's at
