@@ -13,6 +13,9 @@ motion) and its slope fitted (:func:`~sfmbench.models.sfmnet.ground.ground_line_
   static and the moving pixels, the moving pixels' log bias) as they are and *carried up*: in
   each column, from the bottom row upward, each pixel of a qualifying pair takes the log
   disparity of the pixel under it (already carried), the fixed point the term pulls towards;
+* the ``ground_straight`` term (:func:`sfmbench.models.sfmnet.ground.ground_straightness`) of
+  each map against its held line, and where the free line (:func:`~sfmbench.models.sfmnet.ground.ground_line`)
+  crosses zero relative to the held horizon (median over the frames): how far the road bends;
 * the true moving objects' pixels more than ``UPRIGHT_MIN_ROWS`` below the horizon, split by
   their lift over the ground of their row in each map (behind the ground, like it, lifted):
   whether the network stands the vehicles up at all;
@@ -67,7 +70,15 @@ def main(argv: list[str] | None = None) -> int:
 
     from sfmbench.data import load_dataset
     from sfmbench.models.sfmnet.data import normalized_intrinsics, resize_image
-    from sfmbench.models.sfmnet.ground import GROUND_QUANTILE, ground_by_row, ground_line_through, ground_rows, horizon_row
+    from sfmbench.models.sfmnet.ground import (
+        GROUND_QUANTILE,
+        ground_by_row,
+        ground_line,
+        ground_line_through,
+        ground_rows,
+        ground_straightness,
+        horizon_row,
+    )
     from sfmbench.models.sfmnet.train import load_model
     from sfmbench.models.sfmnet.upright import UPRIGHT_MIN_ROWS, lifted_pixels, upright_faces
 
@@ -115,10 +126,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: upright_faces {term:.4f}, lifted {lifted:.2f} of the pixels, carried up {np.mean([c[1] for c in carried]):.2f}")
         print(f"  as it is: {line_of(score([full_res(d, g) for (d, _, _), g in zip(frames, gts)], gts, movings))}")
         print(f"  carried up: {line_of(score([full_res(c[0], g) for c, g in zip(carried, gts)], gts, movings))}")
-    # how the true moving objects stand in each map: their pixels at the networks' resolution (any
-    # pixel of the 2x2.. block on an object, nearest neighbour), more than UPRIGHT_MIN_ROWS below the
-    # horizon, split by lift = log(disp / g(row)): behind the ground (< -0.1), like the ground
-    # (-0.1 .. 0.2), lifted (>= 0.2)
+    # how straight each map's road is: the ground_straight term against the held line, and where
+    # the free line fitted to the same row quantiles crosses zero, relative to the held horizon
+    for name, frames in maps.items():
+        term = np.mean([float(ground_straightness(d, hz)) for d, _, hz in frames])
+        free = [ground_line(d, ground_rows(h), GROUND_QUANTILE)[0] for d, _, _ in frames]
+        offset = np.median([float(-b / a) - float(hz[0]) for (a, b), (_, _, hz) in zip(free, frames)])
+        print(f"{name}: ground_straight {term:.3f}; the free line's zero {offset:+.1f} rows from the horizon (median)")
+    # how the true moving objects stand in each map: their pixels at the networks' resolution
+    # (nearest neighbour), more than UPRIGHT_MIN_ROWS below the horizon, split by lift =
+    # log(disp / g(row)): behind the ground (< -0.1), like the ground (-0.1 .. 0.2), lifted (>= 0.2)
     moving_small = [None if m is None else cv2.resize(m.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
                     for m in movings]
     for name, frames in maps.items():

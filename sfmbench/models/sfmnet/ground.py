@@ -29,9 +29,10 @@ in the row and vanishes at the horizon, which a vehicle's camera, travelling par
 ground, sees at its focus of expansion; a depth range compressed in log (disparity ~ truth^k,
 k < 1) bends the road's disparity (concave in the row) and lifts the free line's zero above the
 horizon. The term pulls the road straight towards the held line: scale-free, no label.
-On the 42 built-in test frames (the line held at each drive's true-motion horizon) it is 0.023
-on the true depth and 0.064 under fully self-supervised seq_nomasks (seed 0), whose free line
-crosses zero a median 4.7 rows above the focus of expansion (0.7 on the true depth). Trained
+On the 42 built-in test frames (benchmarks/sfmnet_upright_probe.py: the line held at each
+drive's true-motion horizon) it is 0.023 on the true depth and 0.064 under fully
+self-supervised seq_nomasks (seed 0), whose free line crosses zero a median 4.7 rows above
+the focus of expansion (0.7 on the true depth). Trained
 (the ``seq_nomasks_straight*`` runs of benchmarks/sfmnet_learning.py, 1500 steps, seed 0) it
 lost: weight 0.1 scored 0.365 against 0.262, the depth range more compressed (slope 0.57
 against 0.75; the term fell to 0.040), and 0.01 scored 0.275 with the term where the preset
