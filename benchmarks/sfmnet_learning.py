@@ -276,6 +276,10 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     "seq_nomasks_straight": _ablation("seq_nomasks", "straight-ground prior 0.1", weights={"ground_straight": 0.1}),
     "seq_nomasks_straight001": _ablation("seq_nomasks", "straight-ground prior 0.01",
                                          weights={"ground_straight": 0.01}),
+    # smoothness that stops more at image edges (a vehicle's outline against the far scene behind it)
+    "seq_nomasks_edge3": _ablation("seq_nomasks", "edge-aware smoothness weighted by exp(-3 |dI|)", smooth_edge_gamma=3.0),
+    "seq_nomasks_edge10": _ablation("seq_nomasks", "edge-aware smoothness weighted by exp(-10 |dI|)",
+                                    smooth_edge_gamma=10.0),
     # the same priors with the motion masks: a mask with its own motion lets the depth meet the prior at
     # no photometric cost on a vehicle that rides along, where the camera motion alone cannot
     "seq_masks_upright": _ablation("seq_masks", "upright-faces prior 0.03", weights={"upright_faces": 0.03}),

@@ -48,6 +48,15 @@ def test_smoothness_known_values():
     edge = flat.clone()
     edge[..., 5:] = 1.0
     assert float(L.smoothness_edge_aware(disp, edge)) < float(L.smoothness_edge_aware(disp, flat))
+    # by hand: mean-normalised disparity 2/3 | 4/3 (mean 1.5), one step of 2/3 in each of the 6 rows
+    # among the 6 x 9 differences along x, none along y; the image's step 1 across it weighs it by
+    # exp(-gamma) (up to the EPS of the normalisation)
+    for gamma in (0.0, 1.0, 10.0):
+        expected = (2.0 / 3.0) * math.exp(-gamma) * 6 / (6 * 9)
+        assert float(L.smoothness_edge_aware(disp, edge, gamma)) == pytest.approx(expected, rel=1e-6)  # EPS
+    assert float(L.smoothness_edge_aware(disp, edge)) == float(L.smoothness_edge_aware(disp, edge, 1.0))
+    with pytest.raises(ValueError, match="gamma"):
+        L.smoothness_edge_aware(disp, edge, -1.0)
 
 
 def test_second_order_edge_aware_smoothness_known_values():

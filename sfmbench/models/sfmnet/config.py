@@ -344,6 +344,10 @@ class SfMNetConfig:
     # --- losses and options from the field since -----------------------------------------
     ssim: bool = True
     ssim_alpha: float = 0.85
+    #: the edge-aware first-order smoothness (``weights.smooth_disp_edge``) weighs each disparity
+    #: difference by exp(-smooth_edge_gamma |dI|) (Godard et al.: 1), larger: smoothness stops
+    #: more at image edges, such as a vehicle's outline against the far scene behind it
+    smooth_edge_gamma: float = 1.0
     multi_scale: bool = True
     #: photometric (and smoothness) terms at this many scales of the depth decoder, scale s on
     #: the images average-pooled by 2^s (at most the number of down-samplings). The CPU preset
@@ -719,6 +723,8 @@ class SfMNetConfig:
         if self.weights.upright_faces and self.variant is Variant.STEREO:
             raise ValueError("weights.upright_faces applies to the sequence variants (its ground line is held at the "
                              "horizon of the temporal camera motion)")
+        if isinstance(self.smooth_edge_gamma, bool) or not self.smooth_edge_gamma >= 0.0:
+            raise ValueError(f"need smooth_edge_gamma >= 0, got {self.smooth_edge_gamma!r}")
         if not self.upright_min_lift > 0.0 or not self.upright_max_step > 0.0:
             raise ValueError(f"need upright_min_lift > 0 and upright_max_step > 0, got {self.upright_min_lift!r} and "
                              f"{self.upright_max_step!r}")

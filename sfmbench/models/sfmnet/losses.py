@@ -75,16 +75,19 @@ def _mean_normalised(disp: torch.Tensor) -> torch.Tensor:
     return disp / (disp.mean(dim=(2, 3), keepdim=True) + EPS)
 
 
-def smoothness_edge_aware(disp: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
+def smoothness_edge_aware(disp: torch.Tensor, image: torch.Tensor, gamma: float = 1.0) -> torch.Tensor:
     """First-order smoothness of mean-normalised disparity (B, 1, H, W), down-weighted at image
-    edges by exp(-|dI|) (Godard et al.); scalar."""
+    edges by exp(-gamma |dI|) (Godard et al.: gamma = 1; |dI| the channel mean of the image's
+    (B, C, H, W) difference, intensities in [0, 1]); scalar."""
     _check_img("disp", disp)
+    if not gamma >= 0.0:
+        raise ValueError(f"need gamma >= 0, got {gamma!r}")
     d = _mean_normalised(disp)
     dx = (d[..., :, 1:] - d[..., :, :-1]).abs()
     dy = (d[..., 1:, :] - d[..., :-1, :]).abs()
     ix = (image[..., :, 1:] - image[..., :, :-1]).abs().mean(1, keepdim=True)
     iy = (image[..., 1:, :] - image[..., :-1, :]).abs().mean(1, keepdim=True)
-    return (dx * torch.exp(-ix)).mean() + (dy * torch.exp(-iy)).mean()
+    return (dx * torch.exp(-gamma * ix)).mean() + (dy * torch.exp(-gamma * iy)).mean()
 
 
 def smoothness_edge_aware_second_order(disp: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
@@ -851,7 +854,7 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         # smoothness on the depth map of this scale, edges from the image pooled to it
         d_net, t_net = depths[s], (F.avg_pool2d(img_t, up * f) if up * f > 1 else img_t)
         if w.smooth_disp_edge:
-            smooth_e.append(smoothness_edge_aware(1.0 / d_net, t_net) / f)
+            smooth_e.append(smoothness_edge_aware(1.0 / d_net, t_net, cfg.smooth_edge_gamma) / f)
         if w.smooth_disp2_edge:
             smooth_e2.append(smoothness_edge_aware_second_order(1.0 / d_net, t_net) / f)
         if w.smooth_depth2:
