@@ -346,7 +346,10 @@ class SfMNetConfig:
     ssim_alpha: float = 0.85
     #: the edge-aware first-order smoothness (``weights.smooth_disp_edge``) weighs each disparity
     #: difference by exp(-smooth_edge_gamma |dI|) (Godard et al.: 1), larger: smoothness stops
-    #: more at image edges, such as a vehicle's outline against the far scene behind it
+    #: more at image edges, such as a vehicle's outline against the far scene behind it. The
+    #: preset keeps 1: fully self-supervised seq_nomasks on the built-in streets (1500 steps)
+    #: scored 0.267 / 0.288 / 0.283 with 3 (seeds 0 / 1 / 2, against 0.262 / 0.271 / 0.276; the
+    #: moving pixels better on seed 0 only) and 0.277 with 10 (seed 0)
     smooth_edge_gamma: float = 1.0
     multi_scale: bool = True
     #: photometric (and smoothness) terms at this many scales of the depth decoder, scale s on
