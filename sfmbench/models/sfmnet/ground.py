@@ -152,10 +152,16 @@ def ground_line_through(disp: torch.Tensor, rows: int, horizon: torch.Tensor,
     """
     if tuple(horizon.shape) != (disp.shape[0],):
         raise ValueError(f"horizon must be (B,) = ({disp.shape[0]},), got {tuple(horizon.shape)}")
-    q, v = _row_quantiles(disp, rows, quantile)  # the free fit's points, computed once for both lines
+    return _line_through(*_row_quantiles(disp, rows, quantile), horizon)
+
+
+def _line_through(q: torch.Tensor, v: torch.Tensor, horizon: torch.Tensor) -> torch.Tensor:
+    """(B, 2), no gradient: the least-squares line through the points (v, q) of each image held
+    at its ``horizon`` row (the free line where that is NaN), as :func:`ground_line_through`."""
     with torch.no_grad():
+        q = q.detach()
         free = _least_squares_line(q, v)
-        vh = horizon.detach().to(disp.dtype).view(-1, 1)
+        vh = horizon.detach().to(q.dtype).view(-1, 1)
         dv = v.view(1, -1) - torch.nan_to_num(vh)
         slope = (q * dv).sum(dim=1) / (dv * dv).sum(dim=1).clamp_min(1e-12)
         held = torch.stack([slope, -slope * torch.nan_to_num(vh[:, 0])], dim=1)
@@ -268,9 +274,10 @@ def ground_straightness(disp: torch.Tensor, horizon: torch.Tensor, rows_frac: fl
     if not 0.0 <= quantile <= 1.0:
         raise ValueError(f"need 0 <= quantile <= 1, got {quantile!r}")
     q = torch.quantile(disp[:, 0, h - rows:, :], quantile, dim=-1)  # (B, rows), with gradient
-    line = ground_line_through(disp, rows, horizon, quantile)
+    v = torch.arange(h - rows, h, dtype=disp.dtype, device=disp.device)
+    line = _line_through(q, v, horizon)  # the held line of ground_line_through, from the same points
     with torch.no_grad():
-        v = torch.arange(h - rows, h, dtype=disp.dtype, device=disp.device).view(1, -1)
+        v = v.view(1, -1)
         g = line[:, :1] * v + line[:, 1:]
         hz = horizon.detach().to(disp.dtype).view(-1, 1)
         counted = torch.isfinite(hz) & (v > torch.nan_to_num(hz) + min_rows) & (g > 0)
