@@ -720,12 +720,10 @@ class SfMNetConfig:
         if self.weights.contact_prior and self.variant is Variant.STEREO:
             raise ValueError("weights.contact_prior applies to the sequence variants (its regions come from the "
                              "temporal warp or the motion masks)")
-        if self.weights.ground_straight and self.variant is Variant.STEREO:
-            raise ValueError("weights.ground_straight applies to the sequence variants (its ground line is held at "
-                             "the horizon of the temporal camera motion)")
-        if self.weights.upright_faces and self.variant is Variant.STEREO:
-            raise ValueError("weights.upright_faces applies to the sequence variants (its ground line is held at the "
-                             "horizon of the temporal camera motion)")
+        for name in ("ground_straight", "upright_faces"):
+            if getattr(self.weights, name) and self.variant is Variant.STEREO:
+                raise ValueError(f"weights.{name} applies to the sequence variants (its ground line is held at the "
+                                 "horizon of the temporal camera motion)")
         if isinstance(self.smooth_edge_gamma, bool) or not self.smooth_edge_gamma >= 0.0:
             raise ValueError(f"need smooth_edge_gamma >= 0, got {self.smooth_edge_gamma!r}")
         if not self.upright_min_lift > 0.0 or not self.upright_max_step > 0.0:

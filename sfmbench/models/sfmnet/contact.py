@@ -58,7 +58,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .ground import GROUND_QUANTILE, GROUND_ROWS_FRAC, ground_line, ground_rows
+from .ground import GROUND_QUANTILE, GROUND_ROWS_FRAC, check_positive_disparity, ground_line, ground_rows
 
 #: a region counts only with at least this many pixels (at the networks' resolution)
 CONTACT_MIN_PIXELS = 20
@@ -108,8 +108,7 @@ def contact_prior(disp: torch.Tensor, regions: torch.Tensor, rows_frac: float = 
     gradient), so the gradient reaches only the regions' pixels.
     """
     _check_regions(disp, regions)
-    if not bool(torch.isfinite(disp).all()) or not bool((disp > 0).all()):
-        raise ValueError("disparity must be positive and finite everywhere")
+    check_positive_disparity(disp)
     if min_pixels < 1:
         raise ValueError(f"need min_pixels >= 1, got {min_pixels}")
     b, _, h, w = disp.shape

@@ -64,6 +64,14 @@ def _check_disp(disp: torch.Tensor) -> None:
         raise ValueError(f"the ground fit needs at least 2 image rows, got {disp.shape[2]}")
 
 
+def check_positive_disparity(disp: torch.Tensor) -> None:
+    """Refuse a disparity map with a value that is not positive and finite (the log of every
+    pixel is taken by the ground priors)."""
+    with torch.no_grad():
+        if not bool(torch.isfinite(disp).all()) or not bool((disp > 0).all()):
+            raise ValueError("disparity must be positive and finite everywhere")
+
+
 def ground_rows(height: int, frac: float = GROUND_ROWS_FRAC) -> int:
     """How many of an image's lowest rows the ground fit and bound use: round(frac H), at least 2."""
     if not 0.0 < frac <= 1.0:
@@ -71,19 +79,22 @@ def ground_rows(height: int, frac: float = GROUND_ROWS_FRAC) -> int:
     return min(height, max(2, round(frac * height)))
 
 
-def _row_quantiles(disp: torch.Tensor, rows: int, quantile: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """The points every ground fit goes through, without gradient: the ``quantile`` of each of the
-    lowest ``rows`` rows of ``disp`` (B, 1, H, W) over its W pixels (B, rows), and those rows'
-    indices (rows,), checked."""
+def _row_quantiles(disp: torch.Tensor, rows: int, quantile: float, grad: bool = False
+                   ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The points every ground fit goes through: the ``quantile`` of each of the lowest ``rows``
+    rows of ``disp`` (B, 1, H, W) over its W pixels (B, rows), without gradient unless ``grad``,
+    and those rows' indices (rows,), checked."""
     _check_disp(disp)
     h = disp.shape[2]
     if not 2 <= rows <= h:
         raise ValueError(f"need 2 <= rows <= {h} (the image's height), got {rows}")
     if not 0.0 <= quantile <= 1.0:
         raise ValueError(f"need 0 <= quantile <= 1, got {quantile!r}")
+    v = torch.arange(h - rows, h, dtype=disp.dtype, device=disp.device)
+    if grad:
+        return torch.quantile(disp[:, 0, h - rows:, :], quantile, dim=-1), v
     with torch.no_grad():
-        q = torch.quantile(disp.detach()[:, 0, h - rows:, :], quantile, dim=-1)
-        return q, torch.arange(h - rows, h, dtype=disp.dtype, device=disp.device)
+        return torch.quantile(disp.detach()[:, 0, h - rows:, :], quantile, dim=-1), v
 
 
 def _least_squares_line(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
@@ -241,8 +252,7 @@ def ground_bound(disp: torch.Tensor, rows_frac: float = GROUND_ROWS_FRAC, quanti
     _check_disp(disp)
     if not 0.0 <= margin < 1.0:
         raise ValueError(f"need 0 <= margin < 1, got {margin!r}")
-    if not bool(torch.isfinite(disp).all()) or not bool((disp > 0).all()):
-        raise ValueError("disparity must be positive and finite everywhere")
+    check_positive_disparity(disp)
     h = disp.shape[2]
     rows = ground_rows(h, rows_frac)
     g = ground_disparity_fit(disp, rows, quantile)[:, None, :, None]  # (B, 1, rows, 1)
@@ -265,16 +275,11 @@ def ground_straightness(disp: torch.Tensor, horizon: torch.Tensor, rows_frac: fl
     graph) when no row counts. Scale-free: a common factor on ``disp`` leaves it unchanged.
     """
     _check_disp(disp)
-    if not bool(torch.isfinite(disp).all()) or not bool((disp > 0).all()):
-        raise ValueError("disparity must be positive and finite everywhere")
+    check_positive_disparity(disp)
     b, _, h, _ = disp.shape
     if tuple(horizon.shape) != (b,):
         raise ValueError(f"horizon must be (B,) = ({b},), got {tuple(horizon.shape)}")
-    rows = ground_rows(h, rows_frac)
-    if not 0.0 <= quantile <= 1.0:
-        raise ValueError(f"need 0 <= quantile <= 1, got {quantile!r}")
-    q = torch.quantile(disp[:, 0, h - rows:, :], quantile, dim=-1)  # (B, rows), with gradient
-    v = torch.arange(h - rows, h, dtype=disp.dtype, device=disp.device)
+    q, v = _row_quantiles(disp, ground_rows(h, rows_frac), quantile, grad=True)  # (B, rows), with gradient
     line = _line_through(q, v, horizon)  # the held line of ground_line_through, from the same points
     with torch.no_grad():
         v = v.view(1, -1)

@@ -894,28 +894,29 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
             terms["object_motion_sparsity"] = sqrt_sparsity(field)
         if w.object_motion_smooth:
             terms["object_motion_smooth"] = smoothness_l2_gradient(field)
+    disp0 = 1.0 / depths[0]  # the finest disparity, which the ground priors take
     if w.ground_bound:
-        terms["ground_bound"] = ground_bound(1.0 / depths[0])
+        terms["ground_bound"] = ground_bound(disp0)
     if w.contact_prior and cfg.contact_regions == "object_masks" and motion is not None and motion.masks.shape[1]:
         regions = mask_regions(motion.masks)
+    # the horizon row of the pair's camera motion and the ground line held at it, once for every
+    # prior that holds its line there
+    contact_held = bool(w.contact_prior) and regions is not None and cfg.contact_horizon == "camera_motion"
+    horizon = held_line = None
+    if contact_held or w.ground_straight or w.upright_faces:
+        horizon = horizon_row(gt_next if gt_next is not None else motion.cam1_from_cam0(cfg.pivot_mode), intr, h)
+        if contact_held or w.upright_faces:
+            held_line = ground_line_through(disp0, ground_rows(h), horizon)
     if w.contact_prior:  # 0 while there are no regions (before auto-masking starts)
-        line = None
-        if regions is not None and cfg.contact_horizon == "camera_motion":
-            cam = gt_next if gt_next is not None else motion.cam1_from_cam0(cfg.pivot_mode)
-            line = ground_line_through(1.0 / depths[0], ground_rows(h), horizon_row(cam, intr, h))
-        terms["contact_prior"] = (contact_prior(1.0 / depths[0], regions, one_sided=cfg.contact_one_sided,
+        terms["contact_prior"] = (contact_prior(disp0, regions, one_sided=cfg.contact_one_sided,
                                                 min_lift=cfg.contact_min_lift, per_column=cfg.contact_per_column,
-                                                fitted_rows_only=cfg.contact_fitted_rows_only, line=line)
+                                                fitted_rows_only=cfg.contact_fitted_rows_only,
+                                                line=held_line if contact_held else None)
                                   if regions is not None else depths[0].sum() * 0.0)
     if w.ground_straight:
-        cam = gt_next if gt_next is not None else motion.cam1_from_cam0(cfg.pivot_mode)
-        terms["ground_straight"] = ground_straightness(1.0 / depths[0], horizon_row(cam, intr, h))
+        terms["ground_straight"] = ground_straightness(disp0, horizon)
     if w.upright_faces:
-        cam = gt_next if gt_next is not None else motion.cam1_from_cam0(cfg.pivot_mode)
-        horizon = horizon_row(cam, intr, h)
-        line = ground_line_through(1.0 / depths[0], ground_rows(h), horizon)
-        terms["upright_faces"] = upright_faces(1.0 / depths[0], line, horizon, cfg.upright_min_lift,
-                                               cfg.upright_max_step)
+        terms["upright_faces"] = upright_faces(disp0, held_line, horizon, cfg.upright_min_lift, cfg.upright_max_step)
     if w.fb_consistency and depths_t1 is not None:
         terms["fb_consistency"] = fb_depth_consistency(depths[0], full.w_z, depths_t1[0], full.coords, full.valid)
     if w.depth_sup and batch.get("depth_t") is not None:

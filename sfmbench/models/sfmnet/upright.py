@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import torch
 
-from .ground import ground_by_row
+from .ground import check_positive_disparity, ground_by_row
 
 #: a pixel counts as lifted only this many rows below the horizon, where the ground's disparity
 #: is not yet near 0 (near the horizon any depth is "on the ground")
@@ -79,10 +79,9 @@ def lifted_pixels(disp: torch.Tensor, line: torch.Tensor, horizon: torch.Tensor,
                          f"{tuple(horizon.shape)}")
     if not min_lift > 0.0:
         raise ValueError(f"need min_lift > 0 (the ground itself has lift 0), got {min_lift!r}")
+    check_positive_disparity(disp)
     with torch.no_grad():
         d = disp.detach()[:, 0]
-        if not bool(torch.isfinite(d).all()) or not bool((d > 0).all()):
-            raise ValueError("disparity must be positive and finite everywhere")
         v, hz, g = ground_by_row(line, horizon, h, d)
         return (v > hz + min_rows) & (g > 0) & (torch.log(d / g.clamp_min(1e-30)) >= min_lift)
 
