@@ -284,6 +284,14 @@ RUNS: dict[str, tuple[str, dict, str]] = {
     # no photometric cost on a vehicle that rides along, where the camera motion alone cannot
     "seq_masks_upright": _ablation("seq_masks", "upright-faces prior 0.03", weights={"upright_faces": 0.03}),
     "seq_masks_ground": _ablation("seq_masks", "flat-ground bound 1", weights={"ground_bound": 1.0}),
+    # the paper's forward-backward depth consistency |d_t + W_t - d_t+1(x + U, y + V)| (metres): a vehicle
+    # that rides along keeps its depth from frame to frame, which the camera motion alone cannot explain
+    # (it brings a static point one camera step nearer), and an object motion under a mask can
+    "seq_nomasks_fb": _ablation("seq_nomasks", "forward-backward depth consistency 0.1", weights={"fb_consistency": 0.1}),
+    "seq_masks_fb": _ablation("seq_masks", "forward-backward depth consistency 0.1", weights={"fb_consistency": 0.1}),
+    "seq_nomasks_fb001": _ablation("seq_nomasks", "forward-backward depth consistency 0.01",
+                                   weights={"fb_consistency": 0.01}),
+    "seq_masks_fb001": _ablation("seq_masks", "forward-backward depth consistency 0.01", weights={"fb_consistency": 0.01}),
     "seq_nomasks_reflect": _ablation("seq_nomasks", "structure net padded by reflection", structure_padding="reflect"),
     "seq_nomasks_batch8_no_lr_decay": _ablation("seq_nomasks", "batch 8; constant learning rate", batch_size=8,
                                                 lr_decay_at=0.0),

@@ -138,7 +138,11 @@ class LossWeights:
     #: pixels its object motion claims (:func:`~.losses.mask_assignment_loss`); the masks' only
     #: photometric signal in that mode
     mask_assignment: float = 0.0
-    #: forward-backward depth consistency |d_t + W_t - d_t+1(x + U, y + V)| (metres)
+    #: forward-backward depth consistency |d_t + W_t - d_t+1(x + U, y + V)| (metres); 0.1 in the
+    #: paper preset, off in the CPU preset: fully self-supervised on the built-in streets (1500
+    #: steps, seed 0) it lost at 0.1 (seq_nomasks 0.483, seq_masks 0.624: no camera motion and a
+    #: flat depth map, the term's trivial minimum) and at 0.01 (0.344 / 0.340 against 0.262 /
+    #: 0.271, the riding-along vehicles farther), and the masks did not grow
     fb_consistency: float = 0.0
     depth_sup: float = 0.0
     egomotion_sup: float = 0.0
