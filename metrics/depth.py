@@ -476,6 +476,7 @@ def evaluate_depth(
     *,
     masks: Sequence[Any | None] | None = None,
     names: Sequence[str] | None = None,
+    scales: Sequence[float] | None = None,
 ) -> DepthEvaluation:
     """Score predicted depth maps against ground truth under ``protocol``.
 
@@ -488,6 +489,11 @@ def evaluate_depth(
         masks: optional N boolean HxW masks (or None entries) ANDed into the valid set, e.g.
             moving-object pixels, or their complement, to score them separately.
         names: optional N frame names for the per-image records and error messages.
+        scales: optional N scale factors (ground truth / prediction) used as they are instead of
+            fitting one per image under ``protocol.scaling`` (not with ``GLOBAL_MEDIAN``). To
+            score a subset of an image (``masks``) at the scale fitted on the whole image, as a
+            median-scaled method is scaled, pass that image's :attr:`DepthImageResult.scale`:
+            a scale fitted on the subset alone would hide the subset's own scale error.
 
     Returns:
         :class:`DepthEvaluation` with per-image results, the summary under
@@ -501,6 +507,14 @@ def evaluate_depth(
     if names is not None and len(names) != n:
         raise InputError(f"{len(names)} names for {n} images")
     names = [str(x) for x in names] if names is not None else [f"{i:06d}" for i in range(n)]
+    if scales is not None:
+        if len(scales) != n:
+            raise InputError(f"{len(scales)} scales for {n} images")
+        if protocol.scaling is Scaling.GLOBAL_MEDIAN:
+            raise ValueError("scales replace the per-image fit; GLOBAL_MEDIAN fits one scale for the whole set")
+        bad = [names[i] for i, x in enumerate(scales) if not (math.isfinite(float(x)) and float(x) > 0)]
+        if bad:
+            raise InputError(f"scales must be finite and positive; not for {bad[:5]}")
 
     def select(i: int) -> _Selected:
         return _select(gts[i], preds[i], protocol, None if masks is None else masks[i], names[i])
@@ -518,7 +532,12 @@ def evaluate_depth(
     pooled = _Pooled()
     for i in range(n):
         sel = select(i)
-        scale = global_scale if global_scale is not None else _scale_of_valid(sel.gt, sel.pred, protocol.scaling)
+        if scales is not None:
+            scale = float(scales[i])
+        elif global_scale is not None:
+            scale = global_scale
+        else:
+            scale = _scale_of_valid(sel.gt, sel.pred, protocol.scaling)
         if sel.gt.size:
             pred = _finish(sel, scale, protocol)
             metrics = _image_metrics(sel.gt, pred)
@@ -548,9 +567,12 @@ def evaluate_depth(
 
 
 def evaluate_depth_image(
-    pred: Any, gt: Any, protocol: DepthProtocol = NO_PROTOCOL, *, mask: Any | None = None, name: str = "image"
+    pred: Any, gt: Any, protocol: DepthProtocol = NO_PROTOCOL, *, mask: Any | None = None, name: str = "image",
+    scale: float | None = None,
 ) -> DepthImageResult:
-    """One image through the same pipeline (GLOBAL_MEDIAN needs several images: use evaluate_depth)."""
+    """One image through the same pipeline (GLOBAL_MEDIAN needs several images: use evaluate_depth);
+    ``scale``: use this scale factor instead of fitting one (``evaluate_depth``'s ``scales``)."""
     if protocol.scaling is Scaling.GLOBAL_MEDIAN:
         raise ValueError("GLOBAL_MEDIAN scaling needs the whole set of images: use evaluate_depth")
-    return evaluate_depth([pred], [gt], protocol, masks=[mask], names=[name]).per_image[0]
+    return evaluate_depth([pred], [gt], protocol, masks=[mask], names=[name],
+                          scales=None if scale is None else [scale]).per_image[0]

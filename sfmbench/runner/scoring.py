@@ -72,9 +72,10 @@ def moving_mask_for(root) -> MovingMaskFn:
 
 def score_depth(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence, preds: SequenceABC[Prediction],
                 moving_mask: MovingMaskFn = default_moving_mask) -> list[Record]:
-    """Per-frame depth records: the Eigen set and SI log RMSE (all valid pixels, moving-object
-    pixels, static pixels) and ``coverage`` = scored pixels / valid ground-truth pixels (the
-    fraction a sparse method covers). Frames without ground-truth depth are not scored."""
+    """Per-frame depth records: the Eigen set and SI log RMSE (all valid pixels), SI log RMSE and
+    abs_rel of the moving-object pixels and of the static pixels (at the whole image's scale),
+    and ``coverage`` = scored pixels / valid ground-truth pixels (the fraction a sparse method
+    covers). Frames without ground-truth depth are not scored."""
     from ..metrics import depth as mdepth
 
     protocol = depth_protocol(suite, spec)
@@ -105,7 +106,10 @@ def score_depth(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence, pre
         moving = moving_mask(seq, i)
         if moving is not None and moving.any():
             for sub, suffix in ((moving, MOVING_SUFFIX), (~moving, STATIC_SUFFIX)):
-                r = mdepth.evaluate_depth_image(pred.depth, gt, protocol, mask=sub, name=frame.name)
+                # at the whole image's scale: a median-scaled row is scaled once per image, and a
+                # scale fitted on the subset alone would hide the subset's own scale error
+                r = mdepth.evaluate_depth_image(pred.depth, gt, protocol, mask=sub, name=frame.name,
+                                                scale=res.scale)
                 if r.n_valid:
                     rec(frame.name, "si_log_rmse" + suffix, r.metrics["si_log"])
                     rec(frame.name, "abs_rel" + suffix, r.metrics["abs_rel"])

@@ -191,6 +191,35 @@ def test_mask_scores_subset_and_complement_partitions():
         D.evaluate_depth([pred], [gt], masks=[np.ones((5, 6), bool)])
 
 
+def test_fixed_scale_scores_a_subset_at_the_whole_image_scale():
+    # truth 4 m everywhere; the static 2/3 of the pixels predicted at 2 m, a moving third at
+    # 12 m: median scaling on the whole image gives 4 / 2 = 2, so the moving pixels come out at
+    # 24 m (abs_rel 5) and the static ones exact; a median fitted on the moving pixels alone
+    # (4 / 12) would make them exact too (abs_rel 0) and hide their error
+    gt = np.full((3, 4), 4.0)
+    moving = np.zeros((3, 4), bool)
+    moving[0] = True
+    pred = np.where(moving, 12.0, 2.0)
+    prot = dataclasses.replace(D.NO_PROTOCOL, scaling=D.Scaling.MEDIAN)
+    whole = D.evaluate_depth_image(pred, gt, prot)
+    assert whole.scale == pytest.approx(2.0)
+    sub = D.evaluate_depth_image(pred, gt, prot, mask=moving, scale=whole.scale)
+    assert sub.scale == 2.0 and sub.metrics["abs_rel"] == pytest.approx(5.0)
+    assert D.evaluate_depth_image(pred, gt, prot, mask=moving).metrics["abs_rel"] == pytest.approx(0.0, abs=1e-12)
+    static = D.evaluate_depth_image(pred, gt, prot, mask=~moving, scale=whole.scale)
+    assert static.metrics["abs_rel"] == pytest.approx(0.0, abs=1e-12)
+    # the scale is used as given, whatever the protocol fits (12 m x 0.5 = 6 m against 4 m)
+    fixed = D.evaluate_depth_image(pred, gt, D.NO_PROTOCOL, mask=moving, scale=0.5)
+    assert fixed.metrics["abs_rel"] == pytest.approx(0.5)
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(InputError, match="finite and positive"):
+            D.evaluate_depth_image(pred, gt, prot, scale=bad)
+    with pytest.raises(InputError, match="1 scales for 2 images"):
+        D.evaluate_depth([pred, pred], [gt, gt], prot, scales=[1.0])
+    with pytest.raises(ValueError, match="GLOBAL_MEDIAN"):
+        D.evaluate_depth([pred], [gt], dataclasses.replace(prot, scaling=D.Scaling.GLOBAL_MEDIAN), scales=[1.0])
+
+
 def test_resize_and_shape_errors():
     gt = np.full((4, 6), 3.0)
     r = D.evaluate_depth_image(np.full((2, 3), 3.0), gt)
