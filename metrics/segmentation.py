@@ -144,8 +144,13 @@ def frame_best_matches(
     """
     g, m = _check(gt, masks, frame)
     props = proposals(m, threshold)
-    present = set(np.unique(g).tolist())
-    ids = sorted(present) if object_ids is None else sorted(set(int(i) for i in object_ids))
+    if object_ids is None:  # the ids present, without the unlabelled (negative) ones
+        ids = sorted(i for i in set(np.unique(g).tolist()) if i >= 0)
+    else:
+        ids = sorted(set(int(i) for i in object_ids))
+        if ids and ids[0] < 0:
+            raise InputError(f"{frame}: object_ids {[i for i in ids if i < 0]} are negative; negative ids mark "
+                             "unlabelled pixels, not objects")
     if not include_background:
         ids = [i for i in ids if i != BACKGROUND_ID]
     gflat = g.ravel()

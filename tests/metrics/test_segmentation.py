@@ -119,6 +119,13 @@ def test_unlabelled_pixels_are_ignored():
     m[0, 2:, :] = 1.0  # rows 2-3: object 2 plus the unlabelled row
     matches, _ = S.frame_best_matches(g, m, object_ids=[2])
     assert matches[0].iou == 1.0
+    # by default the objects are the ids present: the unlabelled -1 is none of them, not an
+    # empty object
+    matches, n_empty = S.frame_best_matches(g, m)
+    assert n_empty == 0 and -1 not in {x.object_id for x in matches}
+    assert {x.object_id for x in matches} == set(np.unique(g[g > 0]).tolist())
+    with pytest.raises(InputError, match="negative"):
+        S.frame_best_matches(g, m, object_ids=[-1, 2])
 
 
 def test_input_errors():
