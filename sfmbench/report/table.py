@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..suites import SUITES
-from ..suites.spec import Suite
+from ..suites.spec import Association, Suite, Task
 from . import records as R
 from .records import Record
 
@@ -194,6 +194,11 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
               "`moving px` = SI log RMSE over the moving-object pixels alone, where the data marks them: "
               "its log offset is taken over those pixels, so a constant prediction is charged only for the "
               "depth variation inside the objects.")
+    if suite.task is Task.POSE:
+        form = ("E = B A^-1, as the TUM benchmark's evaluate_rpe.py" if suite.pose.association is Association.TUM
+                else "E = A^-1 B, as evo")
+        legend += (f" RPE: frame to frame over every consecutive pair with an estimate, A and B the true and the "
+                   f"estimated motion of the pair, each pair's error {form} computes it.")
     footer = [legend, *([""] + footer if footer else [])]
     return Table(suite.name, header, columns, rows, footer)
 

@@ -12,7 +12,7 @@ from collections.abc import Sequence as SequenceABC
 import numpy as np
 
 from ..report.records import Record
-from ..suites.spec import MethodSpec, ScaleProtocol, Suite, Task
+from ..suites.spec import Association, MethodSpec, ScaleProtocol, Suite, Task
 from ..types import Prediction, Sequence
 
 # Depth: sfmbench.metrics.depth names -> long-form names.
@@ -152,6 +152,12 @@ def score_pose(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence,
     """Frame-to-frame relative pose error (``sfmbench.metrics.pose.relative_pose_error_indexed``).
 
     A pair i -> i+1 is scored when the method estimated it and both frames have ground truth.
+    The error form follows ``suite.pose.association``: ``TUM`` computes each pair's error as
+    the TUM benchmark's ``evaluate_rpe.py`` does (``E = B A^-1``, ``ErrorForm.TUM_SCRIPT``),
+    ``EVO`` as evo and Sturm et al.'s eq. 2 write it (``E = A^-1 B``, ``ErrorForm.PAPER``); the
+    rotation errors are the same, the translations differ by the estimated rotation acting on
+    the true step. Every consecutive pair counts (the loader has associated the frames; the
+    script's rule that the last pose ends no pair does not apply to per-pair estimates).
     Pairs without an estimate are counted (``rpe_pairs_missing``), never dropped silently; the
     scored pairs form runs of consecutive frames, each chained into a trajectory and passed to
     the metric; the statistics (``metrics.pose.Stats``) are over all scored pairs. KITTI devkit
@@ -162,6 +168,7 @@ def score_pose(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence,
     from ..metrics import pose as mpose
 
     delta = suite.pose.delta
+    form = mpose.ErrorForm.TUM_SCRIPT if suite.pose.association is Association.TUM else mpose.ErrorForm.PAPER
     if delta != 1:
         raise ValueError("the harness scores frame-to-frame RPE (delta 1) from per-pair predictions")
     n = len(seq.frames)
@@ -185,7 +192,7 @@ def score_pose(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence,
         for i in range(a, b):
             est.append(est[-1] @ se3_inverse(preds[i].cam1_from_cam0))
         res = mpose.relative_pose_error_indexed(np.stack([gt[i] for i in range(a, b + 1)]), np.stack(est),
-                                                delta=1, scale=scale)
+                                                delta=1, scale=scale, error_form=form)
         for k, i in enumerate(range(a, b)):
             rec(names[i], "rpe_trans_m", res.translation_m[k])
             rec(names[i], "rpe_rot_deg", res.rotation_deg[k])

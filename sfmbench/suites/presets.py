@@ -168,7 +168,7 @@ TUM_POSE = Suite(
         TableColumn(RPE_T, "trans. (m)", aggregate="value"),
         TableColumn(RPE_R, "rot. (deg)", aggregate="value"),
     ),
-    pose=PoseProtocol(delta=1, association=Association.TUM),
+    pose=PoseProtocol(delta=1, association=Association.EVO),
     per_sequence_columns=True,
     paper=frozen_map({}),
     paper_note=("The paper's Table 2 values are left blank: they could not be found verbatim in "
@@ -232,7 +232,7 @@ KITTI_ODOMETRY = Suite(
         TableColumn(KITTI_T, "t_err (%)", aggregate="value"),
         TableColumn(KITTI_R, "r_err (deg/100 m)", aggregate="value"),
     ),
-    pose=PoseProtocol(delta=1, association=Association.TUM, kitti_devkit=True),
+    pose=PoseProtocol(delta=1, association=Association.EVO, kitti_devkit=True),
     per_sequence_columns=True,
     paper_note="Not in the paper. KITTI devkit errors need segments of 100..800 m (blank on short sequences).",
 )

@@ -122,10 +122,13 @@ class DepthProtocol:
 
 @dataclass(frozen=True)
 class PoseProtocol:
-    """Relative pose error options passed to sfmbench.metrics.pose."""
+    """Relative pose error options passed to sfmbench.metrics.pose. ``association`` names the
+    tool whose per-pair error form the harness reproduces: ``EVO`` evo's and Sturm et al.'s
+    published ``E = A^-1 B`` (the presets), ``TUM`` the benchmark script ``evaluate_rpe.py``'s
+    ``E = B A^-1``; see ``sfmbench.runner.scoring.score_pose``."""
 
     delta: int = 1
-    association: Association = Association.TUM
+    association: Association = Association.EVO
     kitti_devkit: bool = False
 
 

@@ -84,3 +84,49 @@ def test_full_mask_best_match_iou_is_the_object_area_fraction(tmp_path):
     table = (tmp_path / "moseg_iou" / "table.md").read_text()
     assert f"{np.mean(list(ious.values())):.3f}" in table
     assert "MoSeg best-match IoU (paper)" in table  # the paper's column, blank for a row the paper has not
+
+
+def test_rpe_error_form_follows_the_suites_association():
+    # a turning, wobbling estimate on a turning trajectory, where the two error forms differ:
+    # TUM's evaluate_rpe.py takes E = B A^-1, evo (and Sturm et al.'s eq. 2) E = A^-1 B
+    from evo.core import metrics as evo_metrics
+    from evo.core.trajectory import PosePath3D
+
+    from sfmbench.runner.scoring import score_pose
+    from sfmbench.suites import Association
+    from sfmbench.types import Prediction
+
+    rng = np.random.default_rng(5)
+    seq = room("rgbd_dataset_freiburg1_x", n=8, seed=3)
+    gt = [f.world_from_cam for f in seq.frames]
+    preds = []
+    for i in range(len(gt) - 1):
+        A = np.linalg.inv(gt[i]) @ gt[i + 1]
+        noise = make_se3(axis_angle_to_rotmat(rng.normal(scale=0.1, size=3)), rng.normal(scale=0.05, size=3))
+        preds.append(Prediction(cam1_from_cam0=np.linalg.inv(A @ noise)))  # B = A noise
+    preds.append(Prediction())
+    trans_of = {}
+    for assoc in (Association.TUM, Association.EVO):
+        suite = replace(SUITES["tum_pose"], pose=replace(SUITES["tum_pose"].pose, association=assoc))
+        recs = score_pose(suite, MethodSpec("m", scale=ScaleProtocol.METRIC), "tum_rgbd", seq, preds)
+        trans = np.array([r.value for r in recs if r.metric == "rpe_trans_m"])
+        rot = np.array([r.value for r in recs if r.metric == "rpe_rot_deg"])
+        A = [np.linalg.inv(gt[i]) @ gt[i + 1] for i in range(len(gt) - 1)]
+        B = [np.linalg.inv(p.cam1_from_cam0) for p in preds[:-1]]
+        if assoc is Association.TUM:  # the script's ominus(ominus(est1, est0), ominus(gt1, gt0))
+            E = [b @ np.linalg.inv(a) for a, b in zip(A, B)]
+            np.testing.assert_allclose(trans, [np.linalg.norm(e[:3, 3]) for e in E], rtol=1e-10)
+        else:  # evo's RPE over the chained estimate, consecutive pairs
+            est = [gt[0]]
+            for b in B:
+                est.append(est[-1] @ b)
+            out = {}
+            for rel in (evo_metrics.PoseRelation.translation_part, evo_metrics.PoseRelation.rotation_angle_deg):
+                rpe = evo_metrics.RPE(rel, delta=1, delta_unit=evo_metrics.Unit.frames, all_pairs=False)
+                rpe.process_data((PosePath3D(poses_se3=list(gt)), PosePath3D(poses_se3=est)))
+                out[rel] = np.array(rpe.error)
+            np.testing.assert_allclose(trans, out[evo_metrics.PoseRelation.translation_part], rtol=1e-8)
+            np.testing.assert_allclose(rot, out[evo_metrics.PoseRelation.rotation_angle_deg], rtol=1e-6, atol=1e-8)
+        trans_of[assoc] = trans
+    # the forms differ here by millimetres, so the test tells them apart
+    assert np.abs(trans_of[Association.TUM] - trans_of[Association.EVO]).max() > 1e-3
