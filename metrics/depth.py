@@ -37,7 +37,9 @@ Pipeline for one image (one implementation, used by every entry point)
 1. ``pred`` is resized to the ground truth's HxW (``Resize.BILINEAR``: OpenCV ``INTER_LINEAR``
    on *depth* values in float64, half-pixel-centre convention, as ``cv2.resize`` in monodepth2 though that
    code resizes disparity; ``Resize.NEAREST``: ``INTER_NEAREST``; ``Resize.NONE``: a size
-   mismatch is an error).
+   mismatch is an error). Before bilinear resizing, invalid predictions (below) become NaN, so
+   that a pixel interpolated from one of them (a sparse map's 0 = no depth) is itself invalid
+   instead of a blend of a depth with 0.
 2. Valid set = valid ground truth (above) AND crop AND ``mask``.
 3. Predictions inside the valid set that are NaN, +-inf or <= 0 are *invalid predictions*.
    They are always counted (``n_invalid_pred``); ``InvalidPrediction.RAISE`` raises
@@ -294,8 +296,15 @@ def resize_prediction(pred: np.ndarray, shape: tuple[int, int], method: Resize) 
                          "and the protocol does not resize")
     import cv2
 
-    interp = cv2.INTER_LINEAR if method is Resize.BILINEAR else cv2.INTER_NEAREST
-    return cv2.resize(pred.astype(np.float64, copy=False), (w, h), interpolation=interp)
+    pred = pred.astype(np.float64, copy=False)
+    if method is Resize.BILINEAR:
+        # a pixel interpolated from an invalid one (a sparse map's 0 = no depth) is invalid, not
+        # a blend of a depth with 0: NaN spreads through the interpolation
+        bad = invalid_prediction_mask(pred)
+        if bad.any():
+            pred = np.where(bad, np.nan, pred)
+        return cv2.resize(pred, (w, h), interpolation=cv2.INTER_LINEAR)
+    return cv2.resize(pred, (w, h), interpolation=cv2.INTER_NEAREST)
 
 
 def invalid_prediction_mask(pred: np.ndarray) -> np.ndarray:

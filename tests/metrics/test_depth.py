@@ -220,6 +220,25 @@ def test_fixed_scale_scores_a_subset_at_the_whole_image_scale():
         D.evaluate_depth([pred], [gt], dataclasses.replace(prot, scaling=D.Scaling.GLOBAL_MEDIAN), scales=[1.0])
 
 
+def test_bilinear_resize_does_not_blend_a_sparse_maps_holes_into_depths():
+    # a 2x4 sparse map with holes (0 and NaN) resized to 4x8: before the fix, pixels between
+    # 10 m and a hole came out at 2.5-7.5 m and counted as valid estimates
+    pred = np.array([[10.0, 0.0, 10.0, 10.0], [10.0, 10.0, np.nan, 10.0]])
+    up = D.resize_prediction(pred, (4, 8), D.Resize.BILINEAR)
+    ok = np.isfinite(up)
+    assert ok.any() and (~ok).any()
+    np.testing.assert_allclose(up[ok], 10.0)  # every valid pixel is a depth, none a blend with a hole
+    # nearest-neighbour resizing copies the holes as they are; dense maps are unchanged
+    near = D.resize_prediction(pred, (4, 8), D.Resize.NEAREST)
+    assert np.count_nonzero(near == 0.0) == 4 and np.count_nonzero(np.isnan(near)) == 4
+    dense = np.arange(1.0, 9.0).reshape(2, 4)
+    import cv2
+    np.testing.assert_allclose(D.resize_prediction(dense, (4, 8), D.Resize.BILINEAR),
+                               cv2.resize(dense, (8, 4), interpolation=cv2.INTER_LINEAR))
+    r = D.evaluate_depth_image(pred, np.full((4, 8), 10.0))
+    assert r.n_invalid_pred == int((~ok).sum()) and r.metrics["abs_rel"] == pytest.approx(0.0, abs=1e-12)
+
+
 def test_resize_and_shape_errors():
     gt = np.full((4, 6), 3.0)
     r = D.evaluate_depth_image(np.full((2, 3), 3.0), gt)
