@@ -149,6 +149,14 @@ class PaperValue:
     note: str = ""
 
 
+#: The scale protocols a row of each task can take (a pose protocol means nothing to a depth map).
+TASK_SCALES: dict[Task, tuple[ScaleProtocol, ...]] = {
+    Task.DEPTH: (ScaleProtocol.METRIC, ScaleProtocol.MEDIAN, ScaleProtocol.SCALE_INVARIANT),
+    Task.POSE: (ScaleProtocol.METRIC, ScaleProtocol.GT_PAIR_NORM, ScaleProtocol.SIM3),
+    Task.MASKS: (ScaleProtocol.NOT_APPLICABLE,),
+}
+
+
 @dataclass(frozen=True)
 class TableColumn:
     """A metric shown in the table: long-form metric name, heading, how frames aggregate."""
@@ -179,6 +187,13 @@ class Suite:
     paper_note: str = ""
     #: Test-time sequences per dataset are grouped in the table (True) or shown one by one.
     per_sequence_columns: bool = False
+
+    def __post_init__(self) -> None:
+        allowed = TASK_SCALES[self.task]
+        wrong = [f"{m.label} ({m.scale.value})" for m in self.methods if m.scale not in allowed]
+        if wrong:
+            raise ValueError(f"suite {self.name!r} scores {self.task.value}, whose rows take the scale protocols "
+                             f"{', '.join(s.value for s in allowed)}; not {', '.join(wrong)}")
 
     def method(self, label: str) -> MethodSpec:
         for spec in self.methods:
