@@ -140,7 +140,8 @@ def frame_best_matches(
     """Best-match IoU of each ground-truth object of one frame. Returns (matches, n_empty_objects).
 
     gt: HxW integer ids; masks: KxHxW (or HxW for K = 1) in [0, 1]. ``object_ids``: the ids to
-    score (default: the ids present in ``gt``, without 0 unless ``include_background``).
+    score (default: the ids present in ``gt``, without the unlabelled negative ones and without 0
+    unless ``include_background``; a negative id asked for is an error).
     """
     g, m = _check(gt, masks, frame)
     props = proposals(m, threshold)
