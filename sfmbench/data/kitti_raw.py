@@ -132,6 +132,13 @@ def check(root: str | Path) -> list[str]:
         if not frames:
             problems.append(f"{left}: no <10 digits>.png frames")
             continue
+        stamps = d.folder / f"image_{LEFT}" / "timestamps.txt"
+        if stamps.is_file():
+            n_lines = sum(1 for line in stamps.read_text(encoding="utf-8").splitlines() if line.strip())
+            last = max(frames)
+            if last >= n_lines:
+                problems.append(f"{stamps}: {n_lines} timestamps, but frame {last:010d}.png needs line {last + 1} "
+                                "(one line per frame index)")
         right = d.folder / f"image_{RIGHT}" / "data"
         if right.is_dir():
             missing = sorted(set(frames) - set(frame_files(right)))
@@ -357,6 +364,12 @@ def _load_drive(
     K = Intrinsics.from_matrix(cam.projections_for(width, height)[0], width, height)
     timestamps = read_timestamps(drive.folder / f"image_{LEFT}" / "timestamps.txt")
     world_from_cam = read_drive_poses(drive) if poses == "auto" else None
+    if world_from_cam is not None:
+        missing = [i for i in left if i not in world_from_cam]
+        if missing:  # the world is the first packet's camera: a missing one would move it unseen
+            raise DatasetError(f"{drive.folder / 'oxts' / 'data' / f'{missing[0]:010d}.txt'}: no oxts packet for "
+                               f"{len(missing)} of the {len(left)} image_{LEFT} frames (expected one per frame); "
+                               "load with poses='none' to go without poses")
     right_from_left = np.eye(4)
     right_from_left[0, 3] = -cam.baseline_m
     right = frame_files(right_dir) if with_right else {}

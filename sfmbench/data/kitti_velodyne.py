@@ -3,11 +3,14 @@
 The KITTI devkit projection: ``x_img ~ P_rect_0k @ R_rect_00 @ cam0_from_velo @ X_velo``
 (``R_rect_00`` padded to 4x4). Because ``P_rect_0k = K [I | t_k]`` with K's last row
 (0, 0, 1), the homogeneous coordinate ``w`` of ``x_img`` is exactly the camera-k z-depth in
-metres (not the LiDAR range along the ray, and not the LiDAR x coordinate that monodepth2
-stores). Points with ``w <= 0`` are dropped; a point lands on the pixel whose centre is
-nearest, ``(round(u), round(v))``, with integer pixel centres (sfmbench.types); the devkit
-MATLAB code's extra ``- 1`` (one-based indexing) is not applied. When several points land on
-one pixel, the nearest (smallest z) wins.
+metres (not the LiDAR range along the ray; monodepth2's ``generate_depth_map`` stores the same
+``w`` by default and the LiDAR x only with ``vel_depth=True``). Points with ``w <= 0`` are
+dropped; a point lands on the pixel whose centre is nearest, ``(round(u), round(v))``, with
+integer pixel centres (sfmbench.types). The ``- 1`` that monodepth2 and PackNet subtract from
+both coordinates "to match the KITTI MATLAB code" is not applied, so a map projected here
+from a ``.bin`` scan sits one pixel right of and below theirs (the ``.npz`` maps the loader
+reads are used as stored). When several points land on one pixel, the nearest (smallest z)
+wins.
 """
 from __future__ import annotations
 

@@ -286,3 +286,21 @@ def test_images_smaller_than_S_rect_scale_the_projection(tmp_path):
     # (30, 20) full size -> (15.25, 9.75) half size -> nearest centre (15, 10).
     assert depth.shape == (half_h, half_w) and depth[10, 15] == pytest.approx(4.0) and (depth > 0).sum() == 1
     assert seq.baseline_m == pytest.approx(fx.BASELINE)
+
+
+def test_missing_oxts_packet_or_short_timestamps_are_refused_naming_the_file(tmp_path):
+    # a missing packet would move the pose origin (the first packet's camera) without a word,
+    # and a short timestamps.txt would leave the later frames without a time
+    drive = fx.write_kitti_raw(tmp_path, 3, cam0_from_velo=CAM0_FROM_VELO)
+    (drive.parent / "calib_imu_to_velo.txt").write_text("R: 1 0 0 0 1 0 0 0 1\nT: 0 0 0\n")
+    oxts = drive / "oxts" / "data"
+    oxts.mkdir(parents=True)
+    for i in (1, 2):
+        (oxts / f"{i:010d}.txt").write_text(_oxts_line(49.0, 8.4 + 1e-5 * i, 100.0))
+    with pytest.raises(DatasetError, match=r"0000000000\.txt: no oxts packet for 1 of the 3 image_02 frames.*poses='none'"):
+        load_dataset("kitti_raw", tmp_path)
+    assert load_dataset("kitti_raw", tmp_path, poses="none")[0].frames[0].world_from_cam is None
+    stamps = drive / "image_02" / "timestamps.txt"
+    stamps.write_text("\n".join(stamps.read_text().splitlines()[:2]) + "\n")
+    with pytest.raises(DatasetError, match=r"timestamps\.txt: 2 timestamps, but frame 0000000002\.png needs line 3"):
+        load_dataset("kitti_raw", tmp_path, poses="none")
