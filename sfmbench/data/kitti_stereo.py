@@ -68,7 +68,10 @@ class StereoFormat:
                     ids.add(m.group(1))
         return sorted(ids)
 
-    def check(self, root: str | Path, subset: str = DEFAULT_SUBSET) -> list[str]:
+    def check(self, root: str | Path, subset: str = DEFAULT_SUBSET, disparity: str = "occ") -> list[str]:
+        """Problems with the layout (empty list = OK). The training subset must carry the
+        ground-truth disparity of every image (option ``disparity``): without it the frames
+        would load with no depth and score nothing, unseen."""
         root = Path(root)
         problems = layouts.root_problems(root)
         if problems:
@@ -92,6 +95,9 @@ class StereoFormat:
                         problems.append(f"{path} missing")
             if not self.calib_path(base, image_id).is_file():
                 problems.append(f"{self.calib_path(base, image_id)} missing")
+            disp = base / self.disp.get(disparity, "") / f"{image_id}_10.png"
+            if subset == DEFAULT_SUBSET and disparity in self.disp and not disp.is_file():
+                problems.append(f"{disp} missing (the ground-truth disparity of {image_id}_10)")
             if len(problems) > 20:
                 problems.append("... (more problems not listed)")
                 break
@@ -117,7 +123,7 @@ class StereoFormat:
             raise DatasetError(f"{self.NAME}: disparity must be one of {', '.join(self.disp)}, got {disparity!r}")
         if flow not in self.flow:
             raise DatasetError(f"{self.NAME}: flow must be one of {', '.join(self.flow)}, got {flow!r}")
-        layouts.raise_if_problems(self.NAME, root, self.check(root, subset), self.EXPECTED_LAYOUT)
+        layouts.raise_if_problems(self.NAME, root, self.check(root, subset, disparity), self.EXPECTED_LAYOUT)
         base = self.subset_dir(root, subset)
         return [self._load_pair(base, image_id, disparity, flow) for image_id in self.image_ids(base)]
 

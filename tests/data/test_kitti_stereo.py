@@ -84,6 +84,17 @@ def test_missing_right_frame_and_calib_are_listed(tmp_path):
     assert "colored_0/<6 digits>_10.png" in report.expected_layout
 
 
+def test_missing_ground_truth_disparity_is_listed(tmp_path):
+    # before, the frame loaded with depth None and the image scored nothing, unseen
+    base = fx.write_kitti_stereo(tmp_path, 2015, {"000000": _disparity(0), "000001": _disparity(1)})
+    (base / "disp_occ_0" / "000001_10.png").unlink()
+    with pytest.raises(DatasetError, match=r"disp_occ_0/000001_10\.png missing \(the ground-truth disparity"):
+        load_dataset("kitti_stereo_2015", tmp_path)
+    fx.write_disparity_png(base / "disp_noc_0" / "000000_10.png", _disparity(2))
+    fx.write_disparity_png(base / "disp_noc_0" / "000001_10.png", _disparity(3))
+    assert len(load_dataset("kitti_stereo_2015", tmp_path, disparity="noc")) == 2  # the option's folder counts
+
+
 def test_disparity_option_noc(tmp_path):
     base = fx.write_kitti_stereo(tmp_path, 2015, {"000000": _disparity(0)})
     noc = _disparity(9)
