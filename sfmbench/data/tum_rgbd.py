@@ -200,7 +200,13 @@ def _load_sequence(folder: Path, max_difference: float) -> Sequence:
         gt_stamps, gt_poses = read_tum_trajectory(gt_path, error=DatasetError)
         order = np.argsort(gt_stamps, kind="stable")
         gt_stamps, gt_poses = gt_stamps[order], gt_poses[order]
-        gt_idx = nearest_stamps(np.array([a for a, _ in pairs]), gt_stamps, max_difference)
+        rgb_stamps = np.array([a for a, _ in pairs])
+        gt_idx = nearest_stamps(rgb_stamps, gt_stamps, max_difference)
+        if gt_stamps.size and not (gt_idx >= 0).any():  # some frames without a pose is normal; none is not
+            raise DatasetError(f"{gt_path}: no ground-truth stamp within {max_difference} s of any of the "
+                               f"{len(pairs)} associated RGB frames (ground truth {gt_stamps[0]:.3f}..{gt_stamps[-1]:.3f} "
+                               f"s, RGB {rgb_stamps.min():.3f}..{rgb_stamps.max():.3f} s); expected stamps on the "
+                               "same clock as rgb.txt")
     width, height = layouts.image_size(folder / rgb[pairs[0][0]][0])
     K = intrinsics_for(folder.name, width, height)
 

@@ -102,6 +102,16 @@ def test_sequence_pairs_depth_and_groundtruth(tmp_path):
     assert (K.width, K.height) == (fx.WIDTH, fx.HEIGHT)
 
 
+def test_groundtruth_on_another_clock_is_refused(tmp_path):
+    # a groundtruth.txt whose stamps meet no frame (another sequence's, or shifted) used to give
+    # every frame world_from_cam None without a word
+    shifted = GT.replace("1.001 ", "101.001 ").replace("1.040 ", "101.040 ")
+    fx.write_tum_sequence(tmp_path / "rgbd_dataset_freiburg1_desk", [1.000, 1.033], [1.010, 1.030], groundtruth=shifted)
+    with pytest.raises(DatasetError, match=r"groundtruth\.txt: no ground-truth stamp within 0\.02 s of any of the 2 "
+                                           r"associated RGB frames \(ground truth 101\.001\.\.101\.040 s, RGB 1\.000\.\.1\.033 s\)"):
+        load_dataset("tum_rgbd", tmp_path)
+
+
 @pytest.mark.parametrize("name, expected, dist", [
     ("rgbd_dataset_freiburg2_desk", (520.9, 521.0, 325.1, 249.7), 5),
     ("rgbd_dataset_freiburg3_teddy", (535.4, 539.2, 320.1, 247.6), 0),
