@@ -48,6 +48,7 @@ def test_identity_pose_scores_the_ground_truth_step_and_trajectories_are_written
     table = (tmp_path / "tum_pose" / "table.md").read_text()
     assert "rgbd_dataset_freiburg3_a trans. (m)" in table
     assert f"{np.linalg.norm(STEP_T):.3f}" in table
+    assert "each pair's error E = A^-1 B, as evo computes it" in table  # the legend names the RPE form
     # The trajectory starts at the ground-truth first pose and never moves (identity steps).
     traj = np.loadtxt(tmp_path / "tum_pose" / "trajectories" / "identity_pose" / "rgbd_dataset_freiburg3_a.tum")
     assert traj.shape == (5, 8)
