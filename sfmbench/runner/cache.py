@@ -141,3 +141,20 @@ class ResultStore:
                 fields[int(index)][field] = data[name]
         preds = [Prediction(**fields[i], info=meta["info"][i]) for i in range(n)]
         return preds, meta
+
+    def load_intact(self, key: str, n_frames: int) -> tuple[list[Prediction], dict[str, Any]] | None:
+        """The entry's predictions and meta, or None when it is absent or damaged (unreadable,
+        truncated, or not ``n_frames`` predictions): a damaged entry is moved aside (suffix
+        ``.damaged``) so that it is computed again, instead of failing every later run."""
+        if not self.has(key):
+            return None
+        try:
+            preds, meta = self.load(key)
+            if len(preds) != n_frames:
+                raise ValueError(f"{len(preds)} predictions for {n_frames} frames")
+            return preds, meta
+        except Exception:  # noqa: BLE001 - any damage means: compute it again
+            for path in self._paths(key):
+                if path.exists():
+                    path.replace(path.with_name(path.name + ".damaged"))
+            return None

@@ -60,6 +60,8 @@ class Entry:
     error: str | None = None
     timing_s: float | None = None
     cached: bool = False
+    #: the cached (predictions, meta), read once when the row checks its cache
+    loaded: tuple[list, dict] | None = None
 
 
 @dataclass
@@ -102,7 +104,7 @@ def select_rows(suite: Suite, models: SequenceABC[str] | None) -> list[MethodSpe
         return list(suite.methods)
     registered = available_models()
     rows: list[MethodSpec] = []
-    for name in models:
+    for name in dict.fromkeys(models):  # a name given twice is one row
         matched = [s for s in suite.methods if name in (s.model, s.label)]
         if matched:
             rows.extend(m for m in matched if m not in rows)
@@ -241,10 +243,16 @@ class Runner:
     def run_row(self, spec: MethodSpec) -> RowResult:
         row = RowResult(spec)
         try:
-            method = create_model(spec.model, **self._config(spec))
-        except SfmbenchError as exc:
+            return self._run_row(row)
+        except Exception as exc:  # noqa: BLE001 - a plugin's constructor, config() or capabilities must not take the run down
             row.status, row.error = "failed", _error_text(exc)
+            if not isinstance(exc, SfmbenchError):
+                self.log(f"[{self.suite.name}] {spec.label}: {row.error}\n{traceback.format_exc()}")
             return row
+
+    def _run_row(self, row: RowResult) -> RowResult:
+        spec = row.spec
+        method = create_model(spec.model, **self._config(spec))
         code_version(method)  # pin the hash of the code just imported (see cache.code_version)
         cap = self.suite.task.capability
         if cap not in method.capabilities:
@@ -276,7 +284,8 @@ class Runner:
                 else:
                     fit_seq = fit_ident
                 entry.key = stable_hash({"row": ident, "seq": seq_ident, "fit": fit_seq}, 24)
-                entry.cached = self.store.has(entry.key)
+                entry.loaded = self.store.load_intact(entry.key, len(seq.frames))
+                entry.cached = entry.loaded is not None
                 row.entries.append(entry)
         missing = [e for e in row.entries if not e.cached]
         if missing:
@@ -334,7 +343,12 @@ class Runner:
             meta = {"suite": self.suite.name, "model": spec.model, "variant": spec.variant, "dataset": entry.fmt,
                     "sequence": entry.sequence.name, "predict_s": entry.timing_s, "fit_s": row.fit_s,
                     "checkpoint": checkpoint, "row_config_hash": row.config_hash}
-            self.store.save(entry.key, preds, meta)
+            try:
+                self.store.save(entry.key, preds, meta)
+            except Exception as exc:  # noqa: BLE001 - e.g. a full disk: this entry fails, the others stand
+                entry.error = f"could not cache the predictions: {_error_text(exc)}"
+                self.log(f"[{self.suite.name}] {spec.label} on {entry.sequence.name}: {entry.error}")
+                continue
 
     def _bar(self, items: list, label: str):
         if not self.progress:
@@ -377,7 +391,12 @@ class Runner:
                 if e.error:
                     records.append(Record(s, e.fmt, spec.model, spec.variant, e.sequence.name, "", R.ERROR, e.error))
                     continue
-                preds, m = self.store.load(e.key)
+                try:  # scored as read back from the cache, whether just computed or not (same dtypes)
+                    preds, m = e.loaded if e.loaded is not None else self.store.load(e.key)
+                except Exception as exc:  # noqa: BLE001 - an unreadable entry fails alone
+                    msg = f"cached predictions unreadable: {_error_text(exc)}"
+                    records.append(Record(s, e.fmt, spec.model, spec.variant, e.sequence.name, "", R.ERROR, msg))
+                    continue
                 if m.get("checkpoint"):
                     checkpoints.add(m["checkpoint"])
                 e.timing_s = m.get("predict_s")

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from sfmbench.report import read_results_csv, render_tables, write_suite_outputs
-from sfmbench.runner import run_suite
+from sfmbench.registry import create_model
+from sfmbench.runner import run_suite, select_rows
 from sfmbench.suites import PROFILES, SUITES, MethodSpec, ScaleProtocol
 from sfmbench.types import Supervision
 
@@ -175,3 +176,40 @@ def test_a_shipped_checkpoint_is_named_in_the_header_and_retrain_drops_it(depth_
     retrained = run(suite, data, tmp_path / "b", retrain=True)
     assert "Shipped checkpoints" not in (tmp_path / "b" / "kitti_depth" / "table.md").read_text()
     assert retrained.rows[0].checkpoint is None
+
+
+def test_a_damaged_cache_entry_is_computed_again_not_fatal(depth_data, tmp_path):
+    # a truncated .npz or .json (a copy gone wrong, a crash) used to stop every later run
+    data, gt_dir = depth_data
+    out = tmp_path / "out"
+    run(depth_suite(gt_dir), data, out)
+    first = (out / "kitti_depth" / "results.csv").read_bytes()
+    cache = out / ".cache" / "predictions"
+    npz, marker = sorted(cache.glob("*.npz"))[0], sorted(cache.glob("*.json"))[-1]
+    npz.write_bytes(npz.read_bytes()[: npz.stat().st_size // 2])
+    marker.write_text(marker.read_text()[:10])
+    again = run(depth_suite(gt_dir), data, out)
+    recomputed = [e for row in again.rows for e in row.entries if not e.cached]
+    assert {e.key for e in recomputed} == {npz.stem, marker.stem}
+    assert (out / "kitti_depth" / "results.csv").read_bytes() == first
+    assert (cache / (npz.name + ".damaged")).is_file() and (cache / (marker.name + ".damaged")).is_file()
+
+
+def test_a_model_whose_config_raises_gives_a_failed_row_and_the_rest_completes(depth_data, tmp_path, monkeypatch):
+    # e.g. a model that hashes a checkpoint it cannot read: before, the whole suite stopped
+    data, gt_dir = depth_data
+
+    def config(self):
+        raise FileNotFoundError("weights.pt: no such file")
+
+    monkeypatch.setattr(type(create_model("const_ten")), "config", config)
+    out = tmp_path / "out"
+    result = run(depth_suite(gt_dir), data, out)
+    rows = {r.spec.model: r for r in result.rows}
+    assert rows["const_ten"].status == "failed" and "weights.pt: no such file" in rows["const_ten"].error
+    assert rows["oracle_depth"].status == "ok"
+    assert "weights.pt: no such file" in (out / "kitti_depth" / "table.md").read_text()
+
+
+def test_a_model_named_twice_is_one_row(depth_data):
+    assert [s.label for s in select_rows(SUITES["kitti_depth"], ["const_ten", "const_ten"])] == ["const_ten"]
