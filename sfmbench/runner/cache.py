@@ -13,6 +13,7 @@ import hashlib
 import inspect
 import json
 import math
+import sys
 from collections.abc import Mapping
 from collections.abc import Sequence as SequenceABC
 from pathlib import Path
@@ -61,12 +62,15 @@ def _canonical(obj: Any) -> Any:
     return repr(obj)
 
 
-_SOURCE_HASHES: dict[Path, str] = {}
+_SOURCE_HASHES: dict[Any, str] = {}
 
 
 def code_version(obj: Any) -> dict[str, str]:
-    """What identifies the code of a method: its distribution version and a hash of the
-    Python files in the folder of the module defining its class (edits there invalidate it).
+    """What identifies the code of a method: its distribution version, a hash of the Python
+    files in the folder of the module defining its class, and a hash of every Python file of
+    its top-level package, sub-packages included (``sfmbench`` for the built-in methods: its
+    loaders and views shape what a method is given; a plugin's helpers in other folders of its
+    package). An edit to any of them invalidates the method's cache.
 
     The folder's hash is taken once per process, when a class from that folder is first seen
     (right after its module was imported): a file edited while a long run goes on must not
@@ -86,6 +90,18 @@ def _folder_hash(folder: Path) -> str:
     return _SOURCE_HASHES[folder]
 
 
+def _tree_hash(folders: tuple[str, ...]) -> str:
+    key = ("tree", folders)  # apart from _folder_hash's keys: one folder is both a folder and a tree
+    if key not in _SOURCE_HASHES:
+        h = hashlib.sha256()
+        for folder in folders:
+            base = Path(folder)
+            for file in sorted(base.rglob("*.py")):
+                h.update(file.relative_to(base).as_posix().encode() + b"\0" + file.read_bytes())
+        _SOURCE_HASHES[key] = h.hexdigest()[:16]
+    return _SOURCE_HASHES[key]
+
+
 def _code_version(cls: type) -> dict[str, str]:
     import importlib.metadata as md
 
@@ -100,6 +116,10 @@ def _code_version(cls: type) -> dict[str, str]:
     path = getattr(module, "__file__", None)
     if path:
         out["source"] = _folder_hash(Path(path).resolve().parent)
+    package_path = getattr(sys.modules.get(top), "__path__", None)  # None for a single-file module
+    folders = tuple(sorted(str(Path(p).resolve()) for p in package_path or () if Path(p).is_dir()))
+    if folders:
+        out["package"] = _tree_hash(folders)
     return out
 
 
