@@ -138,10 +138,12 @@ def fingerprint(root: str | Path) -> str:
     (calibration, splits, poses, timestamps) by content, the rest by size and mtime.
 
     Cheap on real datasets (no image is read); regenerating or editing a text file changes it.
+    Symlinked folders are followed (KITTI copies often link their date or drive folders), each
+    real folder once.
     """
     root = Path(root)
     h = hashlib.sha256()
-    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+    for path in sorted(_files_following_links(root)):
         rel = path.relative_to(root).as_posix()
         st = path.stat()
         h.update(f"{rel}\0{st.st_size}\0".encode())
@@ -150,6 +152,22 @@ def fingerprint(root: str | Path) -> str:
         else:
             h.update(str(st.st_mtime_ns).encode())
     return h.hexdigest()[:16]
+
+
+def _files_following_links(root: Path) -> list[Path]:
+    """Every file under ``root`` (as paths under ``root``), through symlinked folders, each real
+    folder visited once (a link loop ends there)."""
+    out: list[Path] = []
+    seen: set[str] = set()
+    for folder, dirs, files in os.walk(root, followlinks=True):
+        real = os.path.realpath(folder)
+        if real in seen:
+            dirs[:] = []
+            continue
+        seen.add(real)
+        dirs.sort()
+        out += [Path(folder) / f for f in files if (Path(folder) / f).is_file()]
+    return out
 
 
 def sequences_fingerprint(seqs: Iterable[Sequence]) -> str:

@@ -44,6 +44,24 @@ def test_fingerprint_follows_text_content_and_file_lists(tmp_path):
     assert D.fingerprint(tmp_path) != second
 
 
+def test_fingerprint_sees_through_symlinked_folders(tmp_path):
+    # KITTI copies often link their drive folders; pointing a link at other data must change it
+    for name, text in (("A", "P2: 1\n"), ("B", "P2: 2\n")):
+        (tmp_path / name / "drive").mkdir(parents=True)
+        (tmp_path / name / "drive" / "calib.txt").write_text(text)
+    root = tmp_path / "root"
+    root.mkdir()
+    (root / "drive").symlink_to(tmp_path / "A" / "drive", target_is_directory=True)
+    (root / "drive" / "loop").symlink_to(root, target_is_directory=True)  # a link loop ends, once
+    first = D.fingerprint(root)
+    (root / "drive").unlink()
+    (root / "drive").symlink_to(tmp_path / "B" / "drive", target_is_directory=True)
+    assert D.fingerprint(root) != first
+    (root / "drive").unlink()
+    (root / "drive").symlink_to(tmp_path / "A" / "drive", target_is_directory=True)
+    assert D.fingerprint(root) == first
+
+
 def _seq() -> Sequence:
     img = np.zeros((4, 6, 3), np.uint8)
     frames = [Frame(image=img, name=f"{i}", depth=np.ones((4, 6), np.float32), world_from_cam=np.eye(4),
