@@ -12,16 +12,40 @@ from typing import Any
 import numpy as np
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[str]:
-    """Yield a temporary file name in the target's folder; rename it onto ``path`` on success."""
+    """Yield a temporary file name in the target's folder; rename it onto ``path`` on success.
+
+    The file's data reach the disk before the rename and the rename before we return (fsync of
+    the file and, where the system allows, of its folder), so a crash leaves the old file or
+    the complete new one, never a renamed but empty one. The file gets the permissions a plain
+    ``open`` would give (``mkstemp`` makes it private to its owner).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
         yield tmp
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
+        with contextlib.suppress(OSError):  # folders cannot be opened or synced on every system
+            dfd = os.open(path.parent, os.O_RDONLY)
+            try:
+                os.fsync(dfd)
+            finally:
+                os.close(dfd)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)

@@ -41,6 +41,17 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
     assert target.read_text().strip().startswith("{")
 
 
+def test_atomic_write_gives_the_permissions_of_a_plain_open(tmp_path):
+    # mkstemp makes its file private (0600); a result others on the machine read must not be
+    import os
+    old = os.umask(0o022)
+    try:
+        write_json(tmp_path / "r.json", {"a": 1})
+    finally:
+        os.umask(old)
+    assert (tmp_path / "r.json").stat().st_mode & 0o777 == 0o644
+
+
 def test_registry_unknown_name_suggests_close_match():
     assert "const_depth" in available_models()
     with pytest.raises(PluginError, match="did you mean const_depth"):
