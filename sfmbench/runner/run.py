@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import inspect
 import random
+import shutil
 import sys
 import time
 import traceback
@@ -387,6 +388,10 @@ class Runner:
             if row.error:
                 meta(R.ERROR, row.error)
             checkpoints = {row.checkpoint} if row.checkpoint else set()
+            label_dir = spec.label.replace(":", "-")
+            for sub in ("predictions", "trajectories"):  # this run's exports only: none left from an earlier run
+                if label_dir != GROUND_TRUTH_DIR:
+                    shutil.rmtree(suite_dir / sub / label_dir, ignore_errors=True)
             for e in row.entries:
                 if e.error:
                     records.append(Record(s, e.fmt, spec.model, spec.variant, e.sequence.name, "", R.ERROR, e.error))
@@ -410,7 +415,6 @@ class Runner:
                     records.append(Record(s, e.fmt, spec.model, spec.variant, e.sequence.name, "", R.ERROR, msg))
                     self.log(f"[{s}] {spec.label} on {e.sequence.name}: {msg}")
                     continue
-                label_dir = spec.label.replace(":", "-")
                 write_trajectory(suite_dir / "trajectories" / label_dir, e.sequence, e.sequence, preds)
                 if self.suite.task is Task.DEPTH:
                     if e.fmt not in keys:

@@ -213,3 +213,22 @@ def test_a_model_whose_config_raises_gives_a_failed_row_and_the_rest_completes(d
 
 def test_a_model_named_twice_is_one_row(depth_data):
     assert [s.label for s in select_rows(SUITES["kitti_depth"], ["const_ten", "const_ten"])] == ["const_ten"]
+
+
+def test_exports_hold_only_this_runs_predictions(depth_data, tmp_path, monkeypatch):
+    # a sequence that fails on the rerun must not keep the earlier run's depth files beside the
+    # new ones (sfmbench evaluate depth --pred would score a mix of runs)
+    data, gt_dir = depth_data
+    suite = depth_suite(gt_dir, MethodSpec("flaky", scale=ScaleProtocol.MEDIAN))
+    out = tmp_path / "out"
+    run(suite, data, out)
+    flaky_dir = out / "kitti_depth" / "predictions" / "flaky" / "kitti_stereo_2012"
+    before = sorted(p.relative_to(flaky_dir).as_posix() for p in flaky_dir.rglob("*.npy"))
+    assert any(p.startswith("000001/") for p in before)
+    fail = tmp_path / "fail.txt"
+    fail.write_text("kitti_stereo_2012/000001\n")
+    monkeypatch.setenv("SFMBENCH_TEST_FAIL_FILE", str(fail))
+    run(replace(suite, methods=suite.methods), data, out, seed=1)  # another seed: computed again, 000001 fails
+    after = sorted(p.relative_to(flaky_dir).as_posix() for p in flaky_dir.rglob("*.npy"))
+    assert after == [p for p in before if not p.startswith("000001/")]
+    assert (out / "kitti_depth" / "predictions" / "oracle_depth").is_dir()  # the other rows' exports stand
