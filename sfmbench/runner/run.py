@@ -37,7 +37,7 @@ from ..registry import available_models, create_model, load_factory
 from ..report import records as R
 from ..report.records import Record
 from ..suites.spec import FitScope, MethodSpec, Profile, ScaleProtocol, Suite, Task
-from ..types import Capability, Sequence, Supervision
+from ..types import Capability, LazyFrames, Sequence, Supervision
 from . import data as D
 from .cache import HARNESS_CACHE_VERSION, ResultStore, code_version, stable_hash
 from .exports import frame_keys, write_depth, write_ground_truth_trajectory, write_trajectory
@@ -114,6 +114,15 @@ def select_rows(suite: Suite, models: SequenceABC[str] | None) -> list[MethodSpe
             create_model(name)  # raises PluginError with close matches
         rows.append(MethodSpec(name, supervision=frozenset(), note="not in the suite preset"))
     return rows
+
+
+def _frame_names_hash(seq: Sequence) -> str | None:
+    """A hash of the sequence's frame names (another split of one drive may pick as many frames,
+    not the same ones), without decoding a lazily loaded frame; None where they are unknown."""
+    names = getattr(seq.frames, "names", None)
+    if names is None and not isinstance(seq.frames, LazyFrames):
+        names = [f.name for f in seq.frames]
+    return stable_hash(list(names)) if names is not None else None
 
 
 def _seed_everything(seed: int) -> None:
@@ -279,7 +288,8 @@ class Runner:
             for seq in self.test_sets[ref.fmt]:
                 entry = Entry(spec, ref.fmt, seq, ref.inputs)
                 seq_ident = {"dataset": ref.fmt, "fingerprint": self.fingerprints[ref.fmt], "sequence": seq.name,
-                             "n_frames": len(seq.frames), "inputs": ref.inputs, "options": dict(ref.options)}
+                             "n_frames": len(seq.frames), "frames": _frame_names_hash(seq), "split": ref.split,
+                             "inputs": ref.inputs, "options": dict(ref.options)}
                 if fit_ident is not None and scope is FitScope.PER_SEQUENCE:
                     fit_seq = {**fit_ident, "on": seq_ident}
                 else:

@@ -42,3 +42,26 @@ def test_a_single_file_module_has_no_package_hash(tmp_path, monkeypatch):
         assert "source" in version and "package" not in version
     finally:
         sys.modules.pop("onefile_cachetest", None)
+
+
+def test_the_entry_key_names_the_frames_not_only_their_count():
+    # another split of one drive can pick as many frames, not the same ones
+    import numpy as np
+
+    from sfmbench.runner.run import _frame_names_hash
+    from sfmbench.types import Frame, Intrinsics, LazyFrames, Sequence
+
+    def seq(frames):
+        return Sequence("drive", Intrinsics(5.0, 5.0, 2.5, 1.5, 6, 4), frames)
+
+    def frame(name):
+        return Frame(image=np.zeros((4, 6, 3), np.uint8), name=name)
+
+    def never():
+        raise AssertionError("a frame was decoded to name it")
+
+    a = _frame_names_hash(seq([frame("0000000001"), frame("0000000002")]))
+    b = _frame_names_hash(seq([frame("0000000001"), frame("0000000003")]))
+    assert a != b and a == _frame_names_hash(seq([frame("0000000001"), frame("0000000002")]))
+    assert _frame_names_hash(seq(LazyFrames([never, never], ["0000000001", "0000000002"]))) == a
+    assert _frame_names_hash(seq(LazyFrames([never, never]))) is None
