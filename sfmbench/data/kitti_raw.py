@@ -133,12 +133,14 @@ def check(root: str | Path) -> list[str]:
             problems.append(f"{left}: no <10 digits>.png frames")
             continue
         stamps = d.folder / f"image_{LEFT}" / "timestamps.txt"
-        if stamps.is_file():
-            n_lines = sum(1 for line in stamps.read_text(encoding="utf-8").splitlines() if line.strip())
-            last = max(frames)
-            if last >= n_lines:
-                problems.append(f"{stamps}: {n_lines} timestamps, but frame {last:010d}.png needs line {last + 1} "
-                                "(one line per frame index)")
+        try:
+            times = read_timestamps(stamps)  # the loader's own reading: one line per frame index
+        except DatasetError as exc:
+            problems.append(str(exc))
+            times = None
+        if times is not None and max(frames) >= len(times):
+            problems.append(f"{stamps}: {len(times)} timestamps, but frame {max(frames):010d}.png needs line "
+                            f"{max(frames) + 1} (one line per frame index)")
         right = d.folder / f"image_{RIGHT}" / "data"
         if right.is_dir():
             missing = sorted(set(frames) - set(frame_files(right)))

@@ -95,9 +95,10 @@ class StereoFormat:
                         problems.append(f"{path} missing")
             if not self.calib_path(base, image_id).is_file():
                 problems.append(f"{self.calib_path(base, image_id)} missing")
-            disp = base / self.disp.get(disparity, "") / f"{image_id}_10.png"
-            if subset == DEFAULT_SUBSET and disparity in self.disp and not disp.is_file():
-                problems.append(f"{disp} missing (the ground-truth disparity of {image_id}_10)")
+            if subset == DEFAULT_SUBSET and disparity in self.disp:
+                disp = base / self.disp[disparity] / f"{image_id}_10.png"
+                if not disp.is_file():
+                    problems.append(f"{disp} missing (the ground-truth disparity of {image_id}_10)")
             if len(problems) > 20:
                 problems.append("... (more problems not listed)")
                 break

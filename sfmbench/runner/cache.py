@@ -62,7 +62,7 @@ def _canonical(obj: Any) -> Any:
     return repr(obj)
 
 
-_SOURCE_HASHES: dict[Any, str] = {}
+_SOURCE_HASHES: dict[tuple[bool, tuple[str, ...]], str] = {}
 
 
 def code_version(obj: Any) -> dict[str, str]:
@@ -81,22 +81,15 @@ def code_version(obj: Any) -> dict[str, str]:
     return _code_version(cls)
 
 
-def _folder_hash(folder: Path) -> str:
-    if folder not in _SOURCE_HASHES:
-        h = hashlib.sha256()
-        for file in sorted(folder.glob("*.py")):
-            h.update(file.name.encode() + b"\0" + file.read_bytes())
-        _SOURCE_HASHES[folder] = h.hexdigest()[:16]
-    return _SOURCE_HASHES[folder]
-
-
-def _tree_hash(folders: tuple[str, ...]) -> str:
-    key = ("tree", folders)  # apart from _folder_hash's keys: one folder is both a folder and a tree
+def _python_files_hash(folders: tuple[str, ...], recursive: bool) -> str:
+    """A hash of the ``*.py`` files in ``folders`` (and their sub-folders with ``recursive``),
+    by path relative to their folder and content; taken once per process."""
+    key = (recursive, folders)
     if key not in _SOURCE_HASHES:
         h = hashlib.sha256()
         for folder in folders:
             base = Path(folder)
-            for file in sorted(base.rglob("*.py")):
+            for file in sorted(base.rglob("*.py") if recursive else base.glob("*.py")):
                 h.update(file.relative_to(base).as_posix().encode() + b"\0" + file.read_bytes())
         _SOURCE_HASHES[key] = h.hexdigest()[:16]
     return _SOURCE_HASHES[key]
@@ -115,11 +108,11 @@ def _code_version(cls: type) -> dict[str, str]:
         out["distribution"] = top
     path = getattr(module, "__file__", None)
     if path:
-        out["source"] = _folder_hash(Path(path).resolve().parent)
+        out["source"] = _python_files_hash((str(Path(path).resolve().parent),), recursive=False)
     package_path = getattr(sys.modules.get(top), "__path__", None)  # None for a single-file module
     folders = tuple(sorted(str(Path(p).resolve()) for p in package_path or () if Path(p).is_dir()))
     if folders:
-        out["package"] = _tree_hash(folders)
+        out["package"] = _python_files_hash(folders, recursive=True)
     return out
 
 
