@@ -71,3 +71,25 @@ def tum_frame(shared_data: Path) -> Path:
     if not path.is_dir():
         pytest.skip(f"TUM frame not found at {path}")
     return path
+
+
+def _sample(shared_data: Path, name: str, what: str) -> Path:
+    path = shared_data / name
+    if not path.is_dir():
+        pytest.skip(f"{what} not found at {path}")
+    return path
+
+
+@pytest.fixture(scope="session")
+def kitti_stereo_2015_sample(shared_data: Path) -> Path:
+    return _sample(shared_data, "kitti_stereo_2015_sample", "KITTI stereo 2015 sample (frame 000046)")
+
+
+@pytest.fixture(scope="session")
+def kitti_odometry_00_poses(shared_data: Path) -> Path:
+    return _sample(shared_data, "kitti_odometry_00_poses", "KITTI odometry 00 poses and times")
+
+
+@pytest.fixture(scope="session")
+def tum_rgbd_sample(shared_data: Path) -> Path:
+    return _sample(shared_data, "tum_rgbd_sample", "TUM RGB-D freiburg1_xyz sample")

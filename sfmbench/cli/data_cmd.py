@@ -1,7 +1,7 @@
 """``sfmbench data``: check a dataset folder against its official layout, or write the
 built-in scenes in those layouts.
 
-    sfmbench data check ROOT --format kitti_raw
+    sfmbench data check ROOT --format kitti_raw [--option KEY=VALUE ...]
     sfmbench data synth --out DIR [--preset tiny|default|noisy|more_train|large] [--seed N] [--formats a,b]
 """
 from __future__ import annotations
@@ -22,6 +22,9 @@ def register(subparsers) -> None:
     check = sub.add_parser("check", help="check ROOT against a format's layout (exit 0 OK, 1 problems)")
     check.add_argument("root", metavar="ROOT", help="dataset root folder")
     check.add_argument("--format", required=True, choices=list(FORMATS), help="dataset format")
+    check.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                       help="a loader option, as `sfmbench run --data-option FORMAT.KEY=VALUE` gives it "
+                            "(e.g. calibration=monodepth for KITTI stereo, camera=0 for KITTI odometry); repeatable")
     check.set_defaults(func=run_check)
 
     synth = sub.add_parser("synth", help="write the built-in scenes in the official layouts")
@@ -41,7 +44,10 @@ def _help(parser: argparse.ArgumentParser) -> int:
 
 
 def run_check(args: argparse.Namespace) -> int:
-    report = check_dataset(args.format, args.root)
+    from .options import parse_key_value
+
+    options = dict(parse_key_value(item, "--option") for item in args.option)
+    report = check_dataset(args.format, args.root, **options)
     if report.ok:
         print(f"OK: {args.root} is a valid {args.format} dataset")
         print(report.summary)

@@ -11,6 +11,7 @@ The scene generator (``sfmbench.data.synth``) is not imported here.
 from __future__ import annotations
 
 import difflib
+import inspect
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -29,7 +30,8 @@ FORMATS: dict[str, ModuleType | Any] = {
     "moseg": moseg,
 }
 
-__all__ = ["FORMATS", "CheckReport", "check_dataset", "load_dataset", "format_module"]
+__all__ = ["FORMATS", "CheckReport", "check_dataset", "check_options", "dataset_notes", "load_dataset", "loader_options",
+           "format_module"]
 
 
 def format_module(fmt: str):
@@ -49,6 +51,7 @@ def load_dataset(fmt: str, root: str | Path, *, split: str | Path | None = None,
     ``split`` and ``options`` are format-specific (see each module's docstring).
     """
     module = format_module(fmt)
+    check_options(fmt, options)
     return module.load(Path(root), split=split, **options)
 
 
@@ -66,15 +69,53 @@ class CheckReport:
 MAX_LISTED_SEQUENCES = 10
 
 
-def check_dataset(fmt: str, root: str | Path) -> CheckReport:
-    """Check the layout under ``root``, then load it and decode the first frame of each sequence."""
+def dataset_notes(sequences: list[Sequence]) -> list[str]:
+    """What a loaded dataset lacks or was given in place of its files, once each: the loaders'
+    ``Sequence.meta["notes"]`` (a calibration fallback, a camera picked, no poses), naming the
+    sequences where a note holds for some of them only, and how many sequences have a single
+    frame (no pair for the methods that need one)."""
+    where: dict[str, list[str]] = {}
+    for seq in sequences:
+        for note in seq.meta.get("notes", ()):
+            where.setdefault(note, []).append(seq.name)
+    notes = [note if len(names) == len(sequences) else f"{note} (sequence{'s' if len(names) > 1 else ''} "
+             f"{', '.join(names[:MAX_LISTED_SEQUENCES])}{', ...' if len(names) > MAX_LISTED_SEQUENCES else ''})"
+             for note, names in where.items()]
+    single = [s.name for s in sequences if len(s.frames) == 1]
+    if single:
+        notes.append(f"{len(single)} of {len(sequences)} sequence(s) have a single frame (e.g. {single[0]}): "
+                     "methods that need a pair give no estimate there")
+    return notes
+
+
+def loader_options(fmt: str) -> list[str]:
+    """The options ``load_dataset(fmt, ...)`` takes (keyword arguments of the format's ``load``)."""
+    params = inspect.signature(format_module(fmt).load).parameters
+    return [n for n, p in params.items() if p.kind is inspect.Parameter.KEYWORD_ONLY]
+
+
+def check_options(fmt: str, options: dict[str, Any]) -> None:
+    """A DatasetError naming any option the format's loader does not take, with close matches."""
+    known = loader_options(fmt)
+    for name in options:
+        if name not in known:
+            close = difflib.get_close_matches(name, known, n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else ""
+            raise DatasetError(f"{fmt}: no loader option {name!r}{hint} (its options: {', '.join(known) or 'none'})")
+
+
+def check_dataset(fmt: str, root: str | Path, **options: Any) -> CheckReport:
+    """Check the layout under ``root``, then load it (with the loader ``options``) and decode the
+    first frame of each sequence."""
     module = format_module(fmt)
     root = Path(root)
-    problems = list(module.check(root))
+    check_options(fmt, options)
+    check_params = inspect.signature(module.check).parameters
+    problems = list(module.check(root, **{k: v for k, v in options.items() if k in check_params}))
     if problems:
         return CheckReport(False, problems, module.EXPECTED_LAYOUT, "")
     try:
-        sequences = module.load(root)
+        sequences = module.load(root, **options)
     except DatasetError as exc:
         return CheckReport(False, [str(exc)], module.EXPECTED_LAYOUT, "")
     if not sequences:
@@ -93,6 +134,9 @@ def check_dataset(fmt: str, root: str | Path) -> CheckReport:
     if len(sequences) > MAX_LISTED_SEQUENCES:
         lines.append(f"  ... and {len(sequences) - MAX_LISTED_SEQUENCES} more")
     head = f"{fmt}: {len(sequences)} sequence(s), {n_frames} frame(s) under {root}"
+    notes = dataset_notes(sequences)
+    if notes:
+        head += "\n" + "\n".join(f"  note: {n}" for n in notes)
     return CheckReport(not problems, problems, module.EXPECTED_LAYOUT, "\n".join([head, *lines]))
 
 

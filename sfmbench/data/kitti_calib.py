@@ -183,6 +183,66 @@ def read_projection_calib(path: str | Path) -> ProjectionCalib:
     return ProjectionCalib(path, Ps, Tr)  # type: ignore[arg-type]
 
 
+# --- calibration without the calibration files ------------------------------------------------
+
+#: monodepth's KITTI evaluation (Godard et al., ``evaluation_utils.py``) takes the focal length
+#: from the image width, since every KITTI stereo image of one width comes from drives of one
+#: recording day, and a nominal 0.54 m baseline. Width -> fx of P_rect_02 (pixels).
+MONODEPTH_WIDTH_TO_FOCAL: dict[int, float] = {1242: 721.5377, 1241: 718.856, 1224: 707.0493, 1238: 718.3351}
+#: monodepth's nominal stereo baseline (m); each drive's own P_rect_02 / P_rect_03 give a slightly
+#: shorter one.
+MONODEPTH_BASELINE_M = 0.54
+#: The principal point of P_rect_02 of the same recording days (KITTI raw calibration), pixels
+#: (cx, cy); monodepth needs none, the methods here do.
+KITTI_WIDTH_TO_PRINCIPAL_POINT: dict[int, tuple[float, float]] = {
+    1242: (609.5593, 172.854), 1241: (607.1928, 185.2157), 1224: (604.0814, 180.5066), 1238: (600.3891, 181.5122),
+}
+
+
+@dataclass(frozen=True)
+class StereoRig:
+    """A rectified stereo pair's left projection ``P_left`` (3x4, pixels), its baseline (m) and
+    where they came from (``source``: printed in tables and manifests)."""
+
+    P_left: np.ndarray
+    baseline_m: float
+    source: str
+
+
+def monodepth_rig(width: int, height: int, where: str = "") -> StereoRig:
+    """The rig of a ``width`` x ``height`` KITTI stereo image from monodepth's width table
+    (:data:`MONODEPTH_WIDTH_TO_FOCAL`, :data:`MONODEPTH_BASELINE_M`) and the principal point of
+    the same drives (:data:`KITTI_WIDTH_TO_PRINCIPAL_POINT`). A width outside the table is a
+    DatasetError naming ``where`` (the image) and the known widths."""
+    w = int(width)
+    if w not in MONODEPTH_WIDTH_TO_FOCAL:
+        known = ", ".join(str(k) for k in sorted(MONODEPTH_WIDTH_TO_FOCAL))
+        raise DatasetError(f"{where or 'image'}: width {w} px is not in monodepth's KITTI width-to-focal table "
+                           f"(known widths: {known}); give the calibration file instead")
+    f = MONODEPTH_WIDTH_TO_FOCAL[w]
+    cx, cy = KITTI_WIDTH_TO_PRINCIPAL_POINT[w]
+    P = np.array([[f, 0.0, cx, 0.0], [0.0, f, cy, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    return StereoRig(P, MONODEPTH_BASELINE_M,
+                     f"monodepth's width-to-focal table (fx {f} px for width {w}), baseline {MONODEPTH_BASELINE_M} m")
+
+
+def read_rig_file(path: str | Path, width: int, height: int) -> StereoRig:
+    """The colour pair's rig from one calibration file a user gives for every image: a
+    ``calib_cam_to_cam.txt`` (keys ``P_rect_02``, ``P_rect_03``; scaled to the image size as
+    :meth:`CamToCam.projections_for`) or a ``P0:`` .. ``P3:`` file (``P2``, ``P3``)."""
+    path = Path(path)
+    calib = read_calib_file(path)
+    if "P_rect_02" in calib:
+        P_left, P_right = read_cam_to_cam(path, need_rect=False).projections_for(width, height)
+    elif "P2" in calib:
+        cal = read_projection_calib(path)
+        P_left, P_right = cal.P[2], cal.P[3]
+    else:
+        raise DatasetError(f"{path}: expected a calib_cam_to_cam.txt (P_rect_02, P_rect_03) or a P0..P3 "
+                           "calibration file (P2, P3)")
+    return StereoRig(P_left, stereo_baseline(P_left, P_right), f"calibration file {path}")
+
+
 def format_matrix_line(key: str, values: np.ndarray) -> str:
     """``key: v1 v2 ...`` in KITTI's ``%e`` style (for writers and tests)."""
     flat = np.asarray(values, dtype=np.float64).ravel()

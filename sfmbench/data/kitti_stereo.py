@@ -14,7 +14,20 @@ Frame ``_10`` carries ``depth = fx * B / (disp / 256)`` (0 = invalid) from ``dis
 The raw disparity is in ``Frame.meta["disparity"]``.
 
 ``split`` picks the subset folder: ``"training"`` (default; our test data, KITTI's name) or
-``"testing"`` (no ground truth).
+``"testing"`` (no ground truth). An image id without its ``_11`` frames (a copy of the ``_10``
+images only) loads as a one-frame sequence; methods that need a pair give no estimate there.
+
+Calibration (option ``calibration``):
+
+* ``"files"`` (default): the per-image files of the benchmark's calibration download
+  (:attr:`StereoFormat.calib_download`, unpacked beside ``image_2`` / ``colored_0``). The data
+  archive ships without them; a missing folder is an error that names the download.
+* ``"monodepth"``: monodepth's image-width-to-focal table and its 0.54 m baseline
+  (:func:`~sfmbench.data.kitti_calib.monodepth_rig`), opt-in.
+* a path to one calibration file for every image (a ``calib_cam_to_cam.txt`` of the drives'
+  date, or a ``P0..P3`` file: :func:`~sfmbench.data.kitti_calib.read_rig_file`).
+
+Each sequence says which in ``meta["calibration"]`` and ``meta["notes"]`` (the tables print it).
 """
 from __future__ import annotations
 
@@ -29,12 +42,14 @@ import numpy as np
 from ..errors import DatasetError
 from ..types import Frame, Intrinsics, LazyFrames, Sequence
 from . import layouts
-from .kitti_calib import read_cam_to_cam, read_projection_calib, stereo_baseline
+from .kitti_calib import StereoRig, monodepth_rig, read_cam_to_cam, read_projection_calib, read_rig_file, stereo_baseline
 from .kitti_flow import disparity_to_depth, read_disparity_png, read_flow_png
 
 IMAGE_RE = re.compile(r"^(\d{6})_(10|11)\.png$")
 FRAME_SUFFIXES = ("10", "11")
 DEFAULT_SUBSET = "training"
+CALIBRATION_FILES = "files"
+CALIBRATION_MONODEPTH = "monodepth"
 
 
 @dataclass(frozen=True)
@@ -50,6 +65,7 @@ class StereoFormat:
     obj_map: str | None
     calib: str               # folder of per-image calibration files
     calib_kind: str          # "P" (P0..P3) or "cam_to_cam"
+    calib_download: str      # the benchmark's calibration archive, which unpacks to <subset>/<calib>/
 
     # --- layout -----------------------------------------------------------------------
     def subset_dir(self, root: Path, subset: str) -> Path:
@@ -68,10 +84,12 @@ class StereoFormat:
                     ids.add(m.group(1))
         return sorted(ids)
 
-    def check(self, root: str | Path, subset: str = DEFAULT_SUBSET, disparity: str = "occ") -> list[str]:
+    def check(self, root: str | Path, subset: str = DEFAULT_SUBSET, disparity: str = "occ",
+              calibration: str | Path = CALIBRATION_FILES) -> list[str]:
         """Problems with the layout (empty list = OK). The training subset must carry the
         ground-truth disparity of every image (option ``disparity``): without it the frames
-        would load with no depth and score nothing, unseen."""
+        would load with no depth and score nothing, unseen. The per-image calibration files are
+        needed only with ``calibration="files"``."""
         root = Path(root)
         problems = layouts.root_problems(root)
         if problems:
@@ -79,9 +97,15 @@ class StereoFormat:
         base = self.subset_dir(root, subset)
         if not base.is_dir():
             return [f"{base} missing"]
-        for folder in (self.left, self.right, self.calib):
+        for folder in (self.left, self.right):
             if not (base / folder).is_dir():
                 problems.append(f"{base / folder} missing")
+        use_files = str(calibration) == CALIBRATION_FILES
+        if use_files and not (base / self.calib).is_dir():
+            problems.append(self.missing_calibration(base))
+        elif not use_files and str(calibration) != CALIBRATION_MONODEPTH and not Path(calibration).is_file():
+            problems.append(f"calibration file {calibration} not found (option calibration: "
+                            f"'{CALIBRATION_FILES}', '{CALIBRATION_MONODEPTH}' or a calibration file)")
         if problems:
             return problems
         ids = self.image_ids(base)
@@ -89,11 +113,15 @@ class StereoFormat:
             return [f"{base / self.left}: no <6 digits>_10.png frames"]
         for image_id in ids:
             for folder in (self.left, self.right):
-                for suffix in FRAME_SUFFIXES:
-                    path = base / folder / f"{image_id}_{suffix}.png"
-                    if not path.is_file():
-                        problems.append(f"{path} missing")
-            if not self.calib_path(base, image_id).is_file():
+                path = base / folder / f"{image_id}_10.png"
+                if not path.is_file():
+                    problems.append(f"{path} missing")
+            pair = [base / folder / f"{image_id}_11.png" for folder in (self.left, self.right)]
+            present = [p for p in pair if p.is_file()]
+            if len(present) == 1:  # t+1 is optional, but as a stereo pair
+                missing = next(p for p in pair if p not in present)
+                problems.append(f"{missing} missing (its stereo partner {present[0]} exists)")
+            if use_files and not self.calib_path(base, image_id).is_file():
                 problems.append(f"{self.calib_path(base, image_id)} missing")
             if subset == DEFAULT_SUBSET and disparity in self.disp:
                 disp = base / self.disp[disparity] / f"{image_id}_10.png"
@@ -103,6 +131,18 @@ class StereoFormat:
                 problems.append("... (more problems not listed)")
                 break
         return problems
+
+    def missing_calibration(self, base: Path) -> str:
+        """The problem text for a subset folder without its calibration folder."""
+        return (f"{base / self.calib} missing: the benchmark's data archive ships without calibration; download "
+                f"{self.calib_download} from the KITTI benchmark page and unpack it into {base.parent} (it holds "
+                f"{base.name}/{self.calib}/), or load with the option calibration='{CALIBRATION_MONODEPTH}' "
+                f"(monodepth's width-to-focal table, 0.54 m baseline) or calibration=<one calibration file> "
+                f"(sfmbench run: --data-option {self.NAME}.calibration=...)")
+
+    def has_next(self, base: Path, image_id: str) -> bool:
+        """Whether image ``image_id`` has its t+1 frame (``_11``) in the left folder."""
+        return (base / self.left / f"{image_id}_11.png").is_file()
 
     def calib_path(self, base: Path, image_id: str) -> Path:
         return base / self.calib / f"{image_id}.txt"
@@ -116,31 +156,41 @@ class StereoFormat:
         return read_cam_to_cam(path, need_rect=False).projections_for(width, height)
 
     # --- loading ----------------------------------------------------------------------
+    def rig(self, base: Path, image_id: str, width: int, height: int, calibration: str | Path) -> StereoRig:
+        """The left projection and baseline of image ``image_id`` under the ``calibration`` option."""
+        if str(calibration) == CALIBRATION_MONODEPTH:
+            return monodepth_rig(width, height, where=str(base / self.left / f"{image_id}_10.png"))
+        if str(calibration) != CALIBRATION_FILES:
+            return read_rig_file(calibration, width, height)
+        path = self.calib_path(base, image_id)
+        P_left, P_right = self.read_projections(path, width, height)
+        return StereoRig(P_left, stereo_baseline(P_left, P_right), "the benchmark's calibration files")
+
     def load(self, root: str | Path, split: str | None = None, *, disparity: str = "occ",
-             flow: str = "occ") -> list[Sequence]:
+             flow: str = "occ", calibration: str | Path = CALIBRATION_FILES) -> list[Sequence]:
         root = Path(root)
         subset = DEFAULT_SUBSET if split is None else str(split)
         if disparity not in self.disp:
             raise DatasetError(f"{self.NAME}: disparity must be one of {', '.join(self.disp)}, got {disparity!r}")
         if flow not in self.flow:
             raise DatasetError(f"{self.NAME}: flow must be one of {', '.join(self.flow)}, got {flow!r}")
-        layouts.raise_if_problems(self.NAME, root, self.check(root, subset, disparity), self.EXPECTED_LAYOUT)
+        layouts.raise_if_problems(self.NAME, root, self.check(root, subset, disparity, calibration), self.EXPECTED_LAYOUT)
         base = self.subset_dir(root, subset)
-        return [self._load_pair(base, image_id, disparity, flow) for image_id in self.image_ids(base)]
+        return [self._load_pair(base, image_id, disparity, flow, calibration) for image_id in self.image_ids(base)]
 
-    def _load_pair(self, base: Path, image_id: str, disparity: str, flow: str) -> Sequence:
+    def _load_pair(self, base: Path, image_id: str, disparity: str, flow: str, calibration: str | Path) -> Sequence:
         first = base / self.left / f"{image_id}_10.png"
         width, height = layouts.image_size(first)
-        P_left, P_right = self.read_projections(self.calib_path(base, image_id), width, height)
-        baseline = stereo_baseline(P_left, P_right)
+        rig = self.rig(base, image_id, width, height, calibration)
+        baseline = rig.baseline_m
         if not baseline > 0:
-            raise DatasetError(f"{self.calib_path(base, image_id)}: stereo baseline {baseline} m is not positive "
+            raise DatasetError(f"{image_id}: stereo baseline {baseline} m from {rig.source} is not positive "
                                "(expected the right camera at +x of the left one)")
-        K = Intrinsics.from_matrix(P_left, width, height)
+        K = Intrinsics.from_matrix(rig.P_left, width, height)
         disp_path = base / self.disp[disparity] / f"{image_id}_10.png"
         flow_path = base / self.flow[flow] / f"{image_id}_10.png"
         obj_path = base / self.obj_map / f"{image_id}_10.png" if self.obj_map else None
-
+        suffixes = FRAME_SUFFIXES if self.has_next(base, image_id) else FRAME_SUFFIXES[:1]
         def left_loader(suffix: str) -> Callable[[], Frame]:
             def load() -> Frame:
                 path = base / self.left / f"{image_id}_{suffix}.png"
@@ -168,12 +218,14 @@ class StereoFormat:
                              meta={"image_id": image_id, "path": str(path)})
             return load
 
-        names = [f"{image_id}_{s}" for s in FRAME_SUFFIXES]
+        names = [f"{image_id}_{s}" for s in suffixes]
+        notes = () if str(calibration) == CALIBRATION_FILES else (f"calibration: {rig.source}",)
         return Sequence(
             name=image_id, intrinsics=K, dataset=self.NAME, baseline_m=baseline,
-            frames=LazyFrames([left_loader(s) for s in FRAME_SUFFIXES], names),
-            right_frames=LazyFrames([right_loader(s) for s in FRAME_SUFFIXES], names),
-            meta={"image_id": image_id, "source": str(base), "disparity": disparity, "flow": flow},
+            frames=LazyFrames([left_loader(s) for s in suffixes], names),
+            right_frames=LazyFrames([right_loader(s) for s in suffixes], names),
+            meta={"image_id": image_id, "source": str(base), "disparity": disparity, "flow": flow,
+                  "calibration": rig.source, "notes": notes},
         )
 
 
@@ -205,12 +257,12 @@ STEREO_2012 = StereoFormat(
     NAME="kitti_stereo_2012", EXPECTED_LAYOUT=layouts.KITTI_STEREO_2012,
     left="colored_0", right="colored_1",
     disp={"occ": "disp_occ", "noc": "disp_noc"}, flow={"occ": "flow_occ", "noc": "flow_noc"},
-    obj_map=None, calib="calib", calib_kind="P",
+    obj_map=None, calib="calib", calib_kind="P", calib_download="data_stereo_flow_calib.zip",
 )
 
 STEREO_2015 = StereoFormat(
     NAME="kitti_stereo_2015", EXPECTED_LAYOUT=layouts.KITTI_STEREO_2015,
     left="image_2", right="image_3",
     disp={"occ": "disp_occ_0", "noc": "disp_noc_0"}, flow={"occ": "flow_occ", "noc": "flow_noc"},
-    obj_map="obj_map", calib="calib_cam_to_cam", calib_kind="cam_to_cam",
+    obj_map="obj_map", calib="calib_cam_to_cam", calib_kind="cam_to_cam", calib_download="data_scene_flow_calib.zip",
 )
