@@ -1,9 +1,14 @@
 """KITTI odometry sequences in the official layout (see :data:`EXPECTED_LAYOUT`).
 
-One :class:`~sfmbench.types.Sequence` per ``sequences/<NN>``: frames from ``image_2``
-(colour, option ``camera=2``, the default) or ``image_0`` (grey, ``camera=0``, replicated
-to three channels), intrinsics from ``P2`` / ``P0`` of ``calib.txt``, timestamps from
-``times.txt``, ``world_from_cam`` from ``poses/<NN>.txt`` where it exists (sequences 00-10).
+One :class:`~sfmbench.types.Sequence` per ``sequences/<NN>``: frames from ``image_<k>``
+(option ``camera``: ``"auto"``, the default, takes colour camera 2 where ``image_2`` exists and
+grey camera 0 otherwise, since most users download only the grey archive; 0 / 1 are the grey
+pair, 2 / 3 the colour pair; grey frames are replicated to three channels), intrinsics from
+``P<k>`` of ``calib.txt`` (``P0:`` .. ``P3:``; ``Tr:`` is read and kept), timestamps from
+``times.txt``, ``world_from_cam`` from ``poses/<NN>.txt`` where it exists (sequences 00-10; the
+test sequences 11-21 have none: nothing is scored there, and ``sfmbench run`` still writes their
+trajectories in the KITTI server's format). The camera used and a missing pose file are in
+``meta["notes"]``, which the tables print.
 
 The pose files give ``world_from_cam0`` (rectified camera 0; the world is camera 0 at frame
 0). Rectified camera k has the same orientation as camera 0 and ``P_k = K [I | t_k]``, so
@@ -31,7 +36,10 @@ NAME = "kitti_odometry"
 EXPECTED_LAYOUT = layouts.KITTI_ODOMETRY
 
 SEQ_RE = re.compile(r"^\d{2}$")
-CAMERAS = (0, 2)
+CAMERAS = (0, 1, 2, 3)
+AUTO_CAMERA = "auto"
+#: ``camera="auto"``: the first of these whose ``image_<k>`` folder holds frames.
+AUTO_ORDER = (2, 0)
 POSE_FIELDS = 12
 
 
@@ -88,11 +96,28 @@ def find_sequences(root: Path) -> list[Path]:
     return sorted(p for p in seqs.iterdir() if p.is_dir() and SEQ_RE.match(p.name))
 
 
-def _sequence_problems(root: Path, folder: Path, camera: int) -> list[str]:
+def pick_camera(folder: Path, camera: int | str) -> int:
+    """The camera a sequence is read from: ``camera`` itself, or for ``"auto"`` the first of
+    :data:`AUTO_ORDER` with frames (2 if neither has any, so the problem names image_2)."""
+    if camera != AUTO_CAMERA:
+        return int(camera)
+    return next((k for k in AUTO_ORDER if frame_files(folder / f"image_{k}")), AUTO_ORDER[0])
+
+
+def _check_camera(camera: int | str) -> None:
+    if camera != AUTO_CAMERA and camera not in CAMERAS:
+        raise DatasetError(f"{NAME}: camera must be one of {', '.join(map(str, CAMERAS))} or '{AUTO_CAMERA}', "
+                           f"got {camera!r}")
+
+
+def _sequence_problems(root: Path, folder: Path, camera: int | str) -> list[str]:
     problems = []
+    camera = pick_camera(folder, camera)
     images = frame_files(folder / f"image_{camera}")
     if not images:
-        problems.append(f"{folder / f'image_{camera}'}: no <6 digits>.png frames")
+        others = [k for k in CAMERAS if k != camera and frame_files(folder / f"image_{k}")]
+        hint = f" (image_{others[0]} has frames: option camera={others[0]})" if others else ""
+        problems.append(f"{folder / f'image_{camera}'}: no <6 digits>.png frames{hint}")
     calib = folder / "calib.txt"
     if not calib.is_file():
         problems.append(f"{calib} missing")
@@ -122,14 +147,16 @@ def _sequence_problems(root: Path, folder: Path, camera: int) -> list[str]:
     return problems
 
 
-def check(root: str | Path, camera: int = 2) -> list[str]:
+def check(root: str | Path, camera: int | str = AUTO_CAMERA) -> list[str]:
     """Problems with the layout under ``root`` (empty list = OK)."""
     root = Path(root)
+    _check_camera(camera)
     return layouts.check_sequence_folders(root, find_sequences(root), f"no 'sequences/<NN>' folders under {root}",
                                           lambda folder: _sequence_problems(root, folder, camera))
 
 
-def _load_sequence(root: Path, folder: Path, camera: int) -> Sequence:
+def _load_sequence(root: Path, folder: Path, camera: int | str) -> Sequence:
+    requested, camera = camera, pick_camera(folder, camera)
     images = frame_files(folder / f"image_{camera}")
     calib = read_projection_calib(folder / "calib.txt")
     P = calib.P[camera]
@@ -153,17 +180,22 @@ def _load_sequence(root: Path, folder: Path, camera: int) -> Sequence:
                          meta={"frame_index": i, "path": str(path)})
         return load
 
+    notes = []
+    if requested == AUTO_CAMERA and camera != AUTO_ORDER[0]:
+        notes.append(f"camera {camera} (image_{camera}; no image_{AUTO_ORDER[0]} frames)")
+    if poses is None:
+        notes.append(f"no ground-truth poses (no poses/<NN>.txt: a test sequence): not scored, trajectories "
+                     "written for the KITTI server")
     meta = {"camera": camera, "source": str(folder), "has_poses": poses is not None,
-            "cam_from_cam0": cam_from_cam0(P)}
+            "cam_from_cam0": cam_from_cam0(P), "velo_to_cam0": calib.Tr, "notes": tuple(notes)}
     return Sequence(name=folder.name, intrinsics=K, frames=LazyFrames([make_loader(i) for i in range(len(images))],
                     [p.stem for p in images]), dataset=NAME, meta=meta)
 
 
-def load(root: str | Path, split: str | Path | None = None, *, camera: int = 2) -> list[Sequence]:
+def load(root: str | Path, split: str | Path | None = None, *, camera: int | str = AUTO_CAMERA) -> list[Sequence]:
     """Load every sequence under ``root/sequences`` (or those a split names: file of names or comma list)."""
     root = Path(root)
-    if camera not in CAMERAS:
-        raise DatasetError(f"{NAME}: camera must be one of {CAMERAS}, got {camera!r}")
+    _check_camera(camera)
     folders = find_sequences(root)
     folders = layouts.select_sequences(folders, split, root=root, where=root / 'sequences')
     problems = layouts.root_problems(root) or ([] if folders else [f"no 'sequences/<NN>' folders under {root}"])

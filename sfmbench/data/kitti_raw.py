@@ -20,13 +20,16 @@ A frame whose depth file is absent (the annotated maps skip the first and last f
 drive) gets ``depth=None``. Timestamps come from ``image_02/timestamps.txt`` (line = frame
 index) as POSIX seconds.
 
-Poses (``poses="auto"``, the default, or ``"none"``): where ``oxts/data/<frame>.txt``,
+Poses (``poses="auto"``, the default, or ``"none"``; ``sfmbench run --data-option
+kitti_raw.poses=none``): where ``oxts/data/<frame>.txt``,
 ``calib_imu_to_velo.txt`` and ``calib_velo_to_cam.txt`` exist, ``world_from_cam`` is the
 devkit's GPS/IMU pose (``convertOxtsToPose``: Mercator projection with the scale of the
 drive's first packet, ``R = Rz(yaw) Ry(pitch) Rx(roll)``) carried to camera 2 by
 ``cam2_from_imu = cam2_from_rect0 @ R_rect_00 @ cam0_from_velo @ velo_from_imu``; the
 world frame is camera 2 at the drive's first oxts frame (x right, y down, z forward), so
-frame 0 of a full drive has the identity pose. Otherwise ``world_from_cam`` is None.
+frame 0 of a full drive has the identity pose. Otherwise ``world_from_cam`` is None, and so is
+``Frame.timestamp`` without ``timestamps.txt`` (a partial download of images and calibration
+only loads); ``meta["notes"]`` says what is missing, and the tables print it.
 
 Split files select frames, one per line, in any of these forms:
 ``<date>/<drive_folder> <frame_index> [l|r]`` (Eigen / monodepth), ``<drive_folder>
@@ -371,7 +374,7 @@ def _load_drive(
         if missing:  # the world is the first packet's camera: a missing one would move it unseen
             raise DatasetError(f"{drive.folder / 'oxts' / 'data' / f'{missing[0]:010d}.txt'}: no oxts packet for "
                                f"{len(missing)} of the {len(left)} image_{LEFT} frames (expected one per frame); "
-                               "load with poses='none' to go without poses")
+                               "load with poses='none' to go without poses (sfmbench run: --data-option kitti_raw.poses=none)")
     right_from_left = np.eye(4)
     right_from_left[0, 3] = -cam.baseline_m
     right = frame_files(right_dir) if with_right else {}
@@ -403,10 +406,17 @@ def _load_drive(
     right_frames = (LazyFrames([make_loader(right[i], i, depth_right, True) for i in indices], names)
                     if has_right else None)
     baseline = cam.baseline_m
+    notes = []
+    if world_from_cam is None:
+        notes.append("camera poses not loaded (poses='none')" if poses == "none" else
+                     "no camera poses (oxts/data or its calibration files absent): camera-motion supervision "
+                     "and pose scores are unavailable on these drives")
+    if timestamps is None:
+        notes.append(f"no frame timestamps (image_{LEFT}/timestamps.txt absent)")
     meta: dict[str, Any] = {
         "date": drive.date, "drive": drive.drive, "frame_indices": list(indices),
         "depth_source": depth_left.kind, "source": str(drive.folder), "has_poses": world_from_cam is not None,
-        "calib_image_size": cam.image_size,
+        "calib_image_size": cam.image_size, "notes": tuple(notes),
     }
     if split_indices is not None:
         meta["split_frame_indices"] = list(split_indices)

@@ -47,11 +47,13 @@ ROOT/                                        (KITTI stereo/flow/scene flow 2015)
 KITTI_ODOMETRY = """\
 ROOT/                                        (KITTI odometry)
   sequences/<NN>/
-    image_2/<6 digits>.png                   colour camera 2 (default, option camera=2)
-    image_0/<6 digits>.png                   grey camera 0 (option camera=0)
+    image_2/<6 digits>.png                   colour camera 2 (taken by default where present)
+    image_0/<6 digits>.png                   grey camera 0 (the grey archive; taken without image_2)
+    image_1/, image_3/                       the right cameras (option camera=1 / 3)
     calib.txt                                P0: .. P3: (and Tr:)
     times.txt                                one timestamp (s) per frame
-  poses/<NN>.txt                             optional, 12 numbers a line: world_from_cam0 3x4"""
+  poses/<NN>.txt                             12 numbers a line: world_from_cam0 3x4 (sequences 00-10;
+                                             the test sequences 11-21 have none)"""
 
 TUM_RGBD = """\
 ROOT/                                        (TUM RGB-D; ROOT may also be one sequence folder)

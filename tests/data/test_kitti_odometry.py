@@ -62,7 +62,7 @@ def test_camera0_is_grey_and_keeps_the_file_poses(tmp_path):
     np.testing.assert_allclose(frame.world_from_cam, poses0[2], atol=1e-9)
     assert np.all(frame.image[..., 0] == frame.image[..., 1])
     with pytest.raises(DatasetError, match="camera must be one of"):
-        load_dataset("kitti_odometry", tmp_path, camera=1)
+        load_dataset("kitti_odometry", tmp_path, camera=5)
 
 
 def test_sequence_without_poses_and_split(tmp_path):
@@ -85,3 +85,73 @@ def test_pose_count_mismatch_and_bad_pose_line(tmp_path):
     poses.write_text("\n".join(lines[:3] + ["1 0 0"]) + "\n")
     with pytest.raises(DatasetError, match=r"00\.txt:4: expected 12 finite numbers"):
         load_dataset("kitti_odometry", tmp_path)
+
+
+# --- the grey archive, every camera, real calib.txt / times.txt / poses ------------------------
+
+def test_grey_archive_alone_is_read_from_camera_0_and_says_so(tmp_path):
+    import shutil
+
+    poses0 = _poses()
+    folder = fx.write_kitti_odometry(tmp_path, "00", poses0)
+    shutil.rmtree(folder / "image_2")
+    seq = load_dataset("kitti_odometry", tmp_path)[0]
+    assert seq.meta["camera"] == 0 and seq.meta["notes"][0] == "camera 0 (image_0; no image_2 frames)"
+    np.testing.assert_allclose(seq.frames[1].world_from_cam, poses0[1], atol=1e-9)  # camera 0 keeps the file poses
+    assert np.all(seq.frames[0].image[..., 0] == seq.frames[0].image[..., 2])
+    with pytest.raises(DatasetError, match=r"image_2: no <6 digits>.png frames \(image_0 has frames: option camera=0\)"):
+        load_dataset("kitti_odometry", tmp_path, camera=2)
+
+
+def test_right_camera_3_uses_its_own_offset(tmp_path):
+    import shutil
+
+    poses0 = _poses()
+    folder = fx.write_kitti_odometry(tmp_path, "00", poses0)
+    shutil.copytree(folder / "image_2", folder / "image_3")
+    seq = load_dataset("kitti_odometry", tmp_path, camera=3)[0]
+    assert seq.meta["camera"] == 3 and seq.meta["notes"] == ()
+    np.testing.assert_allclose(seq.meta["cam_from_cam0"][:3, 3], fx.T3, atol=1e-12)
+    np.testing.assert_allclose(seq.frames[2].world_from_cam, poses0[2] @ se3_inverse(cam_from_cam0(fx.projection(fx.T3))),
+                               atol=1e-9)
+
+
+def test_a_test_sequence_without_poses_is_noted(tmp_path):
+    from sfmbench.data import dataset_notes
+
+    fx.write_kitti_odometry(tmp_path, "00", _poses())
+    fx.write_kitti_odometry(tmp_path, "11", _poses())
+    (tmp_path / "poses" / "11.txt").unlink()
+    seqs = load_dataset("kitti_odometry", tmp_path)
+    notes = dataset_notes(seqs)
+    assert notes == ["no ground-truth poses (no poses/<NN>.txt: a test sequence): not scored, trajectories written "
+                     "for the KITTI server (sequence 11)"]
+
+
+def test_calib_txt_in_the_official_format_with_Tr(tmp_path):
+    """calib.txt as the odometry archive writes it: 'P0:' .. 'P3:' and 'Tr:' with 12 numbers in
+    %e notation; Tr (cam0_from_velo) is kept in the sequence's meta."""
+    fx.write_kitti_odometry(tmp_path, "00", _poses())
+    Tr = np.array([[4.3e-04, -9.9e-01, -8.1e-03, -1.2e-02], [-7.2e-03, 8.1e-03, -9.9e-01, -5.4e-02],
+                   [9.9e-01, 4.9e-04, -7.2e-03, -2.9e-01]])
+    calib = tmp_path / "sequences" / "00" / "calib.txt"
+    lines = [ln for ln in calib.read_text().splitlines() if not ln.startswith("Tr:")]
+    calib.write_text("\n".join(lines + ["Tr: " + " ".join(f"{v:.12e}" for v in Tr.ravel())]) + "\n")
+    seq = load_dataset("kitti_odometry", tmp_path)[0]
+    np.testing.assert_array_equal(seq.meta["velo_to_cam0"][:3], Tr)
+    calib.write_text("\n".join(lines + ["Tr: 1 0 0"]) + "\n")
+    with pytest.raises(DatasetError, match=r"calib.txt: key 'Tr' has 3 numbers, expected 12"):
+        load_dataset("kitti_odometry", tmp_path)
+
+
+def test_real_times_and_poses_of_sequence_00(kitti_odometry_00_poses):
+    from sfmbench.data.kitti_odometry import read_poses, read_times
+
+    times = read_times(kitti_odometry_00_poses / "sequences" / "00" / "times.txt")
+    poses = read_poses(kitti_odometry_00_poses / "poses" / "00.txt")
+    assert times.shape == (4541,) and poses.shape == (4541, 4, 4)  # the sample's README: 4541 poses
+    assert times[0] == 0.0 and times[1] == pytest.approx(1.037359e-01) and np.all(np.diff(times) > 0)
+    np.testing.assert_allclose(poses[0], np.eye(4), atol=1e-6)
+    R = poses[:, :3, :3]
+    err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max()
+    assert 0 < err < 1e-5  # 6 significant digits: orthonormal to ~1e-6, not exactly

@@ -304,3 +304,26 @@ def test_missing_oxts_packet_or_short_timestamps_are_refused_naming_the_file(tmp
     stamps.write_text("\n".join(stamps.read_text().splitlines()[:2]) + "\n")
     with pytest.raises(DatasetError, match=r"timestamps\.txt: 2 timestamps, but frame 0000000002\.png needs line 3"):
         load_dataset("kitti_raw", tmp_path, poses="none")
+
+
+def test_real_sample_without_oxts_or_timestamps_loads_and_says_what_it_lacks(kitti_raw_tiny, tmp_path):
+    """A common partial download: images, calibration and depth, no oxts/ and no timestamps."""
+    import shutil
+
+    from sfmbench.data import dataset_notes
+
+    root = tmp_path / "raw"
+    shutil.copytree(kitti_raw_tiny / "2011_09_26", root / "2011_09_26",
+                    ignore=shutil.ignore_patterns("oxts", "timestamps.txt"))
+    seq, = load_dataset("kitti_raw", root)
+    full, = load_dataset("kitti_raw", kitti_raw_tiny)
+    assert len(seq) == len(full) == 7 and seq.meta["has_poses"] is False
+    frame = seq.frames[3]
+    assert frame.world_from_cam is None and frame.timestamp is None
+    np.testing.assert_array_equal(frame.depth, full.frames[3].depth)
+    notes = dataset_notes([seq])
+    assert notes[0].startswith("no camera poses (oxts/data or its calibration files absent)")
+    assert notes[1] == "no frame timestamps (image_02/timestamps.txt absent)"
+    assert check_dataset("kitti_raw", root).ok
+    assert dataset_notes(load_dataset("kitti_raw", kitti_raw_tiny, poses="none")) == [
+        "camera poses not loaded (poses='none')"]
