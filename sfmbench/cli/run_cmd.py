@@ -5,7 +5,7 @@ import argparse
 import sys
 import time
 
-from ..errors import SfmbenchError
+from ..errors import InputError, SfmbenchError
 
 DEFAULT_OUT = "./out"
 
@@ -23,6 +23,13 @@ def register(subparsers) -> None:
                         "SFMBENCH_KITTI_RAW, SFMBENCH_KITTI_2012, SFMBENCH_KITTI_2015, SFMBENCH_TUM, "
                         "SFMBENCH_MOSEG, SFMBENCH_KITTI_ODOMETRY; else the built-in scenes")
     p.add_argument("--models", default=None, help="comma-separated model or row names (default: the suite's rows)")
+    p.add_argument("--datasets", default=None,
+                   help="comma-separated test datasets to run (format names such as kitti_stereo_2015, or the "
+                        "table's labels); the others are skipped and the table says so (default: all)")
+    p.add_argument("--data-option", action="append", default=[], metavar="FORMAT.KEY=VALUE",
+                   help="a dataset loader option, repeatable: kitti_stereo_2015.calibration=monodepth|FILE, "
+                        "kitti_odometry.camera=0, kitti_raw.poses=none, tum_rgbd.max_difference=0.02, ... "
+                        "(`sfmbench data check --option` takes the same); recorded in the table and manifest")
     p.add_argument("--profile", default="default", help="smoke | default | paper (default: default)")
     p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default: {DEFAULT_OUT})")
     p.add_argument("--seed", type=int, default=0, help="seed for every method (default 0)")
@@ -38,15 +45,33 @@ def main(args: argparse.Namespace) -> int:
     from ..runner import run_suite
     from ..suites import get_profile, get_suites
 
+    from .options import parse_data_options
+
     suites = get_suites(args.suite)
     profile = get_profile(args.profile)
-    models = [m.strip() for m in args.models.split(",") if m.strip()] if args.models else None
+    models = _names(args.models)
+    datasets = _names(args.datasets)
+    data_options = parse_data_options(args.data_option)
+    used = {r.fmt for s in suites for r in (*s.train, *s.test)}
+    unused = sorted(set(data_options) - used)
+    if unused:
+        raise InputError(f"--data-option {', '.join(unused)}: not a dataset of {args.suite} "
+                         f"(it reads {', '.join(sorted(used))})")
+    if datasets:
+        tested = {name for s in suites for r in s.test for name in (r.fmt, r.label)}
+        unknown = [d for d in datasets if d not in tested]
+        if unknown:
+            raise InputError(f"--datasets {', '.join(unknown)}: no suite of {args.suite} tests it "
+                             f"(test datasets: {', '.join(sorted({r.fmt for s in suites for r in s.test}))})")
+        suites = [s for s in suites if any(n in (r.fmt, r.label) for r in s.test for n in datasets)]
     failed_suites = []
     for suite in suites:
         t0 = time.perf_counter()
+        only = [d for d in datasets if any(d in (r.fmt, r.label) for r in suite.test)] if datasets else None
         try:
             run = run_suite(suite, profile, out=args.out, data_root=args.data_root, seed=args.seed,
-                            device=args.device, retrain=args.retrain, models=models, progress=not args.no_progress)
+                            device=args.device, retrain=args.retrain, models=models, progress=not args.no_progress,
+                            data_options=data_options, only_datasets=only)
         except SfmbenchError as exc:
             if len(suites) == 1:
                 raise
@@ -63,3 +88,9 @@ def main(args: argparse.Namespace) -> int:
         print(f"sfmbench: error: suites without results: {', '.join(failed_suites)}", file=sys.stderr)
         return 2
     return 0
+
+
+def _names(text: str | None) -> list[str] | None:
+    """``"a, b"`` -> ["a", "b"]; None or empty -> None."""
+    names = [n.strip() for n in (text or "").split(",") if n.strip()]
+    return names or None

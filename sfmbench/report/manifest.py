@@ -92,7 +92,10 @@ def build_manifest(run) -> dict[str, Any]:
         "packages": package_versions(),
         "git": _git(run),
         "data": {fmt: {"kind": src.kind, "origin": src.origin, "root": str(src.root),
-                       "fingerprint": run.fingerprints.get(fmt)} for fmt, src in run.sources.items()},
+                       "fingerprint": run.fingerprints.get(fmt),
+                       "options": to_plain(getattr(run, "data_options", {}).get(fmt, {}))}
+                 for fmt, src in run.sources.items()},
+        "datasets_not_run": {fmt: why for fmt, why in getattr(run, "skipped_datasets", [])},
         "test_sequences": {fmt: [s.name for s in seqs] for fmt, seqs in run.test_sets.items()},
         "rows": rows,
         "timings_s": dict(run.timings),

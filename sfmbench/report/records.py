@@ -35,6 +35,8 @@ NOTE = "@note"
 CHECKPOINT = "@checkpoint"      # "shipped" | "trained" (learned methods)
 DATA_SOURCE = "@data_source"    # per dataset (method == "")
 DATA_KIND = "@data_kind"        # "built-in" | "real"
+DATA_NOTE = "@data_note"        # per dataset: options in effect, what the loaders say it lacks
+DATA_SKIPPED = "@data_skipped"  # per test dataset not run (--datasets), with the reason
 SUITE_PROFILE = "@profile"      # per suite (dataset == method == "")
 SUITE_SEED = "@seed"            # per suite
 

@@ -90,11 +90,14 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
     facts: dict[tuple[str, str, str], str] = {}
     values: dict[tuple[str, str, str, str], list[float]] = defaultdict(list)   # (row, dataset, seq, metric)
     seq_errors: dict[tuple[str, str], list[str]] = defaultdict(list)
+    seq_notes: list[str] = []
     for r in recs:
         row = _label(r.method, r.variant)
         if r.is_meta:
             if r.metric == R.ERROR and r.sequence:
                 seq_errors[(row, r.dataset)].append(f"{r.sequence}: {r.value}")
+            elif r.metric == R.NOTE and r.sequence:
+                seq_notes.append(f"- `{row}` on {r.dataset} {r.sequence}: {r.value}")
             elif not r.sequence:
                 facts[(row if r.method else "", r.dataset, r.metric)] = str(r.value)
             continue
@@ -119,6 +122,14 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
     real = [f"{ref.label} ({origin})" for ref, kind, origin in sources if kind == "real"]
     if real:
         header.append(f"Real data: {', '.join(real)}.")
+    for ref in (*suite.train, *suite.test):
+        note = facts.get(("", ref.fmt, R.DATA_NOTE))
+        if note:
+            header.append(f"{ref.label} ({ref.fmt}): {note}.")
+    skipped = [f"{ref.label} ({facts[('', ref.fmt, R.DATA_SKIPPED)]})" for ref in suite.test
+               if ("", ref.fmt, R.DATA_SKIPPED) in facts]
+    if skipped:
+        header.append(f"**Datasets not run**, so their columns are absent: {', '.join(skipped)}.")
     row_keys = _row_keys(suite, recs)
     shipped = [_label(m, v) for m, v in row_keys if "shipped" in facts.get((_label(m, v), "", R.CHECKPOINT), "")]
     if shipped:
@@ -130,6 +141,8 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
     # Columns: per dataset (or per sequence) x per metric: ours [+ paper].
     groups: list[tuple[str, str, str | None]] = []   # (fmt, heading, sequence or None)
     for ref in suite.test:
+        if ("", ref.fmt, R.DATA_SKIPPED) in facts:
+            continue
         if suite.per_sequence_columns:
             seqs = sorted({r.sequence for r in recs if r.dataset == ref.fmt and r.sequence and not r.is_meta})
             groups += [(ref.fmt, s, s) for s in seqs]
@@ -199,6 +212,8 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
                 else "E = A^-1 B, as evo")
         legend += (f" RPE: frame to frame over every consecutive pair with an estimate, A and B the true and the "
                    f"estimated motion of the pair, each pair's error {form} computes it.")
+    if seq_notes:
+        footer += ([""] if footer else []) + ["Notes:", *sorted(seq_notes)]
     footer = [legend, *([""] + footer if footer else [])]
     return Table(suite.name, header, columns, rows, footer)
 

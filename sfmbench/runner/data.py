@@ -21,7 +21,9 @@ from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from ..errors import DatasetError
+from typing import Any
+
+from ..errors import DatasetError, InputError
 from ..types import Frame, LazyFrames, Sequence, Supervision
 
 ENV_VARS: dict[str, str] = {
@@ -31,6 +33,12 @@ ENV_VARS: dict[str, str] = {
     "kitti_odometry": "SFMBENCH_KITTI_ODOMETRY",
     "tum_rgbd": "SFMBENCH_TUM",
     "moseg": "SFMBENCH_MOSEG",
+}
+#: One calibration file for every image of a KITTI stereo dataset (the loader option
+#: ``calibration``), for a copy without the benchmark's calibration download.
+CALIBRATION_ENV_VARS: dict[str, str] = {
+    "kitti_stereo_2012": "SFMBENCH_KITTI_2012_CALIB",
+    "kitti_stereo_2015": "SFMBENCH_KITTI_2015_CALIB",
 }
 CACHE_ENV = "SFMBENCH_CACHE"
 DEFAULT_CACHE = Path("~/.cache/sfmbench")
@@ -93,14 +101,16 @@ def builtin_root(fmt: str, preset: str, seed: int = DATA_SEED) -> Path:
 
 
 def resolve_sources(formats: Iterable[str], *, data_root: str | Path | None, preset: str,
-                    environ: Mapping[str, str] | None = None) -> dict[str, DataSource]:
-    """Resolve every needed format to a :class:`DataSource` (see the module docstring)."""
+                    environ: Mapping[str, str] | None = None,
+                    options: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, DataSource]:
+    """Resolve every needed format to a :class:`DataSource` (see the module docstring);
+    ``options`` (format -> loader options) are those the layout of ``--data-root`` is checked with."""
     environ = os.environ if environ is None else environ
     out: dict[str, DataSource] = {}
     for fmt in dict.fromkeys(formats):
         source = None
         if data_root is not None:
-            source = _from_data_root(fmt, Path(data_root).expanduser())
+            source = _from_data_root(fmt, Path(data_root).expanduser(), dict((options or {}).get(fmt, {})))
         var = ENV_VARS.get(fmt)
         if source is None and var and environ.get(var):
             root = Path(environ[var]).expanduser()
@@ -119,7 +129,7 @@ def resolve_sources(formats: Iterable[str], *, data_root: str | Path | None, pre
     return out
 
 
-def _from_data_root(fmt: str, root: Path) -> DataSource | None:
+def _from_data_root(fmt: str, root: Path, options: dict[str, Any]) -> DataSource | None:
     if not root.is_dir():
         raise DatasetError(f"--data-root {root} is not a folder")
     if (root / fmt).is_dir():
@@ -127,7 +137,7 @@ def _from_data_root(fmt: str, root: Path) -> DataSource | None:
     from sfmbench.data import check_dataset
 
     try:
-        report = check_dataset(fmt, root)
+        report = check_dataset(fmt, root, **options)
     except DatasetError:
         return None
     return DataSource(fmt, root, SOURCE_REAL, "--data-root") if report.ok else None
@@ -182,6 +192,45 @@ def sequences_fingerprint(seqs: Iterable[Sequence]) -> str:
             for arr in (frame.image, frame.depth, frame.world_from_cam, frame.instance_mask, frame.flow):
                 h.update(b"-" if arr is None else np.ascontiguousarray(arr).tobytes())
     return h.hexdigest()[:16]
+
+
+def select_test_datasets(suite, only: SequenceABC[str] | None) -> tuple[list, list[tuple[Any, str]]]:
+    """(the suite's test DataRefs to run, [(DataRef, why skipped)]) for ``--datasets``.
+
+    ``only`` holds format names (``kitti_stereo_2015``) or table labels (``KITTI 2015``); None runs
+    every test dataset. A name the suite does not test is an InputError listing its datasets.
+    """
+    if not only:
+        return list(suite.test), []
+    known = {r.fmt for r in suite.test} | {r.label for r in suite.test}
+    unknown = [n for n in only if n not in known]
+    if unknown:
+        listing = ", ".join(f"{r.fmt} ({r.label})" for r in suite.test)
+        raise InputError(f"--datasets {', '.join(unknown)}: suite {suite.name} tests {listing}")
+    keep = [r for r in suite.test if r.fmt in only or r.label in only]
+    skipped = [(r, f"not run: --datasets {','.join(only)}") for r in suite.test if r not in keep]
+    return keep, skipped
+
+
+def effective_options(ref, cli: Mapping[str, Any] | None, environ: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """The loader options a dataset is read with: the suite's (``DataRef.options``), then the
+    calibration file of :data:`CALIBRATION_ENV_VARS`, then ``--data-option`` (last wins)."""
+    environ = os.environ if environ is None else environ
+    out = dict(ref.options)
+    var = CALIBRATION_ENV_VARS.get(ref.fmt)
+    if var and environ.get(var):
+        out["calibration"] = str(Path(environ[var]).expanduser())
+    out.update(dict(cli or {}))
+    return out
+
+
+def data_notes(options: Mapping[str, Any], sequences: SequenceABC[Sequence]) -> list[str]:
+    """What the tables say about a dataset as loaded: the options given beyond the defaults
+    and the loaders' notes (a calibration fallback, the camera picked, missing poses)."""
+    from sfmbench.data import dataset_notes
+
+    notes = [f"loaded with {k}={v}" for k, v in sorted(options.items())]
+    return notes + dataset_notes(list(sequences))
 
 
 def split_file(source: DataSource, split: str | None) -> Path | None:

@@ -7,6 +7,10 @@
   inv(cam1_from_cam0[i])``, anchored at frame 0's ground-truth pose when the data has one
   (identity otherwise), as estimated (no rescaling). It stops at the first pair without an
   estimate: the file lists the frames it reaches.
+* KITTI odometry submissions: ``<dir>/<NN>.txt`` (:func:`write_kitti_results`), the poses of
+  camera 0 with frame 0 at the identity, one 3x4 row-major a line for every frame, as the KITTI
+  server takes them (zip the files of the folder), for every sequence whose pairs all have an
+  estimate, test sequences without ground truth included.
 * Depth: ``<dir>/<key>.npy`` float32 HxW metres (0/NaN = no estimate) for every frame the
   tables score, keyed as ``sfmbench evaluate depth`` names ground-truth frames (see
   :func:`frame_keys`), so that command scores the same frames again.
@@ -75,6 +79,32 @@ def _write_tum_and_kitti(directory: Path, name: str, dataset: str, stamps: Seque
         written.append(directory / f"{name}.kitti")
         write_text(written[1], kitti_lines(poses))
     return written
+
+
+def kitti_results_poses(seq: Sequence, preds: SequenceABC[Prediction]) -> list[np.ndarray] | None:
+    """``world_from_cam0`` 4x4 of every frame for the KITTI server (world = camera 0 at frame 0),
+    or None when a pair has no estimate (the server needs every frame).
+
+    The estimate chains camera k (``seq.meta["cam_from_cam0"]`` = ``T``, identity for camera 0):
+    ``C_0 = I``, ``C_{i+1} = C_i inv(cam1_from_cam0_i)``; camera 0's pose is ``inv(T) C_i T``.
+    """
+    chain = chain_trajectory(seq, preds)
+    if len(chain) != len(seq.frames):
+        return None
+    T = np.asarray(seq.meta.get("cam_from_cam0", np.eye(4)), dtype=np.float64)
+    T_inv = se3_inverse(T)
+    return [T_inv @ pose @ T for _, pose in chain]
+
+
+def write_kitti_results(directory: Path, seq: Sequence, preds: SequenceABC[Prediction]) -> Path | None:
+    """``<directory>/<sequence>.txt`` in the KITTI odometry server's format (see the module
+    docstring); None (nothing written) when a pair has no estimate."""
+    poses = kitti_results_poses(seq, preds)
+    if poses is None:
+        return None
+    path = directory / f"{seq.name}.txt"
+    write_text(path, kitti_lines(poses))
+    return path
 
 
 def frame_keys(seqs: SequenceABC[Sequence]) -> dict[tuple[str, int], str]:

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import SfmbenchError
+from ..errors import DatasetError, SfmbenchError
 from ..models.base import FitContext, Method
 from ..registry import available_models, create_model, load_factory
 from ..report import records as R
@@ -40,13 +40,17 @@ from ..suites.spec import FitScope, MethodSpec, Profile, ScaleProtocol, Suite, T
 from ..types import Capability, LazyFrames, Sequence, Supervision
 from . import data as D
 from .cache import HARNESS_CACHE_VERSION, ResultStore, code_version, stable_hash
-from .exports import frame_keys, write_depth, write_ground_truth_trajectory, write_trajectory
+from .exports import frame_keys, write_depth, write_ground_truth_trajectory, write_kitti_results, write_trajectory
 from .scoring import moving_mask_for, score
 from .validate import validate_predictions
 
 CACHE_DIRNAME = ".cache"
 #: trajectories/<this>/<sequence>.tum holds the ground truth beside the methods' estimates.
 GROUND_TRUTH_DIR = "groundtruth"
+#: OUT/<suite>/<this>/<row>/<NN>.txt: KITTI odometry trajectories in the server's format.
+KITTI_RESULTS_DIR = "kitti_results"
+#: The folders of OUT/<suite>/ that hold one subfolder of exports per row.
+EXPORT_DIRS = ("predictions", "trajectories", KITTI_RESULTS_DIR)
 
 
 @dataclass
@@ -96,6 +100,10 @@ class SuiteRun:
     predictions: dict[tuple[str, str, str], list] = field(default_factory=dict)
     #: git state of the source tree when the run started (its code was imported then)
     git_at_start: dict[str, Any] = field(default_factory=dict)
+    #: format -> the loader options in effect (the suite's, --data-option, environment)
+    data_options: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: (format, why) of the suite's test datasets not run (--datasets)
+    skipped_datasets: list[tuple[str, str]] = field(default_factory=list)
 
 
 def select_rows(suite: Suite, models: SequenceABC[str] | None) -> list[MethodSpec]:
@@ -158,31 +166,33 @@ class Runner:
 
     def __init__(self, suite: Suite, profile: Profile, *, out: Path, data_root: str | Path | None, seed: int,
                  device: str, retrain: bool, models: SequenceABC[str] | None, progress: bool,
-                 environ: Mapping[str, str] | None, log: Callable[[str], None]):
+                 environ: Mapping[str, str] | None, log: Callable[[str], None],
+                 data_options: Mapping[str, Mapping[str, Any]] | None = None,
+                 only_datasets: SequenceABC[str] | None = None):
         self.suite, self.profile, self.out = suite, profile, Path(out)
         self.data_root, self.seed, self.device, self.retrain = data_root, int(seed), device, bool(retrain)
         self.models, self.progress, self.environ, self.log = models, progress, environ, log
+        self.data_options = {fmt: dict(opts) for fmt, opts in (data_options or {}).items()}
+        self.test_refs, self.skipped_datasets = D.select_test_datasets(suite, only_datasets)
         self.store = ResultStore(self.out / CACHE_DIRNAME / "predictions")
         self.timings: dict[str, float] = {}
         self._train_cache: list[Sequence] | None = None
         self._given: dict[str, SequenceABC[Sequence]] = {}
+        self.sources: dict[str, D.DataSource] = {}
+        self.fingerprints: dict[str, str] = {}
+        self.options: dict[str, dict[str, Any]] = {}
 
     # --- data ---------------------------------------------------------------------------
     def resolve(self, given: Mapping[str, SequenceABC[Sequence]] | None = None) -> None:
+        """Resolve and load the test datasets; the training datasets wait until a row learns
+        (:meth:`resolve_training`), so a suite runs with the data of the rows it runs."""
         t0 = time.perf_counter()
-        given = dict(given or {})
-        refs = [*self.suite.train, *self.suite.test]
-        self.sources = D.resolve_sources([r.fmt for r in refs if r.fmt not in given], data_root=self.data_root,
-                                         preset=self.profile.synth_preset, environ=self.environ)
-        self.fingerprints = {fmt: D.fingerprint(src.root) for fmt, src in self.sources.items()}
-        for fmt, seqs in given.items():
-            self.sources[fmt] = D.DataSource(fmt, Path("."), D.SOURCE_GIVEN, "sequences given in code")
-            self.fingerprints[fmt] = D.sequences_fingerprint(seqs)
-        self._given = given
+        self._given = dict(given or {})
+        self._resolve([r.fmt for r in self.test_refs])
         self.test_sets = {}
-        for ref in self.suite.test:
-            if ref.fmt in given:
-                seqs = sorted(given[ref.fmt], key=lambda s: s.name)[: self.profile.max_test_sequences]
+        for ref in self.test_refs:
+            if ref.fmt in self._given:
+                seqs = sorted(self._given[ref.fmt], key=lambda s: s.name)[: self.profile.max_test_sequences]
                 if self.profile.max_frames is not None:
                     seqs = [D.truncate(s, self.profile.max_frames) for s in seqs]
                 self.test_sets[ref.fmt] = seqs
@@ -190,11 +200,38 @@ class Runner:
                 self.test_sets[ref.fmt] = D.load_sequences(
                     self.sources[ref.fmt], split=ref.split, names=ref.sequences,
                     max_sequences=self.profile.max_test_sequences, max_frames=self.profile.max_frames,
-                    options=ref.options)
+                    options=self.options[ref.fmt])
         self.timings["data_s"] = time.perf_counter() - t0
+
+    def _resolve(self, formats: SequenceABC[str]) -> None:
+        """Sources, fingerprints and effective loader options of ``formats`` not resolved yet."""
+        todo = [f for f in dict.fromkeys(formats) if f not in self.sources]
+        for fmt in todo:
+            ref = next(r for r in (*self.suite.train, *self.suite.test) if r.fmt == fmt)
+            self.options[fmt] = D.effective_options(ref, self.data_options.get(fmt), self.environ)
+        real = [f for f in todo if f not in self._given]
+        for fmt, src in D.resolve_sources(real, data_root=self.data_root, preset=self.profile.synth_preset,
+                                          environ=self.environ, options=self.options).items():
+            self.sources[fmt] = src
+            self.fingerprints[fmt] = D.fingerprint(src.root)
+        for fmt in todo:
+            if fmt in self._given:
+                self.sources[fmt] = D.DataSource(fmt, Path("."), D.SOURCE_GIVEN, "sequences given in code")
+                self.fingerprints[fmt] = D.sequences_fingerprint(self._given[fmt])
+
+    def resolve_training(self) -> None:
+        """Resolve the training datasets (a DatasetError here fails the learning row that asked)."""
+        t0 = time.perf_counter()
+        try:
+            self._resolve([r.fmt for r in self.suite.train])
+        except DatasetError as exc:
+            labels = ", ".join(r.label for r in self.suite.train)
+            raise DatasetError(f"the training data of the rows that learn ({labels}): {exc}") from exc
+        self.timings["train_data_s"] = self.timings.get("train_data_s", 0.0) + time.perf_counter() - t0
 
     def train_sequences(self) -> list[Sequence]:
         if self._train_cache is None:
+            self.resolve_training()
             seqs: list[Sequence] = []
             for ref in self.suite.train:
                 if ref.fmt in self._given:
@@ -202,7 +239,7 @@ class Runner:
                     continue
                 seqs += D.load_sequences(self.sources[ref.fmt], split=ref.split,
                                          max_sequences=self.profile.max_train_sequences,
-                                         max_frames=None, options=ref.options)
+                                         max_frames=None, options=self.options[ref.fmt])
             self._train_cache = seqs
         return self._train_cache
 
@@ -221,7 +258,8 @@ class Runner:
             return None
         ident: dict[str, Any] = {"scope": scope, "retrain": self.retrain}
         if scope is FitScope.TRAIN_SPLIT:
-            ident["train"] = [(r.fmt, r.split, dict(r.options), self.fingerprints[r.fmt]) for r in self.suite.train]
+            self.resolve_training()
+            ident["train"] = [(r.fmt, r.split, self.options[r.fmt], self.fingerprints[r.fmt]) for r in self.suite.train]
             ident["max_train_sequences"] = self.profile.max_train_sequences
         elif scope is FitScope.TEST_IMAGES:
             ident["test"] = sorted((fmt, self.fingerprints[fmt], [s.name for s in seqs])
@@ -284,12 +322,12 @@ class Runner:
         row.code = ident["code"]
         scope = self.suite.fit_scope
         fit_ident = self._fit_identity(method, scope)
-        for ref in self.suite.test:
+        for ref in self.test_refs:
             for seq in self.test_sets[ref.fmt]:
                 entry = Entry(spec, ref.fmt, seq, ref.inputs)
                 seq_ident = {"dataset": ref.fmt, "fingerprint": self.fingerprints[ref.fmt], "sequence": seq.name,
                              "n_frames": len(seq.frames), "frames": _frame_names_hash(seq), "split": ref.split,
-                             "inputs": ref.inputs, "options": dict(ref.options)}
+                             "inputs": ref.inputs, "options": self.options[ref.fmt]}
                 if fit_ident is not None and scope is FitScope.PER_SEQUENCE:
                     fit_seq = {**fit_ident, "on": seq_ident}
                 else:
@@ -376,6 +414,13 @@ class Runner:
         for fmt, src in self.sources.items():
             records.append(Record(s, fmt, "", "", "", "", R.DATA_SOURCE, src.origin))
             records.append(Record(s, fmt, "", "", "", "", R.DATA_KIND, src.kind))
+            loaded = self.test_sets.get(fmt) or (self._train_cache if any(r.fmt == fmt for r in self.suite.train)
+                                                 else None)
+            notes = D.data_notes(self.options.get(fmt, {}), loaded or [])
+            if notes:
+                records.append(Record(s, fmt, "", "", "", "", R.DATA_NOTE, "; ".join(notes)))
+        for ref, reason in self.skipped_datasets:
+            records.append(Record(s, ref.fmt, "", "", "", "", R.DATA_SKIPPED, reason))
         preds_by_entry: dict[tuple[str, str, str], list] = {}
         keys: dict[str, dict] = {}
         suite_dir = self.out / s
@@ -399,7 +444,7 @@ class Runner:
                 meta(R.ERROR, row.error)
             checkpoints = {row.checkpoint} if row.checkpoint else set()
             label_dir = spec.label.replace(":", "-")
-            for sub in ("predictions", "trajectories"):  # this run's exports only: none left from an earlier run
+            for sub in EXPORT_DIRS:  # this run's exports only: none left from an earlier run
                 if label_dir != GROUND_TRUTH_DIR:
                     shutil.rmtree(suite_dir / sub / label_dir, ignore_errors=True)
             for e in row.entries:
@@ -426,6 +471,11 @@ class Runner:
                     self.log(f"[{s}] {spec.label} on {e.sequence.name}: {msg}")
                     continue
                 write_trajectory(suite_dir / "trajectories" / label_dir, e.sequence, e.sequence, preds)
+                if self.suite.task is Task.POSE and e.fmt == "kitti_odometry":
+                    if write_kitti_results(suite_dir / KITTI_RESULTS_DIR / label_dir, e.sequence, preds) is None:
+                        records.append(Record(s, e.fmt, spec.model, spec.variant, e.sequence.name, "", R.NOTE,
+                                              f"no {KITTI_RESULTS_DIR}/ file: a pair has no estimate, and the "
+                                              "KITTI server needs every frame"))
                 if self.suite.task is Task.DEPTH:
                     if e.fmt not in keys:
                         keys[e.fmt] = frame_keys(self.test_sets[e.fmt])
@@ -440,11 +490,15 @@ def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str
               seed: int = 0, device: str = "cpu", retrain: bool = False, models: SequenceABC[str] | None = None,
               progress: bool = True, environ: Mapping[str, str] | None = None,
               log: Callable[[str], None] | None = None,
-              datasets: Mapping[str, SequenceABC[Sequence]] | None = None) -> SuiteRun:
+              datasets: Mapping[str, SequenceABC[Sequence]] | None = None,
+              data_options: Mapping[str, Mapping[str, Any]] | None = None,
+              only_datasets: SequenceABC[str] | None = None) -> SuiteRun:
     """Run one suite into ``out`` (results cached under ``out/.cache``); no tables yet.
 
     ``datasets`` (format -> sequences) replaces data resolution for those formats (tests,
-    notebooks); their fingerprint hashes the frames' content.
+    notebooks); their fingerprint hashes the frames' content. ``data_options`` (format ->
+    loader options) add to the suite's own (``--data-option``); ``only_datasets`` restricts the
+    suite to some of its test datasets (``--datasets``: the others are listed as skipped).
     """
     from ..report.manifest import git_state
 
@@ -452,7 +506,8 @@ def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str
     git_at_start = git_state()
     t_start = time.perf_counter()
     runner = Runner(suite, profile, out=Path(out), data_root=data_root, seed=seed, device=device, retrain=retrain,
-                    models=models, progress=progress, environ=environ, log=log)
+                    models=models, progress=progress, environ=environ, log=log, data_options=data_options,
+                    only_datasets=only_datasets)
     runner.resolve(datasets)
     rows = []
     for spec in select_rows(suite, models):
@@ -464,7 +519,8 @@ def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str
     runner.timings["score_s"] = time.perf_counter() - t0
     runner.timings["total_s"] = time.perf_counter() - t_start
     return SuiteRun(suite, profile, Path(out), seed, device, runner.sources, runner.fingerprints, rows, records,
-                    runner.timings, runner.test_sets, preds, git_at_start)
+                    runner.timings, runner.test_sets, preds, git_at_start, runner.options,
+                    [(ref.fmt, reason) for ref, reason in runner.skipped_datasets])
 
 
 __all__ = ["run_suite", "select_rows", "SuiteRun", "RowResult", "Entry"]
