@@ -79,6 +79,8 @@ MIN_TRANSLATION_FOR_RESCALE_M = 1e-12
 #: KITTI odometry devkit (evaluate_odometry.cpp): segment lengths (m) and first-frame step.
 KITTI_SEGMENT_LENGTHS_M = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
 KITTI_STEP_FRAMES = 10
+#: The devkit's ``0.5`` in ``d = 0.5 * (a + b + c - 1.0)`` (cos of the angle from the trace).
+KITTI_HALF = 0.5
 #: Singular values of the cross-covariance below this fraction of the largest count as zero.
 UMEYAMA_RANK_TOL = 1e-12
 #: The script reads at least two overlapping stamps and two pairs before it gives a number.
@@ -143,6 +145,19 @@ def _inv(T: np.ndarray) -> np.ndarray:
     out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, t)
     out[..., 3, 3] = 1.0
     return out
+
+
+def _inv_general(T: np.ndarray) -> np.ndarray:
+    """General inverse of ...x4x4 matrices (``np.linalg.inv``: LU with partial pivoting).
+
+    What the KITTI devkit (``Matrix::inv``, Gauss-Jordan) and evaluate_rpe.py
+    (``numpy.linalg.inv``) use: exact for a pose whose rotation block is orthonormal only to
+    the digits printed in its file, where the transpose is not the inverse.
+    """
+    try:
+        return np.linalg.inv(T)
+    except np.linalg.LinAlgError as exc:
+        raise InputError(f"a pose matrix is singular and has no inverse ({exc})") from exc
 
 
 def rotation_angle_deg(R: np.ndarray) -> np.ndarray:
@@ -602,6 +617,45 @@ class KittiOdometryResult:
                                for k, v in self.per_length.items()}}
 
 
+def _kitti_trajectory_distances(gt: np.ndarray) -> np.ndarray:
+    """Cumulative ground-truth path length (N,) float32 metres, as the devkit's ``trajectoryDistances``.
+
+    Each coordinate difference of consecutive positions is taken in float64 and stored as
+    float32; the step length ``sqrt(dx*dx + dy*dy + dz*dz)`` and the running sum are float32
+    (sequential, in frame order), because the devkit declares ``float dx`` and ``vector<float>``.
+    """
+    d = (gt[:-1, :3, 3] - gt[1:, :3, 3]).astype(np.float32)
+    steps = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+    return np.concatenate([np.zeros(1, np.float32), np.add.accumulate(steps, dtype=np.float32)])
+
+
+def _kitti_rotation_error(E: np.ndarray) -> np.ndarray:
+    """Rotation error (K,) float32 radians of K 4x4 error transforms, as the devkit's ``rotationError``.
+
+    The diagonal entries are rounded to float32 and summed in float32 (``float a, b, c``;
+    ``a + b + c`` in that order); ``0.5 * (sum - 1.0)`` is evaluated in float64 (``1.0`` is a
+    double literal) and stored as float32 (``float d``), clipped to [-1, 1] and passed to a
+    float32 ``acos``. Near zero angle the float32 rounding of the trace dominates the result,
+    so it is reproduced exactly rather than computed more accurately.
+    """
+    a, b, c = (E[:, k, k].astype(np.float32) for k in range(3))
+    s = (a + b) + c
+    d = (KITTI_HALF * (s.astype(np.float64) - 1.0)).astype(np.float32)
+    return np.arccos(np.clip(d, np.float32(-1.0), np.float32(1.0)))
+
+
+def _kitti_translation_error(E: np.ndarray) -> np.ndarray:
+    """Translation error (K,) float32 metres: the devkit's ``translationError`` (float32 throughout)."""
+    d = E[:, :3, 3].astype(np.float32)
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+
+
+def _float32_mean(values: np.ndarray) -> np.float32:
+    """Mean of float32 values summed sequentially in float32 and divided by the float32 count,
+    as the devkit's ``getStats`` / ``saveErrorPlots`` (``float t_err = 0; t_err += ...``)."""
+    return np.add.accumulate(values, dtype=np.float32)[-1] / np.float32(values.size)
+
+
 def kitti_odometry_errors(
     gt_poses: Any,
     est_poses: Any,
@@ -610,61 +664,92 @@ def kitti_odometry_errors(
     step: int = KITTI_STEP_FRAMES,
     scale: ScaleProtocol = ScaleProtocol.METRIC,
 ) -> KittiOdometryResult:
-    """Segment errors as the KITTI odometry devkit's ``calcSequenceErrors``.
+    """Segment errors as the KITTI odometry devkit's ``calcSequenceErrors`` and ``getStats``.
 
-    gt_poses, est_poses: (N, 4, 4) poses, frame k of each at the same time. ``dist`` is the
-    cumulative ground-truth path length, accumulated in float32 as the devkit's
-    ``vector<float>``; for every ``first_frame`` in 0, step, 2 step, ... and every length L, the
-    last frame is the first i with ``dist[i] > dist[first] + L`` (segment skipped if none);
-    ``E = (P_f^-1 P_l)^-1 (Q_f^-1 Q_l)``, t_err = |t(E)|, r_err = angle(R(E)) (radians), both
-    divided by L. Errors here are float64 (the devkit: float32, ~1e-7 relative).
-    ``scale`` METRIC or SIM3 (Umeyama Sim(3) of all positions first).
+    Args:
+        gt_poses, est_poses: (N, 4, 4) world_from_cam poses (metres), frame k of each at the
+            same time (the devkit's file layout; N equal).
+        lengths: segment lengths in metres (positive), default the devkit's 100..800.
+        step: first-frame step in frames (positive), default the devkit's 10.
+        scale: METRIC (as given) or SIM3 (Umeyama Sim(3) of all estimated positions onto the
+            ground truth first, float64; not a devkit option).
+
+    Returns: :class:`KittiOdometryResult`; ``segments`` (K, 4) rows in the devkit's order
+    (first frame, then length).
+
+    The devkit computes in two precisions, and both are reproduced, because on real files
+    the difference is visible in the rotation error:
+
+    * float64 (its ``Matrix`` is double): the poses as read, the relative motions
+      ``Q_f^-1 Q_l`` and ``P_f^-1 P_l`` and the error ``E = (P_f^-1 P_l)^-1 (Q_f^-1 Q_l)``,
+      with a *general* inverse (``np.linalg.inv``, as the devkit's Gauss-Jordan
+      ``Matrix::inv``), not the rigid ``R^T``: pose files (the official ground truth is
+      printed as ``%e``, 7 significant digits) hold rotations orthonormal only to their
+      printed digits, the transpose of such a matrix is not its inverse, and the trace of
+      ``E`` moves by that deviation, which is a sizeable part of ``1 - cos`` of the small
+      rotation errors of a good estimate.
+    * float32 (its ``trajectoryDistances``, ``rotationError``, ``translationError`` and
+      ``errors`` struct use ``float``): the path lengths ``dist`` and the segment search
+      (``dist[i] > dist[first] + len``, the first such i; segment skipped if none), the
+      rotation error (see :func:`_kitti_rotation_error`: a trace summed in float32 near 3
+      has a spacing of 2**-22, so the smallest angle above zero is ``acos(1 - 2**-23)``,
+      about 4.9e-4 rad, and reproducing it is what makes a pure scale error score exactly 0
+      as in the devkit), the translation error, ``t_err / len`` and ``r_err / len``, and the
+      means, which the devkit accumulates sequentially in float32.
+
+    The reported numbers are then converted in float64: ``translation_pct = 100 * mean(t_err /
+    len)``, ``rotation_deg_per_100m = 100 * degrees(mean(r_err / len))`` (the devkit prints
+    the fraction and rad/m). ``per_length`` holds every length with at least one segment
+    (the devkit's plot files list only lengths with at least 3), each a float32 mean as its
+    ``saveErrorPlots``. The devkit's segment speed is not computed.
     """
     gt = _as_poses("ground truth", gt_poses)
     est = _as_poses("estimate", est_poses)
     if gt.shape != est.shape:
         raise InputError(f"ground truth has {gt.shape[0]} poses, estimate {est.shape[0]}; KITTI needs one per frame")
+    lengths_arr = np.asarray(lengths, dtype=np.float64)
+    if lengths_arr.ndim != 1 or lengths_arr.size == 0 or not np.all(np.isfinite(lengths_arr)) \
+            or not np.all(lengths_arr > 0):
+        raise InputError(f"segment lengths must be a non-empty list of positive metres, got {lengths!r}")
+    if int(step) != step or int(step) < 1:
+        raise InputError(f"step must be a positive number of frames, got {step!r}")
     if scale is ScaleProtocol.SIM3:
         R, t, s = umeyama(est[:, :3, 3], gt[:, :3, 3], with_scale=True)
         est = apply_sim3(est, R, t, s)
     elif scale is not ScaleProtocol.METRIC:
         raise InputError("KITTI odometry errors take METRIC or SIM3 scaling")
     n = gt.shape[0]
-    # float dx = P1 - P2 (double difference stored as float); sqrt(dx*dx+dy*dy+dz*dz) in float
-    d = (gt[:-1, :3, 3] - gt[1:, :3, 3]).astype(np.float32)
-    steps = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
-    dist = np.concatenate([[np.float32(0)], np.cumsum(steps, dtype=np.float32)])  # sequential float sums
+    dist = _kitti_trajectory_distances(gt)
     rows = []
     for first in range(0, n, int(step)):
-        for L in lengths:
-            target = np.float32(dist[first] + np.float32(L))
+        for L in lengths_arr.tolist():
+            target = dist[first] + np.float32(L)  # float32 + float32, as the devkit
             after = np.nonzero(dist[first:] > target)[0]
             if after.size == 0:
                 continue
-            last = first + int(after[0])
-            rows.append((first, float(L), last))
+            rows.append((first, L, first + int(after[0])))
     if not rows:
         return KittiOdometryResult(0, math.nan, math.nan, {}, np.zeros((0, 4)), scale)
     f = np.array([r[0] for r in rows])
     l_idx = np.array([r[2] for r in rows])
     lens = np.array([r[1] for r in rows])
-    dgt = _inv(gt[f]) @ gt[l_idx]
-    dest = _inv(est[f]) @ est[l_idx]
-    E = _inv(dest) @ dgt
-    t_err = np.linalg.norm(E[:, :3, 3], axis=1) / lens
-    cos = 0.5 * (E[:, 0, 0] + E[:, 1, 1] + E[:, 2, 2] - 1.0)
-    r_err = np.arccos(np.clip(cos, -1.0, 1.0)) / lens
+    dgt = _inv_general(gt[f]) @ gt[l_idx]
+    dest = _inv_general(est[f]) @ est[l_idx]
+    E = _inv_general(dest) @ dgt
+    lens32 = lens.astype(np.float32)
+    t_err = _kitti_translation_error(E) / lens32
+    r_err = _kitti_rotation_error(E) / lens32
     per_length = {}
-    for L in lengths:
-        sel = lens == float(L)
+    for L in lengths_arr.tolist():
+        sel = lens == L
         if sel.any():
-            per_length[float(L)] = (int(sel.sum()), float(100 * t_err[sel].mean()),
-                                    float(100 * np.degrees(r_err[sel].mean())))
+            per_length[float(L)] = (int(sel.sum()), float(100 * np.float64(_float32_mean(t_err[sel]))),
+                                    float(100 * np.degrees(np.float64(_float32_mean(r_err[sel])))))
     return KittiOdometryResult(
         n_segments=len(rows),
-        translation_pct=float(100 * t_err.mean()),
-        rotation_deg_per_100m=float(100 * np.degrees(r_err.mean())),
+        translation_pct=float(100 * np.float64(_float32_mean(t_err))),
+        rotation_deg_per_100m=float(100 * np.degrees(np.float64(_float32_mean(r_err)))),
         per_length=per_length,
-        segments=np.stack([f, lens, t_err, r_err], axis=1),
+        segments=np.stack([f, lens, t_err.astype(np.float64), r_err.astype(np.float64)], axis=1),
         scale_protocol=scale,
     )

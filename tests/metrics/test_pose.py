@@ -341,30 +341,99 @@ def test_umeyama_recovers_sim3_and_matches_evo():
 
 # ---- KITTI devkit ---------------------------------------------------------------------------
 
-def _ref_kitti(poses_gt, poses_result):
-    """Transcription of evaluate_odometry.cpp calcSequenceErrors + the mean in saveStats."""
-    lengths = [100, 200, 300, 400, 500, 600, 700, 800]
-    dist = [np.float32(0)]
-    for i in range(1, len(poses_gt)):
-        d = (poses_gt[i - 1][:3, 3] - poses_gt[i][:3, 3]).astype(np.float32)
-        dist.append(np.float32(dist[i - 1] + np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])))
+# An independent transcription of the devkit (evaluate_odometry.cpp), one C++ statement per
+# line where it can be: np.float32 where the C++ declares ``float``, float64 where its Matrix
+# (double) computes, a general inverse where it calls Matrix::inv.
+_F = np.float32
+_DEVKIT_LENGTHS = [100, 200, 300, 400, 500, 600, 700, 800]
+_DEVKIT_STEP_SIZE = 10
+
+
+def _devkit_trajectory_distances(poses):
+    dist = [_F(0)]
+    for i in range(1, len(poses)):
+        P1, P2 = poses[i - 1], poses[i]
+        dx = _F(P1[0, 3] - P2[0, 3])
+        dy = _F(P1[1, 3] - P2[1, 3])
+        dz = _F(P1[2, 3] - P2[2, 3])
+        dist.append(_F(dist[i - 1] + np.sqrt(dx * dx + dy * dy + dz * dz)))
+    return dist
+
+
+def _devkit_last_frame_from_segment_length(dist, first_frame, length):
+    for i in range(first_frame, len(dist)):
+        if dist[i] > dist[first_frame] + length:
+            return i
+    return -1
+
+
+def _devkit_rotation_error(pose_error):
+    a = _F(pose_error[0, 0])
+    b = _F(pose_error[1, 1])
+    c = _F(pose_error[2, 2])
+    d = _F(0.5 * (np.float64(a + b + c) - 1.0))  # float sum, then the double literal 1.0
+    return np.arccos(max(min(d, _F(1.0)), _F(-1.0)))
+
+
+def _devkit_rotation_error_float64(pose_error):
+    """Not the devkit: the same formula in float64 (to show that float32 matters)."""
+    d = 0.5 * (pose_error[0, 0] + pose_error[1, 1] + pose_error[2, 2] - 1.0)
+    return _F(np.arccos(max(min(d, 1.0), -1.0)))
+
+
+def _devkit_translation_error(pose_error):
+    dx = _F(pose_error[0, 3])
+    dy = _F(pose_error[1, 3])
+    dz = _F(pose_error[2, 3])
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+def _rigid_inverse(T):
+    """Not the devkit: the inverse of a rigid transform, R^T."""
+    out = np.eye(4)
+    out[:3, :3] = T[:3, :3].T
+    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return out
+
+
+def _devkit_calc_sequence_errors(poses_gt, poses_result, inverse=np.linalg.inv,
+                                 rotation_error=_devkit_rotation_error):
+    """Rows (first_frame, len, r_err / len, t_err / len), float32 like the devkit's struct."""
     err = []
-    for first in range(0, len(poses_gt), 10):
-        for L in lengths:
-            last = -1
-            for i in range(first, len(dist)):
-                if dist[i] > np.float32(dist[first] + np.float32(L)):
-                    last = i
-                    break
-            if last == -1:
+    dist = _devkit_trajectory_distances(poses_gt)
+    for first_frame in range(0, len(poses_gt), _DEVKIT_STEP_SIZE):
+        for length in _DEVKIT_LENGTHS:
+            length = _F(length)
+            last_frame = _devkit_last_frame_from_segment_length(dist, first_frame, length)
+            if last_frame == -1:
                 continue
-            dg = np.linalg.inv(poses_gt[first]) @ poses_gt[last]
-            dr = np.linalg.inv(poses_result[first]) @ poses_result[last]
-            e = np.linalg.inv(dr) @ dg
-            r = np.arccos(max(min(0.5 * (e[0, 0] + e[1, 1] + e[2, 2] - 1.0), 1.0), -1.0))
-            err.append((r / L, np.linalg.norm(e[:3, 3]) / L))
-    err = np.array(err)
-    return len(err), err[:, 1].mean() * 100, err[:, 0].mean() * 180 / np.pi * 100
+            pose_delta_gt = inverse(poses_gt[first_frame]) @ poses_gt[last_frame]
+            pose_delta_result = inverse(poses_result[first_frame]) @ poses_result[last_frame]
+            pose_error = inverse(pose_delta_result) @ pose_delta_gt
+            r_err = rotation_error(pose_error)
+            t_err = _devkit_translation_error(pose_error)
+            err.append((first_frame, length, _F(r_err / length), _F(t_err / length)))
+    return err
+
+
+def _devkit_get_stats(err):
+    """(t_err, r_err) means as getStats: float sums, divided by the float count."""
+    t_err, r_err = _F(0), _F(0)
+    for e in err:
+        t_err = _F(t_err + e[3])
+        r_err = _F(r_err + e[2])
+    num = _F(len(err))
+    return _F(t_err / num), _F(r_err / num)
+
+
+def _devkit_numbers(err):
+    """(segments, translation %, rotation deg / 100 m) as the KITTI site reports getStats."""
+    t_err, r_err = _devkit_get_stats(err)
+    return len(err), float(t_err) * 100.0, float(r_err) * 180.0 / math.pi * 100.0
+
+
+def _ref_kitti(poses_gt, poses_result):
+    return _devkit_numbers(_devkit_calc_sequence_errors(poses_gt, poses_result))
 
 
 def test_kitti_odometry_known_answer_and_devkit_transcription():
@@ -380,7 +449,7 @@ def test_kitti_odometry_known_answer_and_devkit_transcription():
     want = np.mean([0.01 * (L + 1) / L for f in range(0, n, 10) for L in P.KITTI_SEGMENT_LENGTHS_M
                     if f + L + 1 <= n - 1]) * 100
     assert r.translation_pct == pytest.approx(want, rel=1e-6)
-    assert r.rotation_deg_per_100m == pytest.approx(0.0, abs=1e-6)
+    assert r.rotation_deg_per_100m == 0.0
     # a curvy noisy trajectory against the transcribed devkit loop
     gt2 = _random_walk(900, 13, step=1.2, rot_deg=1.0)
     est2 = _perturb(gt2, 14, t_sigma=0.05, r_deg=0.2)
