@@ -71,3 +71,13 @@ def tum_frame(shared_data: Path) -> Path:
     if not path.is_dir():
         pytest.skip(f"TUM frame not found at {path}")
     return path
+
+
+@pytest.fixture(scope="session")
+def kitti_odometry_00_poses(shared_data: Path) -> Path:
+    """``kitti_odometry_00_poses/``: the official ground truth ``poses/00.txt`` of KITTI odometry
+    sequence 00 (4541 poses) and ``sequences/00/times.txt``."""
+    path = shared_data / "kitti_odometry_00_poses"
+    if not (path / "poses" / "00.txt").is_file():
+        pytest.skip(f"KITTI odometry sequence 00 ground truth not found at {path / 'poses' / '00.txt'}")
+    return path

@@ -462,6 +462,139 @@ def test_kitti_odometry_known_answer_and_devkit_transcription():
     assert short.n_segments == 0 and math.isnan(short.translation_pct)
 
 
+# ---- KITTI devkit on the real ground truth of sequence 00 ---------------------------------
+
+#: Relative tolerance of devkit parity (the issue's 1e-4).
+DEVKIT_PARITY_RTOL = 1e-4
+#: Constructed estimates: a yaw drift per frame (about the camera's y axis, which points down),
+#: per-frame noise on each relative motion, and a global scale error.
+YAW_DRIFT_RAD_PER_FRAME = math.radians(0.002)
+NOISE_ROT_RAD, NOISE_TRANS_M = math.radians(0.01), 0.01
+SCALE_ERROR = 1.02
+#: Bound of the %e rounding of a chord between two positions of less than 1000 m (7 significant
+#: digits: half a unit of 1e-4 m per coordinate, four coordinates).
+POSITION_ROUNDING_M = 4 * 0.5e-4 * math.sqrt(3)
+
+
+def _write_kitti_poses(path, poses):
+    """KITTI pose file as the official ground truth is printed (``%e``)."""
+    with open(path, "w") as f:
+        for T in poses:
+            f.write(" ".join(f"{v:e}" for v in T[:3, :4].ravel()) + "\n")
+
+
+def _nearest_rigid(poses):
+    U, _, Vt = np.linalg.svd(poses[:, :3, :3])
+    out = poses.copy()
+    out[:, :3, :3] = U @ Vt
+    return out
+
+
+def _chain(start, motions, perturbations):
+    out = [start]
+    for motion, perturbation in zip(motions, perturbations):
+        out.append(out[-1] @ motion @ perturbation)
+    return np.array(out)
+
+
+@pytest.fixture(scope="module")
+def kitti00_cases(kitti_odometry_00_poses, tmp_path_factory):
+    """The ground truth of sequence 00 and three estimates built from it, each written as a KITTI
+    pose file (``%e``, like the ground truth) and read back by the reader the CLI uses."""
+    from sfmbench.evaluate.trajectory_io import read_kitti_poses
+
+    gt = read_kitti_poses(kitti_odometry_00_poses / "poses" / "00.txt").poses
+    rigid = _nearest_rigid(gt)
+    motions = np.array([_rigid_inverse(a) @ b for a, b in zip(rigid[:-1], rigid[1:])])
+    yaw = _se3(Rotation.from_rotvec([0.0, YAW_DRIFT_RAD_PER_FRAME, 0.0]).as_matrix(), np.zeros(3))
+    rng = np.random.default_rng(17)
+    rot = Rotation.from_rotvec(NOISE_ROT_RAD * rng.normal(size=(len(motions), 3))).as_matrix()
+    noise = [_se3(R, NOISE_TRANS_M * rng.normal(size=3)) for R in rot]
+    scaled = gt.copy()
+    scaled[:, :3, 3] *= SCALE_ERROR  # rotations exactly the file's: the devkit scores them 0
+    built = {"yaw_drift": _chain(rigid[0], motions, [yaw] * len(motions)),
+             "relative_noise": _chain(rigid[0], motions, noise),
+             "scale_1.02": scaled}
+    folder = tmp_path_factory.mktemp("kitti00")
+    cases = {}
+    for name, est in built.items():
+        _write_kitti_poses(folder / f"{name}.txt", est)
+        cases[name] = read_kitti_poses(folder / f"{name}.txt").poses
+    return gt, cases
+
+
+def _rel_diff(a, b):
+    return abs(a - b) / abs(b) if b != 0 else (0.0 if a == b else math.inf)
+
+
+@pytest.mark.parametrize("case", ["yaw_drift", "relative_noise", "scale_1.02"])
+def test_kitti_devkit_parity_on_real_sequence_00(kitti00_cases, case):
+    """Our devkit errors equal the transcribed devkit to 1e-4 relative, mean and per segment,
+    on the official ground truth of sequence 00 (rotations orthonormal only to the printed
+    digits) against estimates constructed from it. With a rigid inverse (R^T) in place of
+    Matrix::inv, the transcription's mean rotation error moves by more than that tolerance in
+    each case (for the pure scale error the devkit's rotation error is exactly 0 and the
+    rigid inverse's is not), so the parity test can fail where the inverse is wrong."""
+    gt, cases = kitti00_cases
+    est = cases[case]
+    err = _devkit_calc_sequence_errors(gt, est)
+    n, t_pct, r_deg = _devkit_numbers(err)
+    ours = P.kitti_odometry_errors(gt, est)
+    assert ours.n_segments == n > 0
+    assert ours.translation_pct == pytest.approx(t_pct, rel=DEVKIT_PARITY_RTOL, abs=0)
+    assert ours.rotation_deg_per_100m == pytest.approx(r_deg, rel=DEVKIT_PARITY_RTOL, abs=0)
+    ref = np.array([(e[0], e[1], e[3], e[2]) for e in err], dtype=np.float64)  # first, len, t/len, r/len
+    np.testing.assert_array_equal(ours.segments[:, :2], ref[:, :2])
+    np.testing.assert_allclose(ours.segments[:, 2:], ref[:, 2:], rtol=DEVKIT_PARITY_RTOL, atol=0)
+    for length, (count, t_len, r_len) in ours.per_length.items():
+        rows = [e for e in err if e[1] == length]
+        assert count == len(rows)
+        _, t_ref, r_ref = _devkit_numbers(rows)
+        assert t_len == pytest.approx(t_ref, rel=DEVKIT_PARITY_RTOL, abs=0)
+        assert r_len == pytest.approx(r_ref, rel=DEVKIT_PARITY_RTOL, abs=0)
+    _, t_rigid, r_rigid = _devkit_numbers(_devkit_calc_sequence_errors(gt, est, inverse=_rigid_inverse))
+    assert _rel_diff(r_rigid, r_deg) > DEVKIT_PARITY_RTOL
+    assert _rel_diff(t_rigid, t_pct) < DEVKIT_PARITY_RTOL  # the inverse matters for rotation only
+
+
+@pytest.mark.parametrize("case", ["yaw_drift", "relative_noise"])
+def test_kitti_devkit_float32_trace_matters_per_segment_on_real_sequence_00(kitti00_cases, case):
+    """With the rotation error's trace in float64 (not the devkit) some segments' r_err / len
+    move by more than the parity tolerance, so the float32 rounding is needed for per-segment
+    parity. (On these estimates the *mean* moves by less than the tolerance: float32 rounding
+    errors of single segments largely average out; the inverse is what moves the mean.)"""
+    gt, cases = kitti00_cases
+    est = cases[case]
+    devkit = np.array([e[2] for e in _devkit_calc_sequence_errors(gt, est)], dtype=np.float64)
+    f64 = np.array([e[2] for e in _devkit_calc_sequence_errors(gt, est, rotation_error=_devkit_rotation_error_float64)],
+                   dtype=np.float64)
+    assert np.all(devkit > 0)
+    assert np.max(np.abs(f64 - devkit) / devkit) > DEVKIT_PARITY_RTOL
+    np.testing.assert_allclose(P.kitti_odometry_errors(gt, est).segments[:, 3], devkit, rtol=DEVKIT_PARITY_RTOL, atol=0)
+
+
+def test_kitti_devkit_pure_scale_error_scores_zero_rotation_as_the_devkit(kitti00_cases):
+    """An estimate with the ground truth's own rotations: the devkit's float32 trace rounds
+    every segment's cosine to exactly 1 (rotation error 0); a float64 trace leaves some
+    segments above 0. Ours is 0 in every segment, and each segment's translation error is the
+    difference of the estimated and true chords of the segment, the scale error times the latter."""
+    gt, cases = kitti00_cases
+    est = cases["scale_1.02"]
+    f64 = np.array([e[2] for e in _devkit_calc_sequence_errors(gt, est, rotation_error=_devkit_rotation_error_float64)])
+    assert np.any(f64 > 0)
+    ours = P.kitti_odometry_errors(gt, est)
+    assert np.all(ours.segments[:, 3] == 0.0) and ours.rotation_deg_per_100m == 0.0
+    dist = _devkit_trajectory_distances(gt)
+    first = ours.segments[:, 0].astype(int)
+    last = [_devkit_last_frame_from_segment_length(dist, f, _F(L)) for f, L in zip(first, ours.segments[:, 1])]
+    # same rotations: the error is the difference of the two chords (of the file's positions)
+    chords = (est[last, :3, 3] - est[first, :3, 3]) - (gt[last, :3, 3] - gt[first, :3, 3])
+    np.testing.assert_allclose(ours.segments[:, 2], np.linalg.norm(chords, axis=1) / ours.segments[:, 1], rtol=1e-5)
+    np.testing.assert_allclose(np.linalg.norm(chords, axis=1),
+                               (SCALE_ERROR - 1) * np.linalg.norm(gt[last, :3, 3] - gt[first, :3, 3], axis=1),
+                               rtol=0, atol=POSITION_ROUNDING_M)
+
+
 def test_input_checks():
     with pytest.raises(InputError, match="Nx4x4"):
         P.relative_pose_error_indexed(np.eye(4), np.eye(4))
