@@ -44,6 +44,37 @@ Statistics (both modes): rmse = sqrt(mean(e^2)), mean, median, std (population, 
 min, max over the pairs, translation in metres and rotation in degrees. (The script prints
 ``rotational_error.median`` in radians by mistake; we report degrees everywhere.)
 
+Inverses and precision, per path (each reproduces its reference tool)
+-------------------------------------------------------------------
+Pose files hold rotations orthonormal only to their printed digits (the KITTI ground truth
+is printed as ``%e``); for such a matrix the transpose is not the inverse, and the trace of
+an error transform, hence a small rotation angle, moves with the choice. So each path makes
+the choice of the tool it reproduces:
+
+* ``kitti_odometry_errors`` (the KITTI devkit's evaluate_odometry.cpp): general inverse
+  (``np.linalg.inv``; the devkit's Gauss-Jordan ``Matrix::inv``), matrices in float64, the
+  distances, the trace term, the translation norm, the per-segment errors and their means in
+  float32, as the devkit declares them (details in its docstring).
+* ``Association.TUM`` / ``ErrorForm.TUM_SCRIPT`` (evaluate_rpe.py): general inverse, as the
+  script's ``ominus(a, b) = dot(inv(a), b)``; float64 throughout, as the script (its angle
+  ``arccos(min(1, max(-1, (trace(R) - 1) / 2)))``, its distance the translation norm). Its
+  ``transform44`` builds rotations from normalised quaternions, orthonormal to float64
+  rounding, where the two inverses agree; the general one is used so that any input gives
+  the script's number.
+* ``Association.EVO``: evo's own code, nothing of ours: ``lie_algebra.relative_se3`` with the
+  rigid ``se3_inverse`` (``R^T``), the angle from ``so3_log`` (scipy's ``Rotation.from_matrix``,
+  which projects onto a rotation; evo refuses a matrix with ``|R^T R - I| > 1e-6``), float64.
+* ``ErrorForm.PAPER`` in ``pair_errors`` / ``relative_pose_error_indexed`` (the harness's
+  frame-to-frame RPE, and TUM pairs with the paper's composition): the rigid inverse, as evo's
+  ``relative_se3`` whose formula (Sturm et al., eq. 2) it is; float64. The harness scores
+  predictions chained from ``cam1_from_cam0`` with ``se3_inverse``, rigid by construction,
+  against loader ground truth, which from KITTI pose files is orthonormal only to the
+  printed digits: there PAPER gives evo's number on the same poses, and a suite with
+  ``Association.TUM`` gets ``ErrorForm.TUM_SCRIPT`` and the general inverse as above.
+* Umeyama / Sim(3) (``umeyama``, ``apply_sim3``, ``ScaleProtocol.SIM3``, ATE): positions only,
+  SVD in float64, no inverse of a pose; ``apply_sim3`` left-multiplies each pose, so the
+  rotation blocks keep whatever orthonormality they had.
+
 Scale protocols (monocular estimates have no metric scale), applied before scoring
 -------------------------------------------------------------------------------
 * ``ScaleProtocol.METRIC``: poses scored as given.
@@ -136,7 +167,8 @@ def _as_stamps(name: str, stamps: Any, n: int) -> np.ndarray:
 
 
 def _inv(T: np.ndarray) -> np.ndarray:
-    """Inverse of ...x4x4 rigid (or similarity with the scale in translation only) transforms."""
+    """Rigid inverse of ...x4x4 transforms, ``[R^T, -R^T t]`` (evo's ``se3_inverse``): exact only
+    where R is orthonormal (a similarity with its scale in the translation only is fine)."""
     R = T[..., :3, :3]
     t = T[..., :3, 3]
     Rt = np.swapaxes(R, -1, -2)
@@ -272,9 +304,16 @@ def pair_errors(
     """Translation (m) and rotation (deg) errors of K pose pairs, each argument Kx4x4.
 
     ``scale`` may be METRIC or PER_PAIR_GT_NORM here (SIM3 is a trajectory-level alignment).
+    The inverse follows the tool each form reproduces: ``TUM_SCRIPT`` the general inverse
+    (evaluate_rpe.py's ``ominus`` calls ``numpy.linalg.inv``), ``PAPER`` the rigid ``R^T``
+    (evo's ``lie_algebra.se3_inverse``). All in float64, as both tools.
     """
-    A = _inv(gt_i) @ gt_j
-    B = _inv(est_i) @ est_j
+    shapes = {np.shape(a) for a in (gt_i, gt_j, est_i, est_j)}
+    if len(shapes) != 1 or len(next(iter(shapes))) != 3 or next(iter(shapes))[1:] != (4, 4):
+        raise InputError(f"pair_errors: expected four Kx4x4 arrays of one shape, got {sorted(shapes)}")
+    inv = _inv_general if error_form is ErrorForm.TUM_SCRIPT else _inv
+    A = inv(gt_i) @ gt_j
+    B = inv(est_i) @ est_j
     if scale is ScaleProtocol.PER_PAIR_GT_NORM:
         nb = np.linalg.norm(B[:, :3, 3], axis=1)
         na = np.linalg.norm(A[:, :3, 3], axis=1)
@@ -283,7 +322,7 @@ def pair_errors(
         B[:, :3, 3] *= factor[:, None]
     elif scale is ScaleProtocol.SIM3:
         raise ValueError("SIM3 is applied to the whole trajectory before pairing; pass METRIC here")
-    E = _inv(A) @ B if error_form is ErrorForm.PAPER else B @ _inv(A)
+    E = inv(A) @ B if error_form is ErrorForm.PAPER else B @ inv(A)
     return np.linalg.norm(E[:, :3, 3], axis=1), rotation_angle_deg(E[:, :3, :3])
 
 

@@ -11,6 +11,10 @@ from scipy.spatial.transform import Rotation
 from sfmbench.errors import InputError
 from sfmbench.metrics import pose as P
 
+#: Relative tolerance of parity with a reference tool where a choice (inverse, precision)
+#: changes the result visibly; a wrong choice must miss it.
+PARITY_RTOL = 1e-4
+
 
 def _se3(R, t):
     T = np.eye(4)
@@ -222,6 +226,10 @@ def _ref_evaluate(traj_gt, traj_est, delta=1.0, unit="f"):
     return len(res), stats(te), stats(re), res
 
 
+#: Size of the perturbation of rotation entries in the non-orthonormal test (a 6-digit print).
+PRINTED_DIGITS_PERTURBATION = 5e-7
+
+
 def _write_tum(path, stamps, poses):
     q = Rotation.from_matrix(poses[:, :3, :3]).as_quat()
     with open(path, "w") as f:
@@ -266,6 +274,35 @@ def test_tum_mode_equals_transcribed_script_on_freiburg1_xyz(tum_trajectories):
     np.testing.assert_allclose(r.translation_m, res[:, 4], rtol=1e-9, atol=1e-13)
     for k, v in rs.items():
         assert r.rotation.to_dict()[k] == pytest.approx(v, rel=1e-6), k
+
+
+def test_each_error_form_inverts_as_its_tool_on_non_orthonormal_poses():
+    """Rotation blocks perturbed at the level of printed digits (not orthonormal): TUM_SCRIPT
+    equals the transcribed script (``ominus`` with numpy.linalg.inv), PAPER equals evo's
+    ``relative_se3`` (rigid ``se3_inverse``); the two inverses differ by more than the tolerance
+    here, so each comparison can fail."""
+    from evo.core import lie_algebra as lie
+
+    rng = np.random.default_rng(21)
+    gt = _random_walk(40, 22)
+    est = _perturb(gt, 23)
+    for poses in (gt, est):
+        poses[:, :3, :3] += PRINTED_DIGITS_PERTURBATION * rng.uniform(-1, 1, size=(40, 3, 3))
+    i, j = np.arange(39), np.arange(1, 40)
+    te, re = P.pair_errors(gt[i], gt[j], est[i], est[j], error_form=P.ErrorForm.TUM_SCRIPT)
+    script = [_ref_ominus(_ref_ominus(est[b], est[a]), _ref_ominus(gt[b], gt[a])) for a, b in zip(i, j)]
+    script_t = np.array([np.linalg.norm(e[0:3, 3]) for e in script])
+    script_r = np.degrees([np.arccos(min(1, max(-1, (np.trace(e[0:3, 0:3]) - 1) / 2))) for e in script])
+    np.testing.assert_allclose(te, script_t, rtol=1e-12)
+    np.testing.assert_allclose(re, script_r, rtol=1e-9)
+    tp, rp = P.pair_errors(gt[i], gt[j], est[i], est[j], error_form=P.ErrorForm.PAPER)
+    evo = [lie.relative_se3(lie.relative_se3(gt[a], gt[b]), lie.relative_se3(est[a], est[b])) for a, b in zip(i, j)]
+    np.testing.assert_allclose(tp, [np.linalg.norm(e[:3, 3]) for e in evo], rtol=1e-12)
+    np.testing.assert_allclose(rp, P.rotation_angle_deg(np.array(evo)[:, :3, :3]), rtol=1e-9)
+    # the same script pairs with a rigid inverse would not pass the script comparison above
+    rigid = [P._inv(P._inv(est[b]) @ est[a]) @ (P._inv(gt[b]) @ gt[a]) for a, b in zip(i, j)]
+    rigid_r = P.rotation_angle_deg(np.array(rigid)[:, :3, :3])
+    assert np.max(np.abs(rigid_r - script_r) / script_r) > PARITY_RTOL
 
 
 # ---- evo ------------------------------------------------------------------------------------
@@ -464,8 +501,6 @@ def test_kitti_odometry_known_answer_and_devkit_transcription():
 
 # ---- KITTI devkit on the real ground truth of sequence 00 ---------------------------------
 
-#: Relative tolerance of devkit parity (the issue's 1e-4).
-DEVKIT_PARITY_RTOL = 1e-4
 #: Constructed estimates: a yaw drift per frame (about the camera's y axis, which points down),
 #: per-frame noise on each relative motion, and a global scale error.
 YAW_DRIFT_RAD_PER_FRAME = math.radians(0.002)
@@ -541,20 +576,20 @@ def test_kitti_devkit_parity_on_real_sequence_00(kitti00_cases, case):
     n, t_pct, r_deg = _devkit_numbers(err)
     ours = P.kitti_odometry_errors(gt, est)
     assert ours.n_segments == n > 0
-    assert ours.translation_pct == pytest.approx(t_pct, rel=DEVKIT_PARITY_RTOL, abs=0)
-    assert ours.rotation_deg_per_100m == pytest.approx(r_deg, rel=DEVKIT_PARITY_RTOL, abs=0)
+    assert ours.translation_pct == pytest.approx(t_pct, rel=PARITY_RTOL, abs=0)
+    assert ours.rotation_deg_per_100m == pytest.approx(r_deg, rel=PARITY_RTOL, abs=0)
     ref = np.array([(e[0], e[1], e[3], e[2]) for e in err], dtype=np.float64)  # first, len, t/len, r/len
     np.testing.assert_array_equal(ours.segments[:, :2], ref[:, :2])
-    np.testing.assert_allclose(ours.segments[:, 2:], ref[:, 2:], rtol=DEVKIT_PARITY_RTOL, atol=0)
+    np.testing.assert_allclose(ours.segments[:, 2:], ref[:, 2:], rtol=PARITY_RTOL, atol=0)
     for length, (count, t_len, r_len) in ours.per_length.items():
         rows = [e for e in err if e[1] == length]
         assert count == len(rows)
         _, t_ref, r_ref = _devkit_numbers(rows)
-        assert t_len == pytest.approx(t_ref, rel=DEVKIT_PARITY_RTOL, abs=0)
-        assert r_len == pytest.approx(r_ref, rel=DEVKIT_PARITY_RTOL, abs=0)
+        assert t_len == pytest.approx(t_ref, rel=PARITY_RTOL, abs=0)
+        assert r_len == pytest.approx(r_ref, rel=PARITY_RTOL, abs=0)
     _, t_rigid, r_rigid = _devkit_numbers(_devkit_calc_sequence_errors(gt, est, inverse=_rigid_inverse))
-    assert _rel_diff(r_rigid, r_deg) > DEVKIT_PARITY_RTOL
-    assert _rel_diff(t_rigid, t_pct) < DEVKIT_PARITY_RTOL  # the inverse matters for rotation only
+    assert _rel_diff(r_rigid, r_deg) > PARITY_RTOL
+    assert _rel_diff(t_rigid, t_pct) < PARITY_RTOL  # the inverse matters for rotation only
 
 
 @pytest.mark.parametrize("case", ["yaw_drift", "relative_noise"])
@@ -569,8 +604,8 @@ def test_kitti_devkit_float32_trace_matters_per_segment_on_real_sequence_00(kitt
     f64 = np.array([e[2] for e in _devkit_calc_sequence_errors(gt, est, rotation_error=_devkit_rotation_error_float64)],
                    dtype=np.float64)
     assert np.all(devkit > 0)
-    assert np.max(np.abs(f64 - devkit) / devkit) > DEVKIT_PARITY_RTOL
-    np.testing.assert_allclose(P.kitti_odometry_errors(gt, est).segments[:, 3], devkit, rtol=DEVKIT_PARITY_RTOL, atol=0)
+    assert np.max(np.abs(f64 - devkit) / devkit) > PARITY_RTOL
+    np.testing.assert_allclose(P.kitti_odometry_errors(gt, est).segments[:, 3], devkit, rtol=PARITY_RTOL, atol=0)
 
 
 def test_kitti_devkit_pure_scale_error_scores_zero_rotation_as_the_devkit(kitti00_cases):
