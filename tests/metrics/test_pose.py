@@ -11,6 +11,10 @@ from scipy.spatial.transform import Rotation
 from sfmbench.errors import InputError
 from sfmbench.metrics import pose as P
 
+#: Relative tolerance of parity with a reference tool where a choice (inverse, precision)
+#: changes the result visibly; a wrong choice must miss it.
+PARITY_RTOL = 1e-4
+
 
 def _se3(R, t):
     T = np.eye(4)
@@ -222,6 +226,10 @@ def _ref_evaluate(traj_gt, traj_est, delta=1.0, unit="f"):
     return len(res), stats(te), stats(re), res
 
 
+#: Size of the perturbation of rotation entries in the non-orthonormal test (a 6-digit print).
+PRINTED_DIGITS_PERTURBATION = 5e-7
+
+
 def _write_tum(path, stamps, poses):
     q = Rotation.from_matrix(poses[:, :3, :3]).as_quat()
     with open(path, "w") as f:
@@ -266,6 +274,35 @@ def test_tum_mode_equals_transcribed_script_on_freiburg1_xyz(tum_trajectories):
     np.testing.assert_allclose(r.translation_m, res[:, 4], rtol=1e-9, atol=1e-13)
     for k, v in rs.items():
         assert r.rotation.to_dict()[k] == pytest.approx(v, rel=1e-6), k
+
+
+def test_each_error_form_inverts_as_its_tool_on_non_orthonormal_poses():
+    """Rotation blocks perturbed at the level of printed digits (not orthonormal): TUM_SCRIPT
+    equals the transcribed script (``ominus`` with numpy.linalg.inv), PAPER equals evo's
+    ``relative_se3`` (rigid ``se3_inverse``); the two inverses differ by more than the tolerance
+    here, so each comparison can fail."""
+    from evo.core import lie_algebra as lie
+
+    rng = np.random.default_rng(21)
+    gt = _random_walk(40, 22)
+    est = _perturb(gt, 23)
+    for poses in (gt, est):
+        poses[:, :3, :3] += PRINTED_DIGITS_PERTURBATION * rng.uniform(-1, 1, size=(40, 3, 3))
+    i, j = np.arange(39), np.arange(1, 40)
+    te, re = P.pair_errors(gt[i], gt[j], est[i], est[j], error_form=P.ErrorForm.TUM_SCRIPT)
+    script = [_ref_ominus(_ref_ominus(est[b], est[a]), _ref_ominus(gt[b], gt[a])) for a, b in zip(i, j)]
+    script_t = np.array([np.linalg.norm(e[0:3, 3]) for e in script])
+    script_r = np.degrees([np.arccos(min(1, max(-1, (np.trace(e[0:3, 0:3]) - 1) / 2))) for e in script])
+    np.testing.assert_allclose(te, script_t, rtol=1e-12)
+    np.testing.assert_allclose(re, script_r, rtol=1e-9)
+    tp, rp = P.pair_errors(gt[i], gt[j], est[i], est[j], error_form=P.ErrorForm.PAPER)
+    evo = [lie.relative_se3(lie.relative_se3(gt[a], gt[b]), lie.relative_se3(est[a], est[b])) for a, b in zip(i, j)]
+    np.testing.assert_allclose(tp, [np.linalg.norm(e[:3, 3]) for e in evo], rtol=1e-12)
+    np.testing.assert_allclose(rp, P.rotation_angle_deg(np.array(evo)[:, :3, :3]), rtol=1e-9)
+    # the same script pairs with a rigid inverse would not pass the script comparison above
+    rigid = [P._inv(P._inv(est[b]) @ est[a]) @ (P._inv(gt[b]) @ gt[a]) for a, b in zip(i, j)]
+    rigid_r = P.rotation_angle_deg(np.array(rigid)[:, :3, :3])
+    assert np.max(np.abs(rigid_r - script_r) / script_r) > PARITY_RTOL
 
 
 # ---- evo ------------------------------------------------------------------------------------
@@ -341,30 +378,99 @@ def test_umeyama_recovers_sim3_and_matches_evo():
 
 # ---- KITTI devkit ---------------------------------------------------------------------------
 
-def _ref_kitti(poses_gt, poses_result):
-    """Transcription of evaluate_odometry.cpp calcSequenceErrors + the mean in saveStats."""
-    lengths = [100, 200, 300, 400, 500, 600, 700, 800]
-    dist = [np.float32(0)]
-    for i in range(1, len(poses_gt)):
-        d = (poses_gt[i - 1][:3, 3] - poses_gt[i][:3, 3]).astype(np.float32)
-        dist.append(np.float32(dist[i - 1] + np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])))
+# An independent transcription of the devkit (evaluate_odometry.cpp), one C++ statement per
+# line where it can be: np.float32 where the C++ declares ``float``, float64 where its Matrix
+# (double) computes, a general inverse where it calls Matrix::inv.
+_F = np.float32
+_DEVKIT_LENGTHS = [100, 200, 300, 400, 500, 600, 700, 800]
+_DEVKIT_STEP_SIZE = 10
+
+
+def _devkit_trajectory_distances(poses):
+    dist = [_F(0)]
+    for i in range(1, len(poses)):
+        P1, P2 = poses[i - 1], poses[i]
+        dx = _F(P1[0, 3] - P2[0, 3])
+        dy = _F(P1[1, 3] - P2[1, 3])
+        dz = _F(P1[2, 3] - P2[2, 3])
+        dist.append(_F(dist[i - 1] + np.sqrt(dx * dx + dy * dy + dz * dz)))
+    return dist
+
+
+def _devkit_last_frame_from_segment_length(dist, first_frame, length):
+    for i in range(first_frame, len(dist)):
+        if dist[i] > dist[first_frame] + length:
+            return i
+    return -1
+
+
+def _devkit_rotation_error(pose_error):
+    a = _F(pose_error[0, 0])
+    b = _F(pose_error[1, 1])
+    c = _F(pose_error[2, 2])
+    d = _F(0.5 * (np.float64(a + b + c) - 1.0))  # float sum, then the double literal 1.0
+    return np.arccos(max(min(d, _F(1.0)), _F(-1.0)))
+
+
+def _devkit_rotation_error_float64(pose_error):
+    """Not the devkit: the same formula in float64 (to show that float32 matters)."""
+    d = 0.5 * (pose_error[0, 0] + pose_error[1, 1] + pose_error[2, 2] - 1.0)
+    return _F(np.arccos(max(min(d, 1.0), -1.0)))
+
+
+def _devkit_translation_error(pose_error):
+    dx = _F(pose_error[0, 3])
+    dy = _F(pose_error[1, 3])
+    dz = _F(pose_error[2, 3])
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+def _rigid_inverse(T):
+    """Not the devkit: the inverse of a rigid transform, R^T."""
+    out = np.eye(4)
+    out[:3, :3] = T[:3, :3].T
+    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return out
+
+
+def _devkit_calc_sequence_errors(poses_gt, poses_result, inverse=np.linalg.inv,
+                                 rotation_error=_devkit_rotation_error):
+    """Rows (first_frame, len, r_err / len, t_err / len), float32 like the devkit's struct."""
     err = []
-    for first in range(0, len(poses_gt), 10):
-        for L in lengths:
-            last = -1
-            for i in range(first, len(dist)):
-                if dist[i] > np.float32(dist[first] + np.float32(L)):
-                    last = i
-                    break
-            if last == -1:
+    dist = _devkit_trajectory_distances(poses_gt)
+    for first_frame in range(0, len(poses_gt), _DEVKIT_STEP_SIZE):
+        for length in _DEVKIT_LENGTHS:
+            length = _F(length)
+            last_frame = _devkit_last_frame_from_segment_length(dist, first_frame, length)
+            if last_frame == -1:
                 continue
-            dg = np.linalg.inv(poses_gt[first]) @ poses_gt[last]
-            dr = np.linalg.inv(poses_result[first]) @ poses_result[last]
-            e = np.linalg.inv(dr) @ dg
-            r = np.arccos(max(min(0.5 * (e[0, 0] + e[1, 1] + e[2, 2] - 1.0), 1.0), -1.0))
-            err.append((r / L, np.linalg.norm(e[:3, 3]) / L))
-    err = np.array(err)
-    return len(err), err[:, 1].mean() * 100, err[:, 0].mean() * 180 / np.pi * 100
+            pose_delta_gt = inverse(poses_gt[first_frame]) @ poses_gt[last_frame]
+            pose_delta_result = inverse(poses_result[first_frame]) @ poses_result[last_frame]
+            pose_error = inverse(pose_delta_result) @ pose_delta_gt
+            r_err = rotation_error(pose_error)
+            t_err = _devkit_translation_error(pose_error)
+            err.append((first_frame, length, _F(r_err / length), _F(t_err / length)))
+    return err
+
+
+def _devkit_get_stats(err):
+    """(t_err, r_err) means as getStats: float sums, divided by the float count."""
+    t_err, r_err = _F(0), _F(0)
+    for e in err:
+        t_err = _F(t_err + e[3])
+        r_err = _F(r_err + e[2])
+    num = _F(len(err))
+    return _F(t_err / num), _F(r_err / num)
+
+
+def _devkit_numbers(err):
+    """(segments, translation %, rotation deg / 100 m) as the KITTI site reports getStats."""
+    t_err, r_err = _devkit_get_stats(err)
+    return len(err), float(t_err) * 100.0, float(r_err) * 180.0 / math.pi * 100.0
+
+
+def _ref_kitti(poses_gt, poses_result):
+    return _devkit_numbers(_devkit_calc_sequence_errors(poses_gt, poses_result))
 
 
 def test_kitti_odometry_known_answer_and_devkit_transcription():
@@ -380,7 +486,7 @@ def test_kitti_odometry_known_answer_and_devkit_transcription():
     want = np.mean([0.01 * (L + 1) / L for f in range(0, n, 10) for L in P.KITTI_SEGMENT_LENGTHS_M
                     if f + L + 1 <= n - 1]) * 100
     assert r.translation_pct == pytest.approx(want, rel=1e-6)
-    assert r.rotation_deg_per_100m == pytest.approx(0.0, abs=1e-6)
+    assert r.rotation_deg_per_100m == 0.0
     # a curvy noisy trajectory against the transcribed devkit loop
     gt2 = _random_walk(900, 13, step=1.2, rot_deg=1.0)
     est2 = _perturb(gt2, 14, t_sigma=0.05, r_deg=0.2)
@@ -391,6 +497,137 @@ def test_kitti_odometry_known_answer_and_devkit_transcription():
     assert r2.rotation_deg_per_100m == pytest.approx(r_ref, rel=1e-9)
     short = P.kitti_odometry_errors(gt[:50], est[:50])
     assert short.n_segments == 0 and math.isnan(short.translation_pct)
+
+
+# ---- KITTI devkit on the real ground truth of sequence 00 ---------------------------------
+
+#: Constructed estimates: a yaw drift per frame (about the camera's y axis, which points down),
+#: per-frame noise on each relative motion, and a global scale error.
+YAW_DRIFT_RAD_PER_FRAME = math.radians(0.002)
+NOISE_ROT_RAD, NOISE_TRANS_M = math.radians(0.01), 0.01
+SCALE_ERROR = 1.02
+#: Bound of the %e rounding of a chord between two positions of less than 1000 m (7 significant
+#: digits: half a unit of 1e-4 m per coordinate, four coordinates).
+POSITION_ROUNDING_M = 4 * 0.5e-4 * math.sqrt(3)
+
+
+def _write_kitti_poses(path, poses):
+    """KITTI pose file as the official ground truth is printed (``%e``)."""
+    with open(path, "w") as f:
+        for T in poses:
+            f.write(" ".join(f"{v:e}" for v in T[:3, :4].ravel()) + "\n")
+
+
+def _nearest_rigid(poses):
+    U, _, Vt = np.linalg.svd(poses[:, :3, :3])
+    out = poses.copy()
+    out[:, :3, :3] = U @ Vt
+    return out
+
+
+def _chain(start, motions, perturbations):
+    out = [start]
+    for motion, perturbation in zip(motions, perturbations):
+        out.append(out[-1] @ motion @ perturbation)
+    return np.array(out)
+
+
+@pytest.fixture(scope="module")
+def kitti00_cases(kitti_odometry_00_poses, tmp_path_factory):
+    """The ground truth of sequence 00 and three estimates built from it, each written as a KITTI
+    pose file (``%e``, like the ground truth) and read back by the reader the CLI uses."""
+    from sfmbench.evaluate.trajectory_io import read_kitti_poses
+
+    gt = read_kitti_poses(kitti_odometry_00_poses / "poses" / "00.txt").poses
+    rigid = _nearest_rigid(gt)
+    motions = np.array([_rigid_inverse(a) @ b for a, b in zip(rigid[:-1], rigid[1:])])
+    yaw = _se3(Rotation.from_rotvec([0.0, YAW_DRIFT_RAD_PER_FRAME, 0.0]).as_matrix(), np.zeros(3))
+    rng = np.random.default_rng(17)
+    rot = Rotation.from_rotvec(NOISE_ROT_RAD * rng.normal(size=(len(motions), 3))).as_matrix()
+    noise = [_se3(R, NOISE_TRANS_M * rng.normal(size=3)) for R in rot]
+    scaled = gt.copy()
+    scaled[:, :3, 3] *= SCALE_ERROR  # rotations exactly the file's: the devkit scores them 0
+    built = {"yaw_drift": _chain(rigid[0], motions, [yaw] * len(motions)),
+             "relative_noise": _chain(rigid[0], motions, noise),
+             "scale_1.02": scaled}
+    folder = tmp_path_factory.mktemp("kitti00")
+    cases = {}
+    for name, est in built.items():
+        _write_kitti_poses(folder / f"{name}.txt", est)
+        cases[name] = read_kitti_poses(folder / f"{name}.txt").poses
+    return gt, cases
+
+
+def _rel_diff(a, b):
+    return abs(a - b) / abs(b) if b != 0 else (0.0 if a == b else math.inf)
+
+
+@pytest.mark.parametrize("case", ["yaw_drift", "relative_noise", "scale_1.02"])
+def test_kitti_devkit_parity_on_real_sequence_00(kitti00_cases, case):
+    """Our devkit errors equal the transcribed devkit to 1e-4 relative, mean and per segment,
+    on the official ground truth of sequence 00 (rotations orthonormal only to the printed
+    digits) against estimates constructed from it. With a rigid inverse (R^T) in place of
+    Matrix::inv, the transcription's mean rotation error moves by more than that tolerance in
+    each case (for the pure scale error the devkit's rotation error is exactly 0 and the
+    rigid inverse's is not), so the parity test can fail where the inverse is wrong."""
+    gt, cases = kitti00_cases
+    est = cases[case]
+    err = _devkit_calc_sequence_errors(gt, est)
+    n, t_pct, r_deg = _devkit_numbers(err)
+    ours = P.kitti_odometry_errors(gt, est)
+    assert ours.n_segments == n > 0
+    assert ours.translation_pct == pytest.approx(t_pct, rel=PARITY_RTOL, abs=0)
+    assert ours.rotation_deg_per_100m == pytest.approx(r_deg, rel=PARITY_RTOL, abs=0)
+    ref = np.array([(e[0], e[1], e[3], e[2]) for e in err], dtype=np.float64)  # first, len, t/len, r/len
+    np.testing.assert_array_equal(ours.segments[:, :2], ref[:, :2])
+    np.testing.assert_allclose(ours.segments[:, 2:], ref[:, 2:], rtol=PARITY_RTOL, atol=0)
+    for length, (count, t_len, r_len) in ours.per_length.items():
+        rows = [e for e in err if e[1] == length]
+        assert count == len(rows)
+        _, t_ref, r_ref = _devkit_numbers(rows)
+        assert t_len == pytest.approx(t_ref, rel=PARITY_RTOL, abs=0)
+        assert r_len == pytest.approx(r_ref, rel=PARITY_RTOL, abs=0)
+    _, t_rigid, r_rigid = _devkit_numbers(_devkit_calc_sequence_errors(gt, est, inverse=_rigid_inverse))
+    assert _rel_diff(r_rigid, r_deg) > PARITY_RTOL
+    assert _rel_diff(t_rigid, t_pct) < PARITY_RTOL  # the inverse matters for rotation only
+
+
+@pytest.mark.parametrize("case", ["yaw_drift", "relative_noise"])
+def test_kitti_devkit_float32_trace_matters_per_segment_on_real_sequence_00(kitti00_cases, case):
+    """With the rotation error's trace in float64 (not the devkit) some segments' r_err / len
+    move by more than the parity tolerance, so the float32 rounding is needed for per-segment
+    parity. (On these estimates the *mean* moves by less than the tolerance: float32 rounding
+    errors of single segments largely average out; the inverse is what moves the mean.)"""
+    gt, cases = kitti00_cases
+    est = cases[case]
+    devkit = np.array([e[2] for e in _devkit_calc_sequence_errors(gt, est)], dtype=np.float64)
+    f64 = np.array([e[2] for e in _devkit_calc_sequence_errors(gt, est, rotation_error=_devkit_rotation_error_float64)],
+                   dtype=np.float64)
+    assert np.all(devkit > 0)
+    assert np.max(np.abs(f64 - devkit) / devkit) > PARITY_RTOL
+    np.testing.assert_allclose(P.kitti_odometry_errors(gt, est).segments[:, 3], devkit, rtol=PARITY_RTOL, atol=0)
+
+
+def test_kitti_devkit_pure_scale_error_scores_zero_rotation_as_the_devkit(kitti00_cases):
+    """An estimate with the ground truth's own rotations: the devkit's float32 trace rounds
+    every segment's cosine to exactly 1 (rotation error 0); a float64 trace leaves some
+    segments above 0. Ours is 0 in every segment, and each segment's translation error is the
+    difference of the estimated and true chords of the segment, the scale error times the latter."""
+    gt, cases = kitti00_cases
+    est = cases["scale_1.02"]
+    f64 = np.array([e[2] for e in _devkit_calc_sequence_errors(gt, est, rotation_error=_devkit_rotation_error_float64)])
+    assert np.any(f64 > 0)
+    ours = P.kitti_odometry_errors(gt, est)
+    assert np.all(ours.segments[:, 3] == 0.0) and ours.rotation_deg_per_100m == 0.0
+    dist = _devkit_trajectory_distances(gt)
+    first = ours.segments[:, 0].astype(int)
+    last = [_devkit_last_frame_from_segment_length(dist, f, _F(L)) for f, L in zip(first, ours.segments[:, 1])]
+    # same rotations: the error is the difference of the two chords (of the file's positions)
+    chords = (est[last, :3, 3] - est[first, :3, 3]) - (gt[last, :3, 3] - gt[first, :3, 3])
+    np.testing.assert_allclose(ours.segments[:, 2], np.linalg.norm(chords, axis=1) / ours.segments[:, 1], rtol=1e-5)
+    np.testing.assert_allclose(np.linalg.norm(chords, axis=1),
+                               (SCALE_ERROR - 1) * np.linalg.norm(gt[last, :3, 3] - gt[first, :3, 3], axis=1),
+                               rtol=0, atol=POSITION_ROUNDING_M)
 
 
 def test_input_checks():
