@@ -31,6 +31,7 @@ from ..geometry.transforms import se3_inverse
 from ..types import Frame, Intrinsics, LazyFrames, Sequence
 from . import layouts
 from .kitti_calib import camera_translation, read_projection_calib
+from .kitti_format import read_kitti_poses, read_kitti_times
 
 NAME = "kitti_odometry"
 EXPECTED_LAYOUT = layouts.KITTI_ODOMETRY
@@ -40,7 +41,6 @@ CAMERAS = (0, 1, 2, 3)
 AUTO_CAMERA = "auto"
 #: ``camera="auto"``: the first of these whose ``image_<k>`` folder holds frames.
 AUTO_ORDER = (2, 0)
-POSE_FIELDS = 12
 
 
 def cam_from_cam0(P: np.ndarray) -> np.ndarray:
@@ -51,36 +51,14 @@ def cam_from_cam0(P: np.ndarray) -> np.ndarray:
 
 
 def read_poses(path: str | Path) -> np.ndarray:
-    """``poses/NN.txt`` (12 numbers a line, row-major 3x4 ``world_from_cam0``) -> Nx4x4."""
-    path = Path(path)
-    rows = []
-    for no, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
-        if not line.strip():
-            continue
-        try:
-            vals = [float(v) for v in line.split()]
-        except ValueError:
-            raise DatasetError(f"{path}:{no}: expected {POSE_FIELDS} numbers (3x4 row-major), got {line.strip()!r}") from None
-        if len(vals) != POSE_FIELDS or not np.all(np.isfinite(vals)):
-            raise DatasetError(f"{path}:{no}: expected {POSE_FIELDS} finite numbers (3x4 row-major), got {len(vals)}")
-        rows.append(vals)
-    out = np.tile(np.eye(4), (len(rows), 1, 1))
-    if rows:
-        out[:, :3, :] = np.asarray(rows).reshape(-1, 3, 4)
-    return out
+    """``poses/NN.txt`` (12 numbers a line, row-major 3x4 ``world_from_cam0``) -> Nx4x4
+    (:func:`sfmbench.data.kitti_format.read_kitti_poses`: rotation blocks checked)."""
+    return read_kitti_poses(path, DatasetError)
 
 
 def read_times(path: Path) -> np.ndarray:
     """``times.txt`` -> N float64 seconds."""
-    vals = []
-    for no, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
-        if not line.strip():
-            continue
-        try:
-            vals.append(float(line.split()[0]))
-        except ValueError:
-            raise DatasetError(f"{path}:{no}: expected a timestamp in seconds, got {line.strip()!r}") from None
-    return np.asarray(vals, dtype=np.float64)
+    return read_kitti_times(path, DatasetError)
 
 
 def frame_files(folder: Path) -> list[Path]:

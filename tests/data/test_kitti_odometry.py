@@ -83,7 +83,7 @@ def test_pose_count_mismatch_and_bad_pose_line(tmp_path):
     with pytest.raises(DatasetError, match=r"00\.txt: 3 poses for 4 frames"):
         load_dataset("kitti_odometry", tmp_path)
     poses.write_text("\n".join(lines[:3] + ["1 0 0"]) + "\n")
-    with pytest.raises(DatasetError, match=r"00\.txt:4: expected 12 finite numbers"):
+    with pytest.raises(DatasetError, match=r"00\.txt:4: expected 12 numbers \(a 3x4 pose, row-major\), got 3 values"):
         load_dataset("kitti_odometry", tmp_path)
 
 
@@ -155,3 +155,15 @@ def test_real_times_and_poses_of_sequence_00(kitti_odometry_00_poses):
     R = poses[:, :3, :3]
     err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max()
     assert 0 < err < 1e-5  # 6 significant digits: orthonormal to ~1e-6, not exactly
+
+
+def test_ground_truth_pose_that_is_not_a_rotation_is_refused_at_its_line(tmp_path):
+    fx.write_kitti_odometry(tmp_path, "00", _poses())
+    poses = tmp_path / "poses" / "00.txt"
+    lines = poses.read_text().splitlines()
+    vals = [float(v) for v in lines[2].split()]
+    vals[0] *= 1.01  # a 1 % stretch of the first row of R
+    lines[2] = " ".join(f"{v:.12e}" for v in vals)
+    poses.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DatasetError, match=r"00\.txt:3: the 3x3 block is not a rotation"):
+        load_dataset("kitti_odometry", tmp_path)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from sfmbench.errors import InputError
-from sfmbench.evaluate.trajectory_io import KITTI_ROTATION_ORTHONORMALITY_TOL, read_kitti_poses
+from sfmbench.data.kitti_format import ROTATION_ORTHONORMALITY_TOL as KITTI_ROTATION_ORTHONORMALITY_TOL
+from sfmbench.evaluate.trajectory_io import read_kitti_poses
 
 #: A line of sequence 00 to corrupt (any line past the first few, where R is near I).
 CORRUPT_LINE = 1234
