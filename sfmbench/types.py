@@ -50,8 +50,9 @@ class Intrinsics:
     """Pinhole intrinsics in pixels (integer pixel centres), with the image size.
 
     ``distortion`` holds OpenCV-order coefficients (k1, k2, p1, p2, k3) for datasets that
-    publish them (TUM freiburg1/2); images are used as stored, the coefficients are kept for
-    methods that undistort.
+    publish them (TUM freiburg1/2); images are used as stored (distorted), and each method
+    states what it does with the coefficients (:mod:`sfmbench.geometry.distortion` projects
+    and undistorts with them).
     """
 
     fx: float

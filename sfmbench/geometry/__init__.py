@@ -1,1 +1,1 @@
-"""Pure numpy geometry: rigid transforms, rotations, pinhole projection."""
+"""Pure numpy geometry: rigid transforms, rotations, pinhole projection, lens distortion."""
