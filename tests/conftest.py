@@ -71,3 +71,12 @@ def tum_frame(shared_data: Path) -> Path:
     if not path.is_dir():
         pytest.skip(f"TUM frame not found at {path}")
     return path
+
+
+@pytest.fixture(scope="session")
+def tum_rgbd_sample(shared_data: Path) -> Path:
+    """Root of the real TUM RGB-D sample (one sequence folder, ``rgbd_dataset_freiburg1_xyz``)."""
+    path = shared_data / "tum_rgbd_sample"
+    if not (path / "rgbd_dataset_freiburg1_xyz" / "rgb.txt").is_file():
+        pytest.skip(f"TUM RGB-D sample (rgbd_dataset_freiburg1_xyz with rgb.txt) not found under {path}")
+    return path
