@@ -22,6 +22,16 @@ True`` and ``info["reason"]``; every pair prediction carries ``info["degenerate"
 harness can count them. Motion masks of another method can be passed (``motion_masks=`` or
 ``ctx.options["motion_masks"]``: per frame KxHxW or HxW in [0, 1], None where absent) to
 keep keypoints off moving pixels.
+
+Lens distortion (``Intrinsics.distortion``, e.g. TUM freiburg1/2, whose images are stored
+distorted): the matched keypoints are undistorted
+(:func:`~sfmbench.geometry.distortion.undistort_points`, to the pinhole camera with the same K)
+before they are passed to the solvers (essential matrix, recoverPose, PnP, triangulation);
+matches whose undistortion fails (NaN) are dropped. ``depth_pnp`` samples the depth image at
+the *stored, distorted* keypoint pixel (the depth map is registered to the stored RGB image)
+and back-projects it along the *undistorted* ray. The sparse depth map puts each point at its
+stored (distorted) pixel, where the ground-truth depth of the same image has it. Such pairs
+carry ``info["keypoints_undistorted"] = True``; without distortion nothing changes.
 """
 from __future__ import annotations
 
@@ -31,8 +41,9 @@ from typing import Any
 
 import numpy as np
 
+from ..geometry.distortion import distort_points, has_distortion, undistort_points
 from ..models.base import FitContext, Method
-from ..types import Capability, Prediction, Sequence, Supervision
+from ..types import Capability, Intrinsics, Prediction, Sequence, Supervision
 from .features import (DEFAULT_MASK_THRESHOLD, DEFAULT_MAX_FEATURES, DEFAULT_RATIO, FeatureType,
                        Features, detect, match_ratio, per_frame_masks, static_pixels, to_gray_u8)
 from .scale import ScaleProtocol, gt_cam1_from_cam0, with_translation_scale
@@ -293,8 +304,12 @@ def _near_zero_translation(xy0, xy1, K, cfg: VOConfig, info: dict, reason: str =
 
 
 def estimate_pnp(xy0: np.ndarray, xy1: np.ndarray, depth0: np.ndarray | None, K: np.ndarray,
-                 cfg: VOConfig) -> PairEstimate:
-    """Metric pose from PnP-RANSAC on frame-0 keypoints back-projected with ``depth0`` (HxW metres)."""
+                 cfg: VOConfig, depth_xy0: np.ndarray | None = None) -> PairEstimate:
+    """Metric pose from PnP-RANSAC on frame-0 keypoints back-projected with ``depth0`` (HxW metres).
+
+    ``xy0``/``xy1`` Nx2 pinhole pixels of K; ``depth_xy0`` Nx2 pixels of ``depth0`` at which each
+    keypoint's depth is read (default ``xy0``; the stored pixels when ``xy0`` were undistorted).
+    """
     import cv2
 
     info: dict[str, Any] = {"n_matches": len(xy0)}
@@ -302,7 +317,7 @@ def estimate_pnp(xy0: np.ndarray, xy1: np.ndarray, depth0: np.ndarray | None, K:
         return degenerate("no_depth", **info)
     if len(xy0) < cfg.min_matches:
         return degenerate("too_few_matches", **info)
-    z = sample_depth(depth0, xy0)
+    z = sample_depth(depth0, xy0 if depth_xy0 is None else depth_xy0)
     ok = np.isfinite(z)
     info["n_depth_points"] = int(ok.sum())
     if ok.sum() < cfg.min_pnp_points:
@@ -357,14 +372,25 @@ class OpenCVVO(Method):
 
         return {"name": self.name, **asdict(self.cfg)}
 
-    def estimate_pair(self, f0: Features, f1: Features, frame0, frame1, K: np.ndarray) -> PairEstimate:
-        """Pose of one pair under the configured scale protocol."""
+    def estimate_pair(self, f0: Features, f1: Features, frame0, frame1, intrinsics: Intrinsics) -> PairEstimate:
+        """Pose of one pair under the configured scale protocol (keypoints undistorted first when
+        ``intrinsics`` has distortion, see the module docstring)."""
         xy0, xy1 = _matched_points(f0, f1, self.cfg)
+        K = intrinsics.matrix
+        distorted = has_distortion(intrinsics.distortion)
+        stored_xy0 = xy0
+        if distorted:
+            ideal0, ideal1 = undistort_points(xy0, intrinsics), undistort_points(xy1, intrinsics)
+            ok = np.all(np.isfinite(ideal0), axis=1) & np.all(np.isfinite(ideal1), axis=1)
+            stored_xy0, xy0, xy1 = xy0[ok], ideal0[ok], ideal1[ok]
         scale = ScaleProtocol(self.cfg.scale)
         if scale is ScaleProtocol.DEPTH_PNP:
-            est = estimate_pnp(xy0, xy1, frame0.depth, K, self.cfg)
+            est = estimate_pnp(xy0, xy1, frame0.depth, K, self.cfg, depth_xy0=stored_xy0)
         else:
             est = estimate_essential(xy0, xy1, K, self.cfg)
+        if distorted:   # the sparse depth goes where the stored image (and its ground truth) has the point
+            est.xy0, est.xy1 = distort_points(est.xy0, intrinsics), distort_points(est.xy1, intrinsics)
+            est.info["keypoints_undistorted"] = True
         if scale is ScaleProtocol.GT_NORM and not est.info["degenerate"]:
             gt = gt_cam1_from_cam0(frame0.world_from_cam, frame1.world_from_cam)
             if gt is None:
@@ -382,7 +408,6 @@ class OpenCVVO(Method):
             motion_masks = ctx.options.get("motion_masks") if ctx.options else None
         cfg = self.cfg
         n = len(sequence.frames)
-        K = sequence.intrinsics.matrix
         masks = per_frame_masks(motion_masks, n)
         pairs: list[PairEstimate] = []
         prev_frame = prev_feat = None
@@ -393,7 +418,7 @@ class OpenCVVO(Method):
             feat = detect(gray, cfg.feature, cfg.max_features, static_pixels(masks[i], gray.shape, cfg.mask_threshold))
             if prev_frame is not None:
                 cv2.setRNGSeed(int(ctx.seed) + i - 1)   # per pair, so a pair's result does not depend on the others
-                pairs.append(self.estimate_pair(prev_feat, feat, prev_frame, frame, K))
+                pairs.append(self.estimate_pair(prev_feat, feat, prev_frame, frame, sequence.intrinsics))
             prev_frame, prev_feat = frame, feat
         h, w = shape if shape is not None else (sequence.intrinsics.height, sequence.intrinsics.width)
         n_degenerate = sum(bool(p.info.get("degenerate")) for p in pairs)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sfmbench.geometry.distortion import undistort_normalized
 from sfmbench.geometry.transforms import axis_angle_to_rotmat, make_se3
 from sfmbench.types import Frame, Intrinsics, Sequence
 
@@ -57,14 +58,19 @@ def _ray_box_room(origins, dirs):
     return best
 
 
-def render(world_from_cam: np.ndarray, K: np.ndarray, size: tuple[int, int], sphere=None, seed: int = 0):
+def render(world_from_cam: np.ndarray, K: np.ndarray, size: tuple[int, int], sphere=None, seed: int = 0,
+           distortion: tuple[float, ...] = ()):
     """Render one view: (HxWx3 uint8 image, HxW float32 depth, HxW int32 instance mask).
 
     ``sphere`` = (world_from_obj 4x4, radius): a textured sphere whose texture moves with it.
+    ``distortion`` (OpenCV k1, k2, p1, p2[, k3]): render the image a lens with that distortion
+    stores (each pixel's ray is its undistorted normalised coordinate); depth stays camera z.
     """
     h, w = size
     v, u = np.meshgrid(np.arange(h, dtype=np.float64), np.arange(w, dtype=np.float64), indexing="ij")
     rays_c = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1).reshape(-1, 3)
+    if distortion:
+        rays_c[:, :2] = undistort_normalized(rays_c[:, :2], distortion)
     R, c = world_from_cam[:3, :3], world_from_cam[:3, 3]
     dirs = rays_c @ R.T                       # not normalised: ray parameter s is camera z
     origins = np.broadcast_to(c, dirs.shape)
@@ -95,15 +101,17 @@ def render(world_from_cam: np.ndarray, K: np.ndarray, size: tuple[int, int], sph
 
 
 def box_room_sequence(n_frames=5, size=(240, 320), step=(0.08, -0.02, 0.25), rot_deg=(0.4, 1.5, 0.2),
-                      sphere_motion=None, seed=0, name="box_room") -> Sequence:
+                      sphere_motion=None, seed=0, name="box_room", distortion: tuple[float, ...] = ()) -> Sequence:
     """A camera moving through the box room by a constant relative motion per frame.
 
     ``sphere_motion`` = (start centre (3,), velocity per frame (3,), radius) adds a moving sphere.
+    ``distortion``: images (and depth maps, registered to them) as a lens with these OpenCV
+    coefficients stores them; the intrinsics carry the coefficients.
     Frames carry exact depth, world_from_cam and instance_mask.
     """
     h, w = size
     f = 0.9 * w
-    intr = Intrinsics(f, f, (w - 1) / 2 + 3.0, (h - 1) / 2 - 2.0, w, h)
+    intr = Intrinsics(f, f, (w - 1) / 2 + 3.0, (h - 1) / 2 - 2.0, w, h, tuple(distortion))
     step_pose = make_se3(axis_angle_to_rotmat(np.radians(np.asarray(rot_deg, float))), np.asarray(step, float))
     world_from_cam = make_se3(np.eye(3), np.array([0.3, 0.2, -1.5]))
     frames = []
@@ -112,7 +120,7 @@ def box_room_sequence(n_frames=5, size=(240, 320), step=(0.08, -0.02, 0.25), rot
         if sphere_motion is not None:
             c0, vel, radius = sphere_motion
             sphere = (make_se3(axis_angle_to_rotmat(np.radians([0, 8.0 * i, 0])), np.asarray(c0) + i * np.asarray(vel)), radius)
-        img, depth, inst = render(world_from_cam, intr.matrix, size, sphere, seed)
+        img, depth, inst = render(world_from_cam, intr.matrix, size, sphere, seed, distortion)
         frames.append(Frame(image=img, name=f"{i:06d}", depth=depth, world_from_cam=world_from_cam,
                             instance_mask=inst, timestamp=0.1 * i))
         world_from_cam = world_from_cam @ step_pose
@@ -141,6 +149,23 @@ def box_room_static_camera() -> Sequence:
     """A static camera watching a sphere move sideways and up."""
     return box_room_sequence(n_frames=3, step=(0.0, 0.0, 0.0), rot_deg=(0.0, 0.0, 0.0),
                              sphere_motion=((0.5, 0.0, 2.5), (0.2, -0.1, 0.0), 0.7), name="box_room_static_camera")
+
+
+#: TUM RGB-D freiburg1's published distortion (k1, k2, p1, p2, k3), for the distorted box room.
+FREIBURG1_DISTORTION = (0.2624, -0.9531, -0.0054, 0.0026, 1.1633)
+
+
+#: The distorted room's motion per frame: larger than box_room's, as the error of ignoring the
+#: distortion grows with how far the scene moves across the image between frames.
+DISTORTED_STEP_M = (0.15, -0.03, 0.25)
+DISTORTED_ROT_DEG = (1.0, 4.0, 0.5)
+
+
+@pytest.fixture(scope="session")
+def box_room_distorted() -> Sequence:
+    """3 frames of the box room as a lens with freiburg1's distortion stores them (depth registered)."""
+    return box_room_sequence(n_frames=3, step=DISTORTED_STEP_M, rot_deg=DISTORTED_ROT_DEG,
+                             distortion=FREIBURG1_DISTORTION, name="box_room_distorted")
 
 
 def _kitti_calib(root: Path) -> dict[str, np.ndarray]:

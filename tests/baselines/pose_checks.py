@@ -7,6 +7,7 @@ baselines are checked against a reference that does not share the metric code.
 from __future__ import annotations
 
 from collections.abc import Sequence as SequenceABC
+from dataclasses import replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -42,3 +43,9 @@ def pair_errors(seq, preds) -> np.ndarray:
         out.append((angle_deg(e[:3, :3].T @ gt[:3, :3]), direction_deg(e[:3, 3], gt[:3, 3]),
                     float(np.linalg.norm(e[:3, 3] - gt[:3, 3]))))
     return np.array(out)
+
+
+def without_distortion(seq):
+    """The same sequence with the distortion dropped from its intrinsics (what a method that
+    ignores the coefficients sees)."""
+    return replace(seq, intrinsics=replace(seq.intrinsics, distortion=()))

@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sfmbench_test_pose_checks import angle_deg, direction_deg, gt_pairs
+from sfmbench_test_pose_checks import angle_deg, direction_deg, gt_pairs, pair_errors, without_distortion
 
+from sfmbench.baselines.features import detect, to_gray_u8
 from sfmbench.baselines.opencv_vo import (OpenCVVO, rotation_compensated_parallax, sparse_depth_map,
                                           triangulate)
 from sfmbench.geometry.transforms import axis_angle_to_rotmat, make_se3
@@ -26,6 +27,13 @@ BOX_ROT_DEG = 0.1                  # measured 0.004-0.02 deg (essential matrix, 
 BOX_TDIR_DEG = 1.5                 # measured 0.14-0.56 deg
 BOX_PNP_TRANS_M = 0.01             # metric translation error with depth: measured 0.7-1.8 mm of 0.26 m steps
 BOX_DEPTH_MEDREL = 0.05            # median relative depth error after median scaling
+# The distorted box room (freiburg1 coefficients): with the keypoints undistorted the pose is as
+# good as on a pinhole camera; with the coefficients ignored it is measurably worse (at least
+# this factor on the mean rotation error, and on the depth_pnp translation error).
+DISTORTED_ROT_DEG = 0.1
+DISTORTED_PNP_TRANS_M = 0.003
+DISTORTED_PNP_DEPTH_MEDREL = 0.025  # metric sparse depth at the stored pixels vs the true depth
+IGNORED_WORSE_FACTOR = 3.0
 
 
 @pytest.fixture(scope="module")
@@ -89,6 +97,40 @@ def test_box_room_pose_and_depth(box_room, scale):
         if scale != "none":   # metric already: the median ratio is close to 1
             assert np.median(true[ok] / depth[ok]) == pytest.approx(1.0, abs=0.1 if scale == "gt_norm" else 0.02)
     assert preds[-1].cam1_from_cam0 is None and (preds[-1].depth > 0).sum() > 100  # last frame: from the last pair
+
+
+@pytest.mark.parametrize("scale", ["none", "depth_pnp"])
+def test_distorted_keypoints_are_undistorted_before_the_solvers(box_room_distorted, scale):
+    seq = box_room_distorted
+    preds = OpenCVVO(scale=scale).predict(seq, CTX)
+    ignored = OpenCVVO(scale=scale).predict(without_distortion(seq), CTX)
+    err, err_ignored = pair_errors(seq, preds), pair_errors(seq, ignored)
+    assert all(p.info["degenerate"] is False and p.info["keypoints_undistorted"] for p in preds[:-1])
+    assert all("keypoints_undistorted" not in p.info for p in ignored[:-1])
+    assert err[:, 0].max() < DISTORTED_ROT_DEG
+    assert err_ignored[:, 0].mean() > IGNORED_WORSE_FACTOR * err[:, 0].mean()
+    # the sparse depth sits at the keypoints' stored (distorted) pixels, as the image's own depth does
+    f0 = detect(to_gray_u8(seq.frames[0].image))
+    keypoint_pixels = set(map(tuple, np.rint(f0.xy).astype(int)))
+    v, u = np.nonzero(preds[0].depth)
+    assert len(u) > 0 and set(zip(u.tolist(), v.tolist())) <= keypoint_pixels
+    if scale == "depth_pnp":   # metric: translation and the sparse depth at the stored pixels
+        assert err[:, 2].max() < DISTORTED_PNP_TRANS_M
+        assert err_ignored[:, 2].mean() > IGNORED_WORSE_FACTOR * err[:, 2].mean()
+        for pred, frame in zip(preds, seq.frames):
+            ok = (pred.depth > 0) & (frame.depth > 0)
+            assert np.median(np.abs(pred.depth[ok] / frame.depth[ok] - 1)) < DISTORTED_PNP_DEPTH_MEDREL
+
+
+@pytest.mark.parametrize("scale", ["none", "depth_pnp"])
+def test_zero_distortion_coefficients_change_nothing(box_room, scale):
+    from dataclasses import replace
+
+    seq = Sequence(name="b", intrinsics=box_room.intrinsics, frames=box_room.frames[:3])
+    zeros = replace(seq, intrinsics=replace(seq.intrinsics, distortion=(0.0,) * 5))
+    for a, b in zip(OpenCVVO(scale=scale).predict(seq, CTX), OpenCVVO(scale=scale).predict(zeros, CTX)):
+        assert a.info == b.info and np.array_equal(a.depth, b.depth)
+        assert (a.cam1_from_cam0 is None and b.cam1_from_cam0 is None) or np.array_equal(a.cam1_from_cam0, b.cam1_from_cam0)
 
 
 def test_motion_masks_keep_features_off_the_moving_object(box_room_moving):
