@@ -168,6 +168,13 @@ def box_room_distorted() -> Sequence:
                              distortion=FREIBURG1_DISTORTION, name="box_room_distorted")
 
 
+@pytest.fixture(scope="session")
+def box_room_distorted_slow() -> Sequence:
+    """3 frames with box_room's own (smaller) motion through freiburg1's distortion: dense RGB-D
+    odometry, which has no wide convergence basin, is tested at this motion."""
+    return box_room_sequence(n_frames=3, distortion=FREIBURG1_DISTORTION, name="box_room_distorted_slow")
+
+
 def _kitti_calib(root: Path) -> dict[str, np.ndarray]:
     out = {}
     for line in (root / "2011_09_26" / "calib_cam_to_cam.txt").read_text().splitlines():
