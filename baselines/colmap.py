@@ -3,9 +3,16 @@
 Per sequence, in ``<ctx.work_dir>/colmap/<sequence>/`` (a temporary folder without a work
 dir): the frames as PNG, a fresh database, SIFT extraction (CPU), exhaustive matching for
 short sequences (``matching="auto"``: up to ``exhaustive_max_frames``) else sequential,
-incremental mapping with a fixed random seed. Known intrinsics become one fixed PINHOLE camera
-(principal point converted with :meth:`Intrinsics.to_colmap_principal_point`: COLMAP's pixel
-centres are at +0.5; no focal/principal-point refinement). The initialisation is tuned for
+incremental mapping with a fixed random seed. Known intrinsics become one fixed camera
+(:func:`colmap_camera`; principal point converted with :meth:`Intrinsics.to_colmap_principal_point`:
+COLMAP's pixel centres are at +0.5; no focal, principal-point or distortion refinement):
+``PINHOLE`` without distortion; with ``Intrinsics.distortion`` (TUM freiburg1/2, stored
+distorted) COLMAP's ``OPENCV`` model (fx, fy, cx, cy, k1, k2, p1, p2) when k3 = 0, else
+``FULL_OPENCV`` (the same plus k3, and k4 = k5 = k6 = 0): the same radial-tangential model as
+:mod:`sfmbench.geometry.distortion`, so COLMAP undistorts the keypoints it detects in the stored
+images itself; COLMAP's check that discards cameras with large distortion parameters as
+"bogus" is widened to cover the known ones (:data:`KNOWN_EXTRA_PARAM_MARGIN`). The sparse depth
+stays at the observations' stored (distorted) pixels. The initialisation is tuned for
 forward motion (defaults fail on driving: see the constants). ``multiple_models`` may give
 several models: the one with most registered frames is used and all sizes are reported.
 
@@ -44,9 +51,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError, PluginError
+from ..geometry.distortion import distortion_coefficients, has_distortion
 from ..geometry.transforms import se3_inverse
 from ..models.base import FitContext, Method
-from ..types import Capability, Prediction, Sequence, Supervision
+from ..types import Capability, Intrinsics, Prediction, Sequence, Supervision
 from .features import DEFAULT_MASK_THRESHOLD, per_frame_masks, static_pixels
 from .opencv_vo import sparse_depth_map
 from .scale import ScaleProtocol, gt_cam1_from_cam0, sequence_scale, with_translation_scale
@@ -167,6 +175,32 @@ class ColmapConfig:
             raise ValueError(f"colmap: min_model_size must be >= 2, got {self.min_model_size}")
 
 
+#: COLMAP camera models for known intrinsics (see :func:`colmap_camera`).
+PINHOLE_MODEL, OPENCV_MODEL, FULL_OPENCV_MODEL = "PINHOLE", "OPENCV", "FULL_OPENCV"
+#: The parameters every model above starts with; the rest are distortion ("extra") parameters.
+COLMAP_PINHOLE_PARAMS = ("fx", "fy", "cx", "cy")
+#: FULL_OPENCV's rational denominator coefficients (k4, k5, k6), zero for OpenCV's 5-coefficient model.
+FULL_OPENCV_RATIONAL_ZEROS = (0.0, 0.0, 0.0)
+#: COLMAP calls a camera whose |extra parameter| exceeds ``max_extra_param`` (default 1) bogus and
+#: discards reconstructions with it (freiburg1's k3 is 1.1633). Known, fixed coefficients are no
+#: estimate gone astray, so the limit is raised to this factor times the largest of them.
+KNOWN_EXTRA_PARAM_MARGIN = 2.0
+
+
+def colmap_camera(intrinsics: Intrinsics) -> tuple[str, tuple[float, ...]]:
+    """COLMAP camera model name and parameters (COLMAP's order, principal point at +0.5) for fixed
+    known intrinsics: ``PINHOLE`` (fx, fy, cx, cy) without distortion, ``OPENCV`` (+ k1, k2, p1,
+    p2) when k3 = 0, ``FULL_OPENCV`` (+ k1, k2, p1, p2, k3, k4 = k5 = k6 = 0) otherwise."""
+    cx, cy = intrinsics.to_colmap_principal_point()
+    base = (float(intrinsics.fx), float(intrinsics.fy), float(cx), float(cy))
+    if not has_distortion(intrinsics.distortion):
+        return PINHOLE_MODEL, base
+    k1, k2, p1, p2, k3 = (float(c) for c in distortion_coefficients(intrinsics.distortion))
+    if k3 == 0.0:
+        return OPENCV_MODEL, (*base, k1, k2, p1, p2)
+    return FULL_OPENCV_MODEL, (*base, k1, k2, p1, p2, k3, *FULL_OPENCV_RATIONAL_ZEROS)
+
+
 def _safe_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name) or "sequence"
 
@@ -227,9 +261,13 @@ class Colmap(Method):
             poses.append(frame.world_from_cam)
         return names, frame_names, poses
 
-    def _options(self, pycolmap, seed: int, n_frames: int, init_pair: str):
+    def _options(self, pycolmap, seed: int, n_frames: int, init_pair: str, extra_params: tuple[float, ...] = ()):
         cfg = self.cfg
         opts = pycolmap.IncrementalPipelineOptions()
+        if extra_params:   # the known distortion coefficients (see KNOWN_EXTRA_PARAM_MARGIN)
+            limit = max(opts.max_extra_param, KNOWN_EXTRA_PARAM_MARGIN * max(abs(p) for p in extra_params))
+            opts.max_extra_param = limit
+            opts.mapper.max_extra_param = limit
         if init_pair == "first_last" and n_frames >= 2:
             opts.init_image_id1 = 1            # database ids follow the import order (1-based)
             opts.init_image_id2 = int(n_frames)
@@ -275,11 +313,11 @@ class Colmap(Method):
         (work / "sparse").mkdir()
         log = work / "colmap.log"
         log.write_text("")
-        intr = sequence.intrinsics
-        cx, cy = intr.to_colmap_principal_point()
+        model, params = colmap_camera(sequence.intrinsics)
+        extra = params[len(COLMAP_PINHOLE_PARAMS):]
         reader = pycolmap.ImageReaderOptions()
-        reader.camera_model = "PINHOLE"
-        reader.camera_params = f"{intr.fx!r},{intr.fy!r},{cx!r},{cy!r}"
+        reader.camera_model = model
+        reader.camera_params = ",".join(repr(p) for p in params)
         reader.mask_path = str(work / "masks")
         extraction = pycolmap.FeatureExtractionOptions()
         extraction.num_threads = cfg.num_threads
@@ -314,13 +352,13 @@ class Colmap(Method):
                                               verification_options=verification, device=pycolmap.Device.cpu)
                 init = cfg.init_pair
                 models = pycolmap.incremental_mapping(db, work / "images", work / "sparse",
-                                                      options=self._options(pycolmap, seed, len(names), init))
+                                                      options=self._options(pycolmap, seed, len(names), init, extra))
                 if not models and init != "auto":   # the chosen pair was unusable: let COLMAP choose
                     init = "auto"
                     shutil.rmtree(work / "sparse")
                     (work / "sparse").mkdir()
                     models = pycolmap.incremental_mapping(db, work / "images", work / "sparse",
-                                                          options=self._options(pycolmap, seed, len(names), init))
+                                                          options=self._options(pycolmap, seed, len(names), init, extra))
                 info["init_pair"] = init
         except Exception as exc:  # pycolmap raises RuntimeError/ValueError from C++ checks
             return None, {**info, "reason": f"pycolmap failed: {type(exc).__name__}: {exc}"}

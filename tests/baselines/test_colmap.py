@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sfmbench_test_pose_checks import angle_deg, direction_deg, gt_pairs
+from sfmbench_test_pose_checks import angle_deg, direction_deg, gt_pairs, pair_errors, without_distortion
 
-from sfmbench.baselines.colmap import Colmap, check_pycolmap_version
+from sfmbench.baselines.colmap import Colmap, check_pycolmap_version, colmap_camera, import_pycolmap
+from sfmbench.geometry.distortion import project_points
 from sfmbench.errors import InputError, PluginError
 from sfmbench.models.base import FitContext
 from sfmbench.types import Intrinsics, Sequence
@@ -17,6 +18,13 @@ BOX_GT_SEQ_NORM_REL = 0.02  # |t| vs truth after the gt_sequence protocol: measu
 BOX_DEPTH_MEDREL = 0.03     # median relative error after median scaling: measured 0.009-0.010
 KITTI_ROT_VS_OXTS_DEG = 0.1   # 7-frame run measured <= 0.026 deg; this test uses 3 frames
 KITTI_DEPTH_MEDREL = 0.05     # vs LiDAR after median scaling: 7-frame run measured 0.006-0.014
+# The distorted box room (freiburg1 coefficients): with COLMAP's FULL_OPENCV camera the poses and
+# depth are as good as on a pinhole camera; ignoring the coefficients is worse by these factors.
+DISTORTED_ROT_DEG = 0.1
+DISTORTED_DEPTH_MEDREL = 0.02
+IGNORED_ROT_FACTOR = 3.0
+IGNORED_DEPTH_FACTOR = 2.0
+FR1 = Intrinsics(517.3, 516.5, 318.6, 255.3, 640, 480, (0.2624, -0.9531, -0.0054, 0.0026, 1.1633))
 
 
 def _gt_pairs(seq):
@@ -150,3 +158,53 @@ def test_size_mismatch_and_version_check(box_room):
     assert check_pycolmap_version().startswith("4.2.")
     with pytest.raises(ValueError):
         Colmap(scale="depth_pnp")
+
+
+def test_colmap_camera_models_for_known_intrinsics():
+    pinhole = Intrinsics(500.0, 501.0, 319.5, 239.5, 640, 480)
+    assert colmap_camera(pinhole) == ("PINHOLE", (500.0, 501.0, 320.0, 240.0))
+    assert colmap_camera(Intrinsics(500.0, 501.0, 319.5, 239.5, 640, 480, (0.0,) * 5))[0] == "PINHOLE"
+    four = Intrinsics(500.0, 501.0, 319.5, 239.5, 640, 480, (0.1, -0.2, 0.001, 0.002))
+    assert colmap_camera(four) == ("OPENCV", (500.0, 501.0, 320.0, 240.0, 0.1, -0.2, 0.001, 0.002))
+    assert colmap_camera(FR1) == ("FULL_OPENCV", (517.3, 516.5, 319.1, 255.8, 0.2624, -0.9531, -0.0054, 0.0026,
+                                                  1.1633, 0.0, 0.0, 0.0))
+
+
+def test_colmap_full_opencv_projects_as_ours():
+    pycolmap = import_pycolmap()
+    model, params = colmap_camera(FR1)
+    cam = pycolmap.Camera(model=model, width=FR1.width, height=FR1.height, params=list(params))
+    rng = np.random.default_rng(0)
+    z = rng.uniform(0.5, 4.0, 200)
+    pts = np.c_[rng.uniform(-0.6, 0.6, (200, 2)) * z[:, None], z]
+    np.testing.assert_allclose(cam.img_from_cam(pts) - 0.5, project_points(pts, FR1), atol=1e-9)   # COLMAP: +0.5
+
+
+def _depth_medrel(preds, seq):
+    out = []
+    for pred, frame in zip(preds, seq.frames):
+        ok = (pred.depth > 0) & (frame.depth > 0)
+        ratio = pred.depth[ok] / frame.depth[ok]
+        out.append(float(np.median(np.abs(ratio / np.median(ratio) - 1))))
+    return np.array(out)
+
+
+def test_distortion_is_given_to_colmap_and_kept_fixed(box_room_distorted, tmp_path):
+    pycolmap = import_pycolmap()
+    seq = box_room_distorted
+    preds = Colmap(scale="gt_sequence").predict(seq, FitContext(seed=0, work_dir=str(tmp_path / "with")))
+    ignored = Colmap(scale="gt_sequence").predict(without_distortion(seq), FitContext(seed=0, work_dir=str(tmp_path / "without")))
+    assert preds[0].info["failed"] is False and preds[0].info["n_registered"] == len(seq)
+    models = sorted((tmp_path / "with" / "colmap").glob("*/sparse/*"))
+    assert models
+    model, params = colmap_camera(seq.intrinsics)
+    for folder in models:   # the known camera, distortion included, left as given
+        for cam in pycolmap.Reconstruction(str(folder)).cameras.values():
+            assert cam.model.name == model == "FULL_OPENCV"
+            np.testing.assert_array_equal(np.asarray(cam.params), params)
+    err, err_ignored = pair_errors(seq, preds), pair_errors(seq, ignored)
+    assert err[:, 0].max() < DISTORTED_ROT_DEG
+    assert err_ignored[:, 0].mean() > IGNORED_ROT_FACTOR * err[:, 0].mean()
+    depth, depth_ignored = _depth_medrel(preds, seq), _depth_medrel(ignored, seq)
+    assert depth.max() < DISTORTED_DEPTH_MEDREL
+    assert depth_ignored.mean() > IGNORED_DEPTH_FACTOR * depth.mean()
