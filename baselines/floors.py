@@ -8,7 +8,8 @@
 * :class:`FullMask` (``full_mask``): one motion mask covering the whole frame.
 
 Frame sizes for predictions come from ``sequence.intrinsics`` (width, height), so the floors
-never decode a test image.
+never decode a test image. Lens distortion (``Intrinsics.distortion``) is not needed: no floor
+projects a pixel.
 """
 from __future__ import annotations
 

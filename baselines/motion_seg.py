@@ -21,7 +21,9 @@ Per pair (i, i+1):
    static-camera test scene, vs 0.83 and 0.81 for components), hence the default.
 
 Output: ``Prediction.masks`` KxHxW float32 in [0, 1] and ``Prediction.flow`` HxWx2 for pairs;
-None for the last frame. ``info`` names the model used and the moving fraction.
+None for the last frame. ``info`` names the model used and the moving fraction. Lens distortion
+(``Intrinsics.distortion``) is not needed: the method uses no intrinsics (MoSeg has none) and
+fits its motion models to the stored pixels.
 """
 from __future__ import annotations
 

@@ -39,6 +39,11 @@ depth or camera-motion supervision), the CPU preset fixes each depth map's mean 
 1 / ``init_depth_m`` (``normalize_disparity``), so their depth and translation have an arbitrary
 common scale, even with the street motion prior (``translation_prior_m = (0, 0, -0.6)``, a
 named motion prior, not a learned scale).
+
+Lens distortion: the networks assume a pinhole camera (the paper's eq. 1) and take the frames
+as stored. ``Intrinsics.distortion`` (TUM freiburg1/2) is not used: neither the input images nor
+the supervision depth are undistorted, so on those sequences the warp is off by the lens
+distortion, most towards the image edges (the README's TUM paragraph gives the size).
 """
 from __future__ import annotations
 
