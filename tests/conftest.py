@@ -71,3 +71,14 @@ def tum_frame(shared_data: Path) -> Path:
     if not path.is_dir():
         pytest.skip(f"TUM frame not found at {path}")
     return path
+
+
+@pytest.fixture(scope="session")
+def kitti_stereo_2015_sample(shared_data: Path) -> Path:
+    """The KITTI stereo 2015 training frame 000046 (no calibration); returns its ``training`` folder."""
+    path = shared_data / "kitti_stereo_2015_sample" / "training"
+    needed = [path / sub / "000046_10.png" for sub in ("image_2", "image_3", "disp_occ_0")]
+    missing = [str(p) for p in needed if not p.is_file()]
+    if missing:
+        pytest.skip(f"KITTI stereo 2015 sample not found: {', '.join(missing)} missing")
+    return path
