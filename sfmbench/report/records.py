@@ -32,6 +32,7 @@ ERROR = "@error"                # the error message of a failed/skipped row or s
 SCALE = "@scale_protocol"
 SUPERVISION = "@supervision"
 NOTE = "@note"
+TEST_INPUTS = "@test_inputs"    # a row's test-time grant beyond its datasets' (e.g. "stereo")
 CHECKPOINT = "@checkpoint"      # "shipped" | "trained" (learned methods)
 DATA_SOURCE = "@data_source"    # per dataset (method == "")
 DATA_KIND = "@data_kind"        # "built-in" | "real"

@@ -161,18 +161,28 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
         note = facts.get((label, "", R.NOTE), "")
         scale = facts.get((label, "", R.SCALE), "?")
         checkpoint = facts.get((label, "", R.CHECKPOINT))
-        extras = "; ".join(x for x in (note, f"{checkpoint.split(' ')[0]} checkpoint" if checkpoint else "") if x)
+        inputs = facts.get((label, "", R.TEST_INPUTS))
+        extras = "; ".join(x for x in (f"test-time inputs: {inputs}" if inputs else "", note,
+                                       f"{checkpoint.split(' ')[0]} checkpoint" if checkpoint else "") if x)
         line = [label, supervision + (f" ({extras})" if extras else ""), scale]
         for kind, fmt, seq, metric, heading in cells:
             if kind == "paper":
                 pv = suite.paper.get((spec.paper_key, heading, metric)) if spec and spec.paper_key else None
                 line.append(_num(pv.value) if pv else MISSING)
                 continue
-            agg = by_metric[metric].aggregate
-            vals = [v for (rw, ds, sq, mt), vs in values.items()
-                    if rw == label and ds == fmt and mt == metric and (seq is None or sq == seq) for v in vs]
-            vals = [v for v in vals if not math.isnan(v)]
-            line.append(_num(float(np.mean(vals))) if vals and agg in ("mean", "value") else MISSING)
+            col = by_metric[metric]
+
+            def cell_values(name: str) -> list[float]:
+                vals = [v for (rw, ds, sq, mt), vs in values.items()
+                        if rw == label and ds == fmt and mt == name and (seq is None or sq == seq) for v in vs]
+                return [v for v in vals if not math.isnan(v)]
+
+            if col.aggregate == "pooled":
+                num, den = (sum(cell_values(name)) for name in col.ratio_of)
+                line.append(_num(col.ratio_scale * num / den) if den > 0 else MISSING)
+                continue
+            vals = cell_values(metric)
+            line.append(_num(float(np.mean(vals))) if vals else MISSING)
         status = facts.get((label, "", R.STATUS), "?")
         err = facts.get((label, "", R.ERROR))
         if status in ("failed", "skipped") and err:
@@ -194,6 +204,10 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
               "`moving px` = SI log RMSE over the moving-object pixels alone, where the data marks them: "
               "its log offset is taken over those pixels, so a constant prediction is charged only for the "
               "depth variation inside the objects.")
+    shown = {metric for kind, _, _, metric, _ in cells if kind == "ours"}
+    for col in suite.columns:
+        if col.legend and col.metric in shown:
+            legend += " " + col.legend
     if suite.task is Task.POSE:
         form = ("E = B A^-1, as the TUM benchmark's evaluate_rpe.py" if suite.pose.association is Association.TUM
                 else "E = A^-1 B, as evo")

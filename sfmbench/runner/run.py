@@ -56,7 +56,7 @@ class Entry:
     spec: MethodSpec
     fmt: str
     sequence: Sequence          # full ground truth (never given to a method)
-    inputs: frozenset[str]
+    inputs: frozenset[str]      # test-time inputs: the dataset's and the row's grant
     key: str = ""
     error: str | None = None
     timing_s: float | None = None
@@ -286,10 +286,11 @@ class Runner:
         fit_ident = self._fit_identity(method, scope)
         for ref in self.suite.test:
             for seq in self.test_sets[ref.fmt]:
-                entry = Entry(spec, ref.fmt, seq, ref.inputs)
+                inputs = ref.inputs | spec.inputs   # what the dataset gives every row, and this row's grant
+                entry = Entry(spec, ref.fmt, seq, inputs)
                 seq_ident = {"dataset": ref.fmt, "fingerprint": self.fingerprints[ref.fmt], "sequence": seq.name,
                              "n_frames": len(seq.frames), "frames": _frame_names_hash(seq), "split": ref.split,
-                             "inputs": ref.inputs, "options": dict(ref.options)}
+                             "inputs": inputs, "options": dict(ref.options)}
                 if fit_ident is not None and scope is FitScope.PER_SEQUENCE:
                     fit_seq = {**fit_ident, "on": seq_ident}
                 else:
@@ -393,6 +394,8 @@ class Runner:
             meta(R.STATUS, row.status)
             meta(R.SCALE, spec.scale.value)
             meta(R.SUPERVISION, "+".join(sorted(x.value for x in spec.supervision)) or "none")
+            if spec.inputs:
+                meta(R.TEST_INPUTS, "+".join(sorted(spec.inputs)))
             if spec.note:
                 meta(R.NOTE, spec.note)
             if row.error:

@@ -79,6 +79,11 @@ class DataRef:
     options: Mapping[str, Any] = field(default_factory=frozen_map)
 
 
+#: What a row or a dataset may grant a method at test time (``sfmbench.runner.data.prediction_view``):
+#: ``stereo`` = the right frames and the baseline; the others keep that ground-truth field of the frames.
+TEST_TIME_INPUTS = ("stereo", "depth", "world_from_cam", "flow", "instance_mask")
+
+
 @dataclass(frozen=True)
 class MethodSpec:
     """One row of a table: a registered model, its configuration and what the row is granted.
@@ -86,7 +91,10 @@ class MethodSpec:
     ``variant`` names the row (and the paper row it sits beside, via ``paper_key``);
     ``supervision`` is what the harness leaves in the training data (everything else is
     stripped); ``scale`` is the scale protocol applied before scoring; ``note`` says what the
-    row used beyond the paper's setting (a warm-up, shipped checkpoints...).
+    row used beyond the paper's setting (a warm-up, shipped checkpoints...); ``inputs`` are
+    test-time inputs granted to this row on top of its datasets' ``DataRef.inputs``
+    (``"stereo"``: the right image and the baseline, for a stereo matcher; names from
+    :data:`TEST_TIME_INPUTS`); the table names them in the row.
     """
 
     model: str
@@ -98,6 +106,13 @@ class MethodSpec:
     note: str = ""
     #: Extra configuration per profile name (e.g. fewer training steps for a per-sequence fit).
     profile_config: Mapping[str, Mapping[str, Any]] = field(default_factory=frozen_map)
+    inputs: frozenset[str] = frozenset()
+
+    def __post_init__(self) -> None:
+        unknown = sorted(set(self.inputs) - set(TEST_TIME_INPUTS))
+        if unknown:
+            raise ValueError(f"row {self.label!r}: unknown test-time inputs {', '.join(unknown)}; "
+                             f"expected some of {', '.join(TEST_TIME_INPUTS)}")
 
     @property
     def label(self) -> str:
@@ -157,14 +172,36 @@ TASK_SCALES: dict[Task, tuple[ScaleProtocol, ...]] = {
 }
 
 
+#: How a table cell aggregates records: the mean over frame records, one sequence-level record,
+#: or pooled counts (``sum(numerator) / sum(denominator) * ratio_scale`` over the frames).
+AGGREGATES = ("mean", "value", "pooled")
+
+
 @dataclass(frozen=True)
 class TableColumn:
-    """A metric shown in the table: long-form metric name, heading, how frames aggregate."""
+    """A metric shown in the table: long-form metric name, heading, how frames aggregate.
+
+    ``aggregate="pooled"`` needs ``ratio_of`` = (numerator metric, denominator metric): the cell
+    is ``ratio_scale * sum(numerator) / sum(denominator)`` over every frame of the dataset (as
+    the KITTI devkit pools outlier counts), not the mean of the per-frame ``metric`` records.
+    ``legend`` is a sentence the table's footer carries when the column is shown.
+    """
 
     metric: str
     heading: str
-    aggregate: str = "mean"   # "mean" over frame records, or "value" for one sequence-level record
+    aggregate: str = "mean"
     lower_is_better: bool = True
+    ratio_of: tuple[str, str] | None = None
+    ratio_scale: float = 1.0
+    legend: str = ""
+
+    def __post_init__(self) -> None:
+        if self.aggregate not in AGGREGATES:
+            raise ValueError(f"column {self.metric!r}: aggregate must be one of {', '.join(AGGREGATES)}, "
+                             f"got {self.aggregate!r}")
+        if (self.aggregate == "pooled") != (self.ratio_of is not None):
+            raise ValueError(f"column {self.metric!r}: ratio_of (numerator, denominator) goes with "
+                             "aggregate='pooled' and only with it")
 
 
 @dataclass(frozen=True)
