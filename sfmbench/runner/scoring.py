@@ -20,6 +20,13 @@ DEPTH_METRICS = {"si_log": "si_log_rmse", "abs_rel": "abs_rel", "sq_rel": "sq_re
                  "rmse_log": "rmse_log", "a1": "delta_1.25", "a2": "delta_1.25^2", "a3": "delta_1.25^3"}
 MOVING_SUFFIX = "_moving"
 STATIC_SUFFIX = "_static"
+# D1 (sfmbench.metrics.disparity) per frame: percent, and the counts the table pools.
+D1_ALL = "d1_all"
+D1_BAD_PX = "d1_bad_px"
+D1_GT_PX = "d1_gt_px"
+D1_DENSITY = "d1_density"
+#: The loaders' key of a frame's raw ground-truth disparity (pixels, 0 = none) in Frame.meta.
+DISPARITY_META_KEY = "disparity"
 
 #: A function giving the moving-object pixel mask (HxW bool) of frame i, or None where the
 #: data does not mark moving objects.
@@ -75,11 +82,22 @@ def score_depth(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence, pre
     """Per-frame depth records: the Eigen set and SI log RMSE (all valid pixels), SI log RMSE and
     abs_rel of the moving-object pixels and of the static pixels (at the whole image's scale),
     and ``coverage`` = scored pixels / valid ground-truth pixels (the fraction a sparse method
-    covers). Frames without ground-truth depth are not scored."""
+    covers). Frames without ground-truth depth are not scored.
+
+    D1 (``sfmbench.metrics.disparity``, KITTI 2015's outlier rate with the devkit's hole fill)
+    for rows whose scale protocol is metric, on frames whose loader kept the raw ground-truth
+    disparity (``Frame.meta["disparity"]``) of a rectified pair (``seq.baseline_m``): the
+    predicted depth becomes disparity through the same ``fx * B`` that made the ground truth's
+    depth; over every pixel with ground-truth disparity (no depth caps, no crop: the devkit's
+    region). Records ``d1_all`` (percent), ``d1_bad_px`` and ``d1_gt_px`` (the counts the table
+    pools) and ``d1_density``. A frame without a depth prediction is scored as an empty map.
+    Median-scaled rows get none: they have no metric disparity."""
     from ..metrics import depth as mdepth
+    from ..metrics import disparity as mdisp
 
     protocol = depth_protocol(suite, spec)
     out: list[Record] = []
+    d1_rows = spec.scale is ScaleProtocol.METRIC and seq.baseline_m is not None
 
     def rec(frame: str, metric: str, value: float) -> None:
         out.append(Record(suite.name, dataset, spec.model, spec.variant, seq.name, frame, metric, float(value)))
@@ -89,6 +107,15 @@ def score_depth(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence, pre
         if frame.depth is None:
             continue
         gt = np.asarray(frame.depth, dtype=np.float64)
+        gt_disparity = frame.meta.get(DISPARITY_META_KEY) if d1_rows else None
+        if gt_disparity is not None:
+            depth = np.zeros(gt.shape) if pred.depth is None else pred.depth
+            d1 = mdisp.d1_image_from_depth(depth, gt_disparity, seq.intrinsics.fx * seq.baseline_m, name=frame.name)
+            if d1.n_gt:
+                rec(frame.name, D1_ALL, d1.d1)
+                rec(frame.name, D1_BAD_PX, d1.n_bad)
+                rec(frame.name, D1_GT_PX, d1.n_gt)
+                rec(frame.name, D1_DENSITY, d1.density)
         if pred.depth is None:  # no estimate for this frame: zero coverage, nothing else
             rec(frame.name, "coverage", 0.0)
             continue

@@ -40,6 +40,9 @@ SI_LOG = "si_log_rmse"
 SI_LOG_MOVING = "si_log_rmse_moving"
 SI_LOG_STATIC = "si_log_rmse_static"
 COVERAGE = "coverage"
+D1_ALL = "d1_all"
+D1_BAD_PX = "d1_bad_px"
+D1_GT_PX = "d1_gt_px"
 RPE_T = "rpe_trans_m_rmse"
 RPE_R = "rpe_rot_deg_rmse"
 KITTI_T = "kitti_t_err_pct"
@@ -52,6 +55,16 @@ KITTI_2015 = "KITTI 2015"
 # --- kitti_depth: Table 1 -------------------------------------------------------------------
 
 _FLOOR_NOTE = "floor: uses training depth, no image"
+#: The right image of the pair at test time, for a stereo matcher (the SfM-Net rows never get it
+#: at test time: they predict from the left image alone).
+_STEREO_AT_TEST = frozenset({"stereo"})
+_D1_LEGEND = ("`D1-all` (%) = KITTI 2015's disparity outlier rate (its devkit's D1-all) over the pixels with "
+              "ground-truth disparity: a pixel is bad when its disparity error is > 3 px and > 5 % of the true "
+              "disparity; missing predictions are first filled as the devkit does (a row's holes take the "
+              "farther of the two neighbouring estimates, its ends the nearest), not counted as bad; the "
+              "pixel counts are pooled over the dataset's frames. A depth map becomes disparity through the "
+              "ground truth's own fx * B. Metric rows only: blank (–) for median-scaled rows, which have no "
+              "metric disparity.")
 #: SfM-Net's CPU recipe can anchor the camera translation at a street motion prior (see
 #: sfmbench.models.sfmnet.config.STREET_FORWARD_PRIOR_M); the paper's rows had none, and neither
 #: do ours: every SfM-Net row switches it off.
@@ -116,6 +129,9 @@ KITTI_DEPTH = Suite(
                    profile_config=_default_steps(KITTI_DEFAULT_SEQ_STEPS),
                    note=("sequence, camera motion only, plus stereo pairs in the loss (known baseline; "
                          "monodepth2's MS setting, not a paper row); " + _steps_note(KITTI_DEFAULT_SEQ_STEPS))),
+        MethodSpec("opencv_sgbm", supervision=NONE, scale=ScaleProtocol.METRIC, inputs=_STEREO_AT_TEST,
+                   note=("classical dense stereo (OpenCV SGBM), nothing learned; sees the right image at "
+                         "test time (the SfM-Net rows do not), metric from the known baseline")),
         MethodSpec("opencv_vo", supervision=NONE, scale=ScaleProtocol.MEDIAN, note="sparse triangulated depth"),
         MethodSpec("colmap", supervision=NONE, scale=ScaleProtocol.MEDIAN, note="sparse SfM depth"),
         MethodSpec("const_depth", supervision=DEPTH, scale=ScaleProtocol.METRIC, note=_FLOOR_NOTE),
@@ -125,6 +141,8 @@ KITTI_DEPTH = Suite(
         TableColumn(SI_LOG, "SI log RMSE"),
         TableColumn(SI_LOG_MOVING, "moving px"),
         TableColumn(COVERAGE, "coverage", lower_is_better=False),
+        TableColumn(D1_ALL, "D1-all (%)", aggregate="pooled", ratio_of=(D1_BAD_PX, D1_GT_PX), ratio_scale=100.0,
+                    legend=_D1_LEGEND),
     ),
     depth=DepthProtocol(crop=Crop.NONE),
     paper=frozen_map({
