@@ -49,7 +49,8 @@ def register(subparsers) -> None:
     depth.add_argument("--pred", required=True, help="folder of predictions (.npy, .npz, uint16 PNG / 256) named like the GT")
     depth.add_argument("--protocol", default="kitti", choices=("kitti", "kitti_metric", "none"),
                        help="kitti: caps 1e-3..80 m, Garg crop, per-image median scaling, clamp; kitti_metric: "
-                            "the same without scaling; none: metric, no crop, no caps")
+                            "the same without scaling; none: metric, no crop, no caps (kitti_metric and none also give KITTI's "
+                            "D1-all on a KITTI stereo root)")
     depth.add_argument("--gt-format", default="auto",
                        help="auto, folder, or a loader format (kitti_raw, kitti_stereo_2015, kitti_stereo_2012, tum_rgbd)")
     depth.add_argument("--subset", action="store_true", help="score only the frames that have a prediction")
@@ -114,6 +115,7 @@ def run_depth(args: argparse.Namespace) -> int:
     evaluation, fmt = evaluate_depth_folders(args.gt, args.pred, args.protocol, gt_format=args.gt_format,
                                              subset=args.subset, strict=args.strict)
     out = evaluation.to_dict()
+    out.update(evaluation.extra)
     out["gt_format"] = fmt
     if evaluation.n_invalid_pred:
         print(f"sfmbench: warning: {evaluation.n_invalid_pred} scored pixels had NaN/inf/non-positive predicted "
@@ -127,6 +129,11 @@ def run_depth(args: argparse.Namespace) -> int:
     from ..metrics.depth import METRIC_NAMES
 
     print("  " + "  ".join(f"{k} {out[k]:.4f}" if out[k] is not None else f"{k} nan" for k in METRIC_NAMES))
+    if out.get("d1_skipped"):
+        print(f"  D1 not computed: {out['d1_skipped']}")
+    elif out.get("d1_all") is not None:
+        print(f"  D1-all {out['d1_all']:.4f} % over {out['d1_gt_px']} ground-truth disparity pixels of "
+              f"{out['d1_images']} images (devkit hole fill; density {out['d1_density']:.4f})")
     return 0
 
 

@@ -13,6 +13,12 @@ Ground truth is either
 ``gt_format="auto"`` takes the folder form when the folder holds depth files at any depth
 and no loader recognises it, else the first loader whose layout check passes.
 Maps are read lazily, one at a time.
+
+On a KITTI stereo root with a protocol that does not rescale (``kitti_metric``, ``none``: metric
+predictions), KITTI's D1 is computed too (:func:`d1_of_files`: the devkit's hole fill, pooled
+counts, over every pixel with ground-truth disparity, the predicted depth turned into disparity
+with the root's own fx * B), as ``sfmbench run`` scores a metric row; it lands in
+``DepthEvaluation.extra``.
 """
 from __future__ import annotations
 
@@ -27,6 +33,9 @@ from ..metrics import depth as dm
 from .prediction_io import index_folder, match_names, read_depth_file
 
 DEPTH_DATASET_FORMATS = ("kitti_raw", "kitti_stereo_2015", "kitti_stereo_2012", "tum_rgbd")
+#: Roots whose loader keeps the raw ground-truth disparity (Frame.meta["disparity"]) and a baseline.
+DISPARITY_FORMATS = ("kitti_stereo_2015", "kitti_stereo_2012")
+DISPARITY_META_KEY = "disparity"
 FOLDER = "folder"
 
 
@@ -43,22 +52,63 @@ class _Lazy(Sequence):
         return self._loaders[i]()
 
 
-def _dataset_depth(root: Path, fmt: str) -> dict[str, Callable[[], np.ndarray]]:
+def _dataset_frames(root: Path, fmt: str) -> dict[str, tuple[Any, int, str]]:
+    """Frame key -> (sequence, frame index, frame name) of a dataset root (nothing decoded)."""
     from ..data import load_dataset
 
-    seqs = load_dataset(fmt, root)
-    entries: list[tuple[str, str, Callable[[], np.ndarray]]] = []
-    for seq in seqs:
+    entries = []
+    for seq in load_dataset(fmt, root):
         names = seq.frames.names or [f"{i:06d}" for i in range(len(seq.frames))]
-        for i, name in enumerate(names):
-            def load(seq=seq, i=i, name=name) -> np.ndarray:
-                frame = seq.frames[i]
-                if frame.depth is None:
-                    raise InputError(f"{root}: frame {seq.name}/{name} has no ground-truth depth")
-                return np.asarray(frame.depth, dtype=np.float32)
-            entries.append((seq.name, name, load))
-    unique = len({n for _, n, _ in entries}) == len(entries)
-    return {(n if unique else f"{s}/{n}"): fn for s, n, fn in entries}
+        entries += [(seq, i, name) for i, name in enumerate(names)]
+    unique = len({n for _, _, n in entries}) == len(entries)
+    return {(n if unique else f"{seq.name}/{n}"): (seq, i, n) for seq, i, n in entries}
+
+
+def _dataset_depth(root: Path, fmt: str) -> dict[str, Callable[[], np.ndarray]]:
+    def loader(seq, i: int, name: str) -> Callable[[], np.ndarray]:
+        def load() -> np.ndarray:
+            frame = seq.frames[i]
+            if frame.depth is None:
+                raise InputError(f"{root}: frame {seq.name}/{name} has no ground-truth depth")
+            return np.asarray(frame.depth, dtype=np.float32)
+        return load
+
+    return {key: loader(*entry) for key, entry in _dataset_frames(root, fmt).items()}
+
+
+def ground_truth_disparity(root: str | Path, fmt: str) -> dict[str, Callable[[], tuple[np.ndarray | None, float]]]:
+    """Frame key -> loader of (the raw ground-truth disparity HxW pixels, 0 = none, or None for a
+    frame without; fx * B of its rectified pair, pixels * metres), for a KITTI stereo root."""
+    if fmt not in DISPARITY_FORMATS:
+        raise InputError(f"ground-truth disparity comes with {', '.join(DISPARITY_FORMATS)} roots, not {fmt!r}")
+
+    def loader(seq, i: int) -> Callable[[], tuple[np.ndarray | None, float]]:
+        return lambda: (seq.frames[i].meta.get(DISPARITY_META_KEY), seq.intrinsics.fx * seq.baseline_m)
+
+    return {key: loader(seq, i) for key, (seq, i, _) in _dataset_frames(Path(root), fmt).items()}
+
+
+def d1_of_files(gt_disparity: dict[str, Callable[[], tuple[np.ndarray | None, float]]],
+                pred_files: dict[str, Path], keys: Sequence[str]) -> dict[str, Any]:
+    """KITTI D1 (``sfmbench.metrics.disparity``) of metric depth files against ground-truth
+    disparity, pooled over the frames that have it: ``d1_all`` (percent), ``d1_bad_px``,
+    ``d1_gt_px``, ``d1_density``, ``d1_images``; or ``d1_skipped`` with the reason (a prediction
+    not of the ground truth's size: the devkit compares pixel for pixel and resizes nothing)."""
+    from ..metrics import disparity as mdisp
+
+    total, n_images = mdisp.D1Result(0, 0, 0), 0
+    for key in keys:
+        disparity, focal_baseline = gt_disparity[key]()
+        if disparity is None:
+            continue
+        pred = read_depth_file(pred_files[key])
+        if pred.shape != np.shape(disparity):
+            return {"d1_skipped": f"{key}: prediction {pred.shape[1]}x{pred.shape[0]} is not the ground truth's "
+                                  f"{np.shape(disparity)[1]}x{np.shape(disparity)[0]} (D1 resizes nothing)"}
+        total = total + mdisp.d1_image_from_depth(pred, disparity, focal_baseline, name=key)
+        n_images += 1
+    return {"d1_all": None if total.n_gt == 0 else total.d1, "d1_bad_px": total.n_bad, "d1_gt_px": total.n_gt,
+            "d1_density": None if total.n_gt == 0 else total.density, "d1_images": n_images}
 
 
 def _detect(root: Path) -> str:
@@ -124,4 +174,9 @@ def evaluate_depth_folders(
 
     pred_loaders = [lambda p=preds[k]: read_depth_file(p) for k in keys]
     evaluation = dm.evaluate_depth(_Lazy(pred_loaders), _Lazy([gts[k] for k in keys]), protocol, names=keys)
+    if fmt in DISPARITY_FORMATS and protocol.scaling is dm.Scaling.NONE:
+        from dataclasses import replace as _replace
+
+        evaluation = _replace(evaluation, extra={**evaluation.extra,
+                                                 **d1_of_files(ground_truth_disparity(gt, fmt), preds, keys)})
     return evaluation, fmt

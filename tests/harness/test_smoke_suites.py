@@ -63,21 +63,44 @@ def test_smoke_profile_end_to_end(name, synth_cache, tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
-def test_exported_depth_is_scored_identically_by_sfmbench_evaluate_depth(synth_cache, tmp_path, monkeypatch):
-    """The .npy files under predictions/ give our table's numbers through `sfmbench evaluate depth`."""
+@pytest.mark.parametrize("model", ["layout_prior", "opencv_sgbm"])
+def test_exported_depth_is_scored_identically_by_sfmbench_evaluate_depth(model, synth_cache, tmp_path, monkeypatch,
+                                                                         capsys):
+    """The .npy files under predictions/ give our table's numbers through `sfmbench evaluate depth`:
+    the SI log RMSE, the scored pixels (a sparse or holed map's coverage) and, for these metric
+    rows on KITTI stereo roots, the pooled D1-all."""
     import numpy as np
 
+    from sfmbench.cli.main import main
     from sfmbench.evaluate.depth_files import evaluate_depth_folders
     from sfmbench.runner.scoring import depth_protocol
 
     monkeypatch.setenv("SFMBENCH_CACHE", str(synth_cache))
     suite = SUITES["kitti_depth"]
-    run = run_suite(suite, PROFILES["smoke"], out=tmp_path, models=["layout_prior"], progress=False, log=lambda m: None)
+    run = run_suite(suite, PROFILES["smoke"], out=tmp_path, models=[model], progress=False, log=lambda m: None)
     spec = run.rows[0].spec
+    assert run.rows[0].status == "ok", run.rows[0].error
     for ref in suite.test:
-        ours = [r.value for r in run.records if r.dataset == ref.fmt and r.metric == "si_log_rmse"]
-        pred_dir = tmp_path / "kitti_depth" / "predictions" / "layout_prior" / ref.fmt
+        def ours(metric, fmt=ref.fmt):
+            return [r.value for r in run.records if r.dataset == fmt and r.metric == metric]
+
+        pred_dir = tmp_path / "kitti_depth" / "predictions" / model / ref.fmt
         evaluation, _ = evaluate_depth_folders(run.sources[ref.fmt].root, pred_dir, depth_protocol(suite, spec),
                                                gt_format=ref.fmt, subset=True)
-        assert evaluation.n_images == len(ours) > 0
-        assert np.isclose(evaluation.summary["si_log"], np.mean(ours), rtol=1e-9)
+        assert evaluation.n_images == len(ours("si_log_rmse")) > 0
+        assert np.isclose(evaluation.summary["si_log"], np.mean(ours("si_log_rmse")), rtol=1e-9)
+        assert evaluation.n_valid_pixels == sum(ours("n_valid_px"))
+        assert evaluation.extra["d1_bad_px"] == sum(ours("d1_bad_px")) and ours("d1_bad_px")
+        assert evaluation.extra["d1_gt_px"] == sum(ours("d1_gt_px"))
+        # the table's pooled cell, and the command line's JSON
+        table_d1 = 100.0 * sum(ours("d1_bad_px")) / sum(ours("d1_gt_px"))
+        assert np.isclose(evaluation.extra["d1_all"], table_d1, rtol=1e-12)
+        capsys.readouterr()
+        assert main(["evaluate", "depth", "--gt", str(run.sources[ref.fmt].root), "--pred", str(pred_dir),
+                     "--protocol", "none", "--subset", "--json"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert np.isclose(out["d1_all"], table_d1, rtol=1e-12)
+        # a protocol that median-scales the prediction has no metric disparity: no D1
+        assert main(["evaluate", "depth", "--gt", str(run.sources[ref.fmt].root), "--pred", str(pred_dir),
+                     "--protocol", "kitti", "--subset", "--json"]) == 0
+        assert "d1_all" not in json.loads(capsys.readouterr().out)

@@ -305,3 +305,19 @@ def test_masks_root_with_several_sequences(capsys, tmp_path):
     assert out["per_sequence"]["alpha"]["mean_iou"] == 1.0
     assert out["per_sequence"]["beta"]["mean_iou"] == pytest.approx(12 / 48)  # empty mask: full complement
     assert out["mean_iou"] == pytest.approx((1.0 + 12 / 48) / 2) and out["n_objects"] == 4
+
+
+def test_d1_of_depth_files_pools_and_refuses_a_resized_prediction(tmp_path):
+    from sfmbench.evaluate.depth_files import d1_of_files
+
+    fb = 50.0
+    disp = np.array([[10.0, 10.0, 0.0]], np.float32)             # 2 ground-truth pixels
+    np.save(tmp_path / "a.npy", np.array([[fb / 10.0, fb / 20.0, 0.0]], np.float32))   # 1 bad (10 px off)
+    np.save(tmp_path / "b.npy", np.array([[fb / 10.0, 0.0, 7.0]], np.float32))   # hole: min(10, 7.1 px), 2.9 px off: good
+    np.save(tmp_path / "c.npy", np.ones((2, 3), np.float32))
+    gts = {"a": lambda: (disp, fb), "b": lambda: (disp, fb), "none": lambda: (None, fb), "c": lambda: (disp, fb)}
+    files = {k: tmp_path / f"{k}.npy" for k in ("a", "b", "c")}
+    out = d1_of_files(gts, files, ["a", "b", "none"])
+    assert (out["d1_bad_px"], out["d1_gt_px"], out["d1_images"]) == (1, 4, 2)
+    assert out["d1_all"] == pytest.approx(25.0) and out["d1_density"] == pytest.approx(3 / 4)
+    assert "is not the ground truth's 3x1" in d1_of_files(gts, files, ["a", "c"])["d1_skipped"]
