@@ -1,1 +1,1 @@
-"""Pure metric functions (installed as ``sfmbench.metrics``): depth, pose, segmentation, flow."""
+"""Pure metric functions (installed as ``sfmbench.metrics``): depth, disparity, pose, segmentation, flow."""
