@@ -2,9 +2,10 @@
 
     OMP_NUM_THREADS=1 nice -n 10 python benchmarks/baselines_speed.py [--repeat 1] [--only opencv_vo,colmap]
 
-Frames: the real KITTI raw tiny sample (7 frames, 1242x375, LiDAR depth) from ../shared/data
-(or $SFMBENCH_SHARED_DATA); without it, 7 frames of the analytic box room of the baseline
-tests rendered at 1242x375 (exact depth). Prints wall and CPU seconds (the machine may be
+Frames: the real KITTI raw tiny sample (7 frames, 1242x375, LiDAR depth, with the right camera's
+frames and the baseline for the stereo matcher) from ../shared/data (or $SFMBENCH_SHARED_DATA);
+without it, 7 frames of the analytic box room of the baseline tests rendered at 1242x375 (exact
+depth; no right camera, so the stereo matcher is left out). Prints wall and CPU seconds (the machine may be
 shared: CPU time is the steadier figure) and frames per second from the wall time.
 """
 from __future__ import annotations
@@ -35,6 +36,8 @@ METHODS = {
     "opencv_vo[orb]": {"feature": "orb"},
     "opencv_vo[depth_pnp]": {"scale": "depth_pnp"},
     "opencv_rgbd": {},
+    "opencv_sgbm": {},
+    "opencv_sgbm[wls]": {"wls": True},
     "colmap": {},
     "motion_seg_classical": {},
 }
@@ -47,17 +50,22 @@ def kitti_sequence() -> Sequence | None:
     drive = root / KITTI_DRIVE
     if not drive.is_dir():
         return None
-    P2 = None
+    P = {}
     for line in (root / "2011_09_26" / "calib_cam_to_cam.txt").read_text().splitlines():
-        if line.startswith("P_rect_02:"):
-            P2 = np.array(line.split()[1:], float).reshape(3, 4)
-    frames = []
+        key = line.split(":")[0]
+        if key in ("P_rect_02", "P_rect_03"):
+            P[key] = np.array(line.split()[1:], float).reshape(3, 4)
+    P2 = P["P_rect_02"]
+    baseline = (P["P_rect_02"][0, 3] - P["P_rect_03"][0, 3]) / P2[0, 0]
+    frames, rights = [], []
     for i in range(N_FRAMES):
         stem = f"{i:010d}"
         with np.load(drive / "proj_depth" / "velodyne" / "image_02" / f"{stem}.npz") as z:
             depth = z["velodyne_depth"].astype(np.float32)
         frames.append(Frame(image=read_rgb(drive / "image_02" / "data" / f"{stem}.png"), name=stem, depth=depth))
-    return Sequence(name="kitti_raw_tiny", intrinsics=Intrinsics.from_matrix(P2, WIDTH, HEIGHT), frames=frames)
+        rights.append(Frame(image=read_rgb(drive / "image_03" / "data" / f"{stem}.png"), name=stem))
+    return Sequence(name="kitti_raw_tiny", intrinsics=Intrinsics.from_matrix(P2, WIDTH, HEIGHT), frames=frames,
+                    right_frames=rights, baseline_m=float(baseline))
 
 
 def box_room_sequence() -> Sequence:
@@ -77,10 +85,13 @@ def main() -> None:
     if seq is None:
         seq, source = box_room_sequence(), "box room (no shared data)"
     frames = [seq.frames[i] for i in range(len(seq))]   # decode once, outside the timing
-    seq = Sequence(name=seq.name, intrinsics=seq.intrinsics, frames=frames)
+    rights = None if seq.right_frames is None else [seq.right_frames[i] for i in range(len(seq))]
+    seq = Sequence(name=seq.name, intrinsics=seq.intrinsics, frames=frames, right_frames=rights,
+                   baseline_m=seq.baseline_m)
     print(f"{len(frames)} frames of {WIDTH}x{HEIGHT} from the {source}; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}")
     print(f"{'method':24s} {'wall s':>8s} {'cpu s':>8s} {'frames/s':>9s}  notes")
-    keys = [k for k in METHODS if not args.only or k in args.only.split(",")]
+    keys = [k for k in METHODS if (not args.only or k in args.only.split(","))
+            and (rights is not None or not k.startswith("opencv_sgbm"))]
     for key in keys:
         name = key.split("[")[0]
         model = create_model(name, **METHODS[key])
