@@ -34,6 +34,7 @@ SUPERVISION = "@supervision"
 NOTE = "@note"
 TEST_INPUTS = "@test_inputs"    # a row's test-time grant beyond its datasets' (e.g. "stereo")
 CHECKPOINT = "@checkpoint"      # "shipped" | "trained" (learned methods)
+PAPER_KEY = "@paper_key"        # the paper row a table row sits beside
 DATA_SOURCE = "@data_source"    # per dataset (method == "")
 DATA_KIND = "@data_kind"        # "built-in" | "real"
 DATA_NOTE = "@data_note"        # per dataset: options in effect, what the loaders say it lacks

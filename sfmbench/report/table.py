@@ -70,6 +70,11 @@ def _num(value: float | None) -> str:
     return f"{value:.{DECIMALS}f}"
 
 
+def _paper_num(pv) -> str:
+    """A paper value as printed (``0.0123``, ``1.14``: its own digits, not ours), or the blank."""
+    return MISSING if pv is None or pv.value is None else f"{pv.value:g}"
+
+
 def _row_keys(suite: Suite, recs: Iterable[Record]) -> list[tuple[str, str]]:
     """(model, variant) of every row, preset order first, then the others sorted."""
     seen = {(r.method, r.variant) for r in recs if r.method and r.metric == R.STATUS}
@@ -151,7 +156,7 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
     columns = ["method", "supervision", "scale protocol"]
     cells: list[tuple[str, str, str | None, str, str]] = []  # (kind, fmt, seq, metric, group heading)
     for fmt, heading, seq in groups:
-        paper_label = heading
+        paper_label = suite.paper_column(heading)
         for col in suite.columns:
             present = any(k[1] == fmt and k[3] == col.metric and (seq is None or k[2] == seq) for k in values)
             has_paper = any(key[1] == paper_label and key[2] == col.metric for key in suite.paper)
@@ -161,15 +166,18 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
             cells.append(("ours", fmt, seq, col.metric, heading))
             if has_paper:
                 columns.append(f"{heading} {col.heading} (paper)")
-                cells.append(("paper", fmt, seq, col.metric, heading))
+                cells.append(("paper", fmt, seq, col.metric, paper_label))
     columns.append("status")
 
     by_metric = {c.metric: c for c in suite.columns}
+    used_paper_keys: set[str | None] = set()
     rows = []
     footer: list[str] = []
     for model, variant in row_keys:
         label = _label(model, variant)
         spec = next((m for m in suite.methods if (m.model, m.variant) == (model, variant)), None)
+        paper_key = facts.get((label, "", R.PAPER_KEY)) or (spec.paper_key if spec else None)
+        used_paper_keys.add(paper_key)
         supervision = facts.get((label, "", R.SUPERVISION), "?")
         note = facts.get((label, "", R.NOTE), "")
         scale = facts.get((label, "", R.SCALE), "?")
@@ -180,8 +188,8 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
         line = [label, supervision + (f" ({extras})" if extras else ""), scale]
         for kind, fmt, seq, metric, heading in cells:
             if kind == "paper":
-                pv = suite.paper.get((spec.paper_key, heading, metric)) if spec and spec.paper_key else None
-                line.append(_num(pv.value) if pv else MISSING)
+                pv = suite.paper.get((paper_key, heading, metric)) if paper_key else None
+                line.append(_paper_num(pv))
                 continue
             col = by_metric[metric]
 
@@ -208,6 +216,13 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
         for (rw, ds), errs in sorted(seq_errors.items()):
             if rw == label:
                 footer += [f"- `{label}` on {ds}: {e}" for e in errs]
+    for key, what in suite.paper_rows.items():   # the paper's rows that nothing here produced
+        shown = [c for c in cells if c[0] == "paper" and (key, c[4], c[3]) in suite.paper]
+        if key not in used_paper_keys and shown:
+            line = [f"paper: {key}", what, MISSING]
+            for kind, _fmt, _seq, metric, heading in cells:
+                line.append(_paper_num(suite.paper.get((key, heading, metric))) if kind == "paper" else MISSING)
+            rows.append([*line, "in the paper only"])
     if footer:
         footer.insert(0, "Failed sequences:")
     legend = ("Scale protocols: `metric` = as predicted; `median-scaled` = per image median(gt)/median(pred) "

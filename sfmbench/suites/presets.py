@@ -2,9 +2,9 @@
 
 Paper: Vijayanarasimhan et al., 2017, "SfM-Net: Learning of Structure and Motion from Video"
 (arXiv:1704.07804). Table 1 (KITTI depth) and the MoSeg number are quoted from the paper's
-text as summarised in DESIGN.md; Table 2 (TUM RGB-D frame-to-frame relative pose error) is
-left blank: its values could not be found verbatim in any source available to us, and we do
-not type numbers from memory.
+text as summarised in the design notes; Table 2 (TUM RGB-D frame-to-frame relative pose error)
+as printed there, in the design notes' transcription of the table (both its column pairs: the
+benchmark's baseline trajectories and SfM-Net).
 """
 from __future__ import annotations
 
@@ -164,6 +164,24 @@ TUM_DEFAULT_STEPS = 300
 
 TUM_ROOMS = ("freiburg1_360", "freiburg1_plant", "freiburg1_teddy", "freiburg1_desk", "freiburg1_desk2")
 
+#: The paper's Table 2, as printed: (room, translation (m), rotation (deg)) of the benchmark's
+#: baseline trajectories (Sturm et al. 2012) and of SfM-Net.
+TABLE2_BASELINE = (("360", 0.099, 0.474), ("plant", 0.016, 1.053), ("teddy", 0.020, 1.14),
+                   ("desk", 0.008, 0.495), ("desk2", 0.099, 0.61))
+TABLE2_SFMNET = (("360", 0.009, 1.123), ("plant", 0.011, 0.796), ("teddy", 0.0123, 0.877),
+                 ("desk", 0.012, 0.848), ("desk2", 0.012, 0.974))
+TUM_BASELINE_KEY = "tum_baseline"
+
+
+def _table2(key: str, rows, column: str) -> dict:
+    source = f"{TABLE2}, {column} columns"
+    out = {}
+    for room, trans, rot in rows:
+        out[(key, room, RPE_T)] = PaperValue(trans, source)
+        out[(key, room, RPE_R)] = PaperValue(rot, source)
+    return out
+
+
 TUM_POSE = Suite(
     name="tum_pose",
     title="Frame-to-frame relative pose error on TUM RGB-D (paper Table 2)",
@@ -188,10 +206,17 @@ TUM_POSE = Suite(
     ),
     pose=PoseProtocol(delta=1, association=Association.EVO),
     per_sequence_columns=True,
-    paper=frozen_map({}),
-    paper_note=("The paper's Table 2 values are left blank: they could not be found verbatim in "
-                "any source available when this preset was written. Ours: RMSE over all "
-                "frame-to-frame pairs (delta 1 frame)."),
+    paper=frozen_map({**_table2("sfmnet", TABLE2_SFMNET, "'ours'"),
+                      **_table2(TUM_BASELINE_KEY, TABLE2_BASELINE, "'baseline'")}),
+    paper_sequences=tuple(room for room, _, _ in TABLE2_SFMNET),
+    paper_rows=frozen_map({TUM_BASELINE_KEY: (
+        "the TUM benchmark's own baseline trajectories, which the paper's Table 2 compares against "
+        "(Sturm et al. 2012): trajectory files, not a method; `--results tum_baseline=DIR` scores them")}),
+    paper_note=("Paper columns: the paper's Table 2 as printed, its 'ours' columns beside the SfM-Net row and "
+                "its 'baseline' columns (the benchmark's baseline trajectories, Sturm et al. 2012) beside the "
+                "`tum_baseline` row; each sequence column takes the values of the paper's room of that name "
+                "(360, plant, teddy, desk, desk2). Ours: RMSE over all frame-to-frame pairs (delta 1 frame); the "
+                "paper's caption, 'camera pose relative error from frame to frame', names no statistic."),
 )
 
 # --- moseg_iou ------------------------------------------------------------------------------

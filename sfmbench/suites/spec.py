@@ -219,9 +219,16 @@ class Suite:
     depth: DepthProtocol = DepthProtocol()
     pose: PoseProtocol = PoseProtocol()
     masks: MaskProtocol = MaskProtocol()
-    #: paper numbers: (paper_key, dataset label, metric) -> PaperValue
+    #: paper numbers: (paper_key, dataset label or paper sequence, metric) -> PaperValue
     paper: Mapping[tuple[str, str, str], PaperValue] = field(default_factory=frozen_map)
     paper_note: str = ""
+    #: The paper's per-sequence columns (``per_sequence_columns``): a sequence column takes the
+    #: paper values of the key its name is or ends with after an underscore (``"desk"`` for
+    #: ``rgbd_dataset_freiburg1_desk``, not for ``..._desk2``; the built-in ``..._synth_desk`` too).
+    paper_sequences: tuple[str, ...] = ()
+    #: Paper rows that no method of the preset produces (paper_key -> what they are): shown with
+    #: the paper's numbers alone, until a row with that paper key (``--results KEY=DIR``) is run.
+    paper_rows: Mapping[str, str] = field(default_factory=frozen_map)
     #: Test-time sequences per dataset are grouped in the table (True) or shown one by one.
     per_sequence_columns: bool = False
 
@@ -231,6 +238,14 @@ class Suite:
         if wrong:
             raise ValueError(f"suite {self.name!r} scores {self.task.value}, whose rows take the scale protocols "
                              f"{', '.join(s.value for s in allowed)}; not {', '.join(wrong)}")
+
+    def paper_column(self, heading: str) -> str:
+        """The paper's key for a table column heading (a dataset label, or a sequence name
+        mapped through :attr:`paper_sequences`)."""
+        for key in sorted(self.paper_sequences, key=len, reverse=True):
+            if heading == key or heading.endswith("_" + key):
+                return key
+        return heading
 
     def method(self, label: str) -> MethodSpec:
         for spec in self.methods:

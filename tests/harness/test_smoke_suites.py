@@ -48,12 +48,27 @@ def test_smoke_profile_end_to_end(name, synth_cache, tmp_path, monkeypatch):
     with (suite_dir / "table.csv").open(newline="") as fh:
         rows_csv = list(csv.reader(fh))
     assert rows_csv[0][:3] == ["method", "supervision", "scale protocol"]
-    for line in rows_csv[1:]:
-        assert line[2] in protocols, line
-    for (key, dataset, metric), paper in suite.paper.items():   # the paper's numbers sit in their rows
-        for spec in (m for m in suite.methods if m.paper_key == key):
-            line = next(ln for ln in table.splitlines() if ln.startswith(f"| {spec.label} |"))
-            assert f"{paper.value:.3f}" in line, (spec.label, dataset, metric)
+    for line in rows_csv[1:]:   # every row run here names its protocol; the paper's own rows have none
+        assert line[2] in protocols or (line[0].startswith("paper: ") and line[-1] == "in the paper only"), line
+    # the paper's numbers sit in their rows, as printed: every "(paper)" column of a row with a
+    # paper key holds the value of its (dataset or paper sequence, metric)
+    headings = {c.heading: c.metric for c in suite.columns}
+    by_label = {line[0]: line for line in rows_csv[1:]}
+    checked = 0
+    for j, column in enumerate(rows_csv[0]):
+        if not column.endswith(" (paper)"):
+            continue
+        group, metric = next((column[: -len(f" {h} (paper)")], m) for h, m in headings.items()
+                             if column.endswith(f" {h} (paper)"))
+        for spec in suite.methods:
+            paper = suite.paper.get((spec.paper_key, suite.paper_column(group), metric))
+            if paper is not None:
+                assert by_label[spec.label][j] == f"{paper.value:g}", (spec.label, column)
+                checked += 1
+        for key in suite.paper_rows:
+            paper = suite.paper.get((key, suite.paper_column(group), metric))
+            assert by_label[f"paper: {key}"][j] == (f"{paper.value:g}" if paper else "–"), (key, column)
+    assert checked or not suite.paper
     records = read_results_csv(suite_dir / "results.csv")
     assert any(not r.is_meta for r in records)
     manifest = json.loads((suite_dir / "manifest.json").read_text())
