@@ -262,6 +262,7 @@ class Supervision(str, enum.Enum):
     EGOMOTION = "egomotion"  # camera poses
     FLOW = "flow"          # optical flow
     MASKS = "masks"        # moving-object instance masks
+    UNKNOWN = "unknown"    # results read from files made elsewhere: what trained them is not known here
 
 
 @dataclass(frozen=True, eq=False)

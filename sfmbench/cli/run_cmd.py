@@ -26,6 +26,16 @@ def register(subparsers) -> None:
     p.add_argument("--datasets", default=None,
                    help="comma-separated test datasets to run (format names such as kitti_stereo_2015, or the "
                         "table's labels); the others are skipped and the table says so (default: all)")
+    p.add_argument("--sequences", default=None,
+                   help="comma-separated test sequences in place of the suite's own (a sequence's name, or the "
+                        "end of it after an underscore: freiburg1_xyz picks rgbd_dataset_freiburg1_xyz); each "
+                        "must exist (default: the suite's, e.g. tum_pose's five freiburg1 rooms on real data)")
+    p.add_argument("--results", action="append", default=[], metavar="NAME=DIR[:SCALE]",
+                   help="add a row NAME scored from files in DIR (trajectories/<sequence>.tum|.kitti, "
+                        "predictions/<dataset>/<frame>.npy|.png, masks/<dataset>/<frame>.npy; or a row's export "
+                        "folder of an earlier run), with the scale protocol SCALE (metric, median, gt_pair, sim3; "
+                        "default: DIR/sfmbench_row.json, else metric); repeatable. NAME=tum_baseline sits beside "
+                        "the paper's baseline columns of tum_pose")
     p.add_argument("--data-option", action="append", default=[], metavar="FORMAT.KEY=VALUE",
                    help="a dataset loader option, repeatable: kitti_stereo_2015.calibration=monodepth|FILE, "
                         "kitti_odometry.camera=0, kitti_raw.poses=none, tum_rgbd.max_difference=0.02, ... "
@@ -45,9 +55,14 @@ def main(args: argparse.Namespace) -> int:
     from ..runner import run_suite
     from ..suites import get_profile, get_suites
 
+    from ..evaluate.results_rows import parse_results_arg, results_spec
     from .options import parse_data_options
 
     suites = get_suites(args.suite)
+    results = [parse_results_arg(item) for item in args.results]
+    names = [name for name, _, _ in results]
+    if len(set(names)) != len(names):
+        raise InputError(f"--results: each row needs its own name, got {', '.join(names)}")
     profile = get_profile(args.profile)
     models = _names(args.models)
     datasets = _names(args.datasets)
@@ -68,10 +83,12 @@ def main(args: argparse.Namespace) -> int:
     for suite in suites:
         t0 = time.perf_counter()
         only = [d for d in datasets if any(d in (r.fmt, r.label) for r in suite.test)] if datasets else None
+        rows = [results_spec(suite, name, folder, scale) for name, folder, scale in results]
         try:
             run = run_suite(suite, profile, out=args.out, data_root=args.data_root, seed=args.seed,
                             device=args.device, retrain=args.retrain, models=models, progress=not args.no_progress,
-                            data_options=data_options, only_datasets=only)
+                            data_options=data_options, only_datasets=only, sequences=_names(args.sequences),
+                            results=rows)
         except SfmbenchError as exc:
             if len(suites) == 1:
                 raise

@@ -45,6 +45,9 @@ class Method(abc.ABC):
     depth_scale: str = "metric"
     #: True when ``fit`` learns from the training split.
     learns: bool = False
+    #: True when an answer missing for a frame the suite scores is an error, not a gap (rows read
+    #: from files: the frame's file is missing); the harness checks it against the ground truth.
+    predicts_every_frame: bool = False
 
     def config(self) -> dict[str, Any]:
         """Everything that determines this method's outputs (hashed into the result cache key)."""

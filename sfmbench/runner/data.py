@@ -244,22 +244,37 @@ def split_file(source: DataSource, split: str | None) -> Path | None:
     return path
 
 
+def sequence_matches(name: str, wanted: str) -> bool:
+    """Whether sequence ``name`` is the ``wanted`` one: the same name, or one ending in ``_`` +
+    ``wanted`` (``freiburg1_desk`` picks ``rgbd_dataset_freiburg1_desk``, not ``..._desk2``)."""
+    return name == wanted or name.endswith("_" + wanted)
+
+
 def load_sequences(source: DataSource, *, split: str | None = None, names: SequenceABC[str] = (),
                    max_sequences: int | None = None, max_frames: int | None = None,
-                   options: Mapping[str, object] | None = None) -> list[Sequence]:
+                   options: Mapping[str, object] | None = None, chosen: SequenceABC[str] | None = None) -> list[Sequence]:
     """Load a dataset through ``sfmbench.data.load_dataset`` and apply the suite's selection.
 
-    ``names``: on real data keep sequences whose name contains one of them (the paper's TUM
-    rooms); ignored on built-in data (its rooms are named by the generator). Sequences are
-    sorted by name; ``max_sequences`` keeps the first ones, ``max_frames`` truncates each.
+    ``names``: the suite's sequences (:func:`sequence_matches`, the paper's TUM rooms), applied on
+    real data only (the built-in rooms are named by the generator). ``chosen``: the user's
+    ``--sequences``, which replace ``names`` on any data, each one required to match. Sequences
+    are sorted by name; ``max_sequences`` keeps the first ones, ``max_frames`` truncates each.
     """
     from sfmbench.data import load_dataset
 
     seqs = load_dataset(source.fmt, source.root, split=split_file(source, split), **dict(options or {}))
-    if names and source.kind == SOURCE_REAL:
-        seqs = [s for s in seqs if any(n in s.name for n in names)]
+    if chosen:
+        unmatched = [n for n in chosen if not any(sequence_matches(s.name, n) for s in seqs)]
+        if unmatched:
+            listing = ", ".join(sorted(s.name for s in seqs)[:20])
+            raise InputError(f"--sequences {', '.join(unmatched)}: no such sequence in {source.fmt} at {source.root} "
+                             f"(it has {listing})")
+        seqs = [s for s in seqs if any(sequence_matches(s.name, n) for n in chosen)]
+    elif names and source.kind == SOURCE_REAL:
+        seqs = [s for s in seqs if any(sequence_matches(s.name, n) for n in names)]
         if not seqs:
-            raise DatasetError(f"{source.fmt} at {source.root}: none of the sequences {list(names)} found")
+            raise DatasetError(f"{source.fmt} at {source.root}: none of the sequences {list(names)} found "
+                               "(--sequences picks others)")
     seqs = sorted(seqs, key=lambda s: s.name)
     if max_sequences is not None:
         seqs = seqs[:max_sequences]

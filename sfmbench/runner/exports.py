@@ -13,7 +13,11 @@
   estimate, test sequences without ground truth included.
 * Depth: ``<dir>/<key>.npy`` float32 HxW metres (0/NaN = no estimate) for every frame the
   tables score, keyed as ``sfmbench evaluate depth`` names ground-truth frames (see
-  :func:`frame_keys`), so that command scores the same frames again.
+  :func:`frame_keys`), so that command scores the same frames again; masks likewise
+  (:func:`write_masks`, KxHxW).
+
+Each row's folder also gets ``sfmbench_row.json`` (its scale protocol, supervision and note), so
+that ``sfmbench run --results NAME=DIR`` reads a row's exports back as a row of its own.
 """
 from __future__ import annotations
 
@@ -128,6 +132,19 @@ def write_depth(directory: Path, gt_seq: Sequence, preds: SequenceABC[Prediction
         if p.depth is None or gt_seq.frames[i].depth is None:
             continue
         write_npy(directory / f"{keys[(gt_seq.name, i)]}.npy", np.asarray(p.depth, dtype=np.float32))
+        count += 1
+    return count
+
+
+def write_masks(directory: Path, preds: SequenceABC[Prediction], seq_name: str,
+                keys: dict[tuple[str, int], str]) -> int:
+    """Write ``<directory>/<key>.npy`` (KxHxW float32 in [0, 1]) for every frame with masks, as
+    ``sfmbench evaluate masks`` reads them. Returns how many files were written."""
+    count = 0
+    for i, p in enumerate(preds):
+        if p.masks is None:
+            continue
+        write_npy(directory / f"{keys[(seq_name, i)]}.npy", np.asarray(p.masks, dtype=np.float32))
         count += 1
     return count
 

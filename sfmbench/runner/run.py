@@ -40,7 +40,10 @@ from ..suites.spec import FitScope, MethodSpec, Profile, ScaleProtocol, Suite, T
 from ..types import Capability, LazyFrames, Sequence, Supervision
 from . import data as D
 from .cache import HARNESS_CACHE_VERSION, ResultStore, code_version, stable_hash
-from .exports import frame_keys, write_depth, write_ground_truth_trajectory, write_kitti_results, write_trajectory
+from ..evaluate.results_rows import ROW_FILE, row_file_text
+from ..io.atomic import write_text
+from .exports import (frame_keys, write_depth, write_ground_truth_trajectory, write_kitti_results, write_masks,
+                      write_trajectory)
 from .scoring import moving_mask_for, score
 from .validate import validate_predictions
 
@@ -50,7 +53,7 @@ GROUND_TRUTH_DIR = "groundtruth"
 #: OUT/<suite>/<this>/<row>/<NN>.txt: KITTI odometry trajectories in the server's format.
 KITTI_RESULTS_DIR = "kitti_results"
 #: The folders of OUT/<suite>/ that hold one subfolder of exports per row.
-EXPORT_DIRS = ("predictions", "trajectories", KITTI_RESULTS_DIR)
+EXPORT_DIRS = ("predictions", "trajectories", "masks", KITTI_RESULTS_DIR)
 
 
 @dataclass
@@ -168,11 +171,12 @@ class Runner:
                  device: str, retrain: bool, models: SequenceABC[str] | None, progress: bool,
                  environ: Mapping[str, str] | None, log: Callable[[str], None],
                  data_options: Mapping[str, Mapping[str, Any]] | None = None,
-                 only_datasets: SequenceABC[str] | None = None):
+                 only_datasets: SequenceABC[str] | None = None, sequences: SequenceABC[str] | None = None):
         self.suite, self.profile, self.out = suite, profile, Path(out)
         self.data_root, self.seed, self.device, self.retrain = data_root, int(seed), device, bool(retrain)
         self.models, self.progress, self.environ, self.log = models, progress, environ, log
         self.data_options = {fmt: dict(opts) for fmt, opts in (data_options or {}).items()}
+        self.sequences = list(sequences) if sequences else None
         self.test_refs, self.skipped_datasets = D.select_test_datasets(suite, only_datasets)
         self.store = ResultStore(self.out / CACHE_DIRNAME / "predictions")
         self.timings: dict[str, float] = {}
@@ -192,7 +196,10 @@ class Runner:
         self.test_sets = {}
         for ref in self.test_refs:
             if ref.fmt in self._given:
-                seqs = sorted(self._given[ref.fmt], key=lambda s: s.name)[: self.profile.max_test_sequences]
+                seqs = sorted(self._given[ref.fmt], key=lambda s: s.name)
+                if self.sequences:
+                    seqs = [s for s in seqs if any(D.sequence_matches(s.name, n) for n in self.sequences)]
+                seqs = seqs[: self.profile.max_test_sequences]
                 if self.profile.max_frames is not None:
                     seqs = [D.truncate(s, self.profile.max_frames) for s in seqs]
                 self.test_sets[ref.fmt] = seqs
@@ -200,7 +207,7 @@ class Runner:
                 self.test_sets[ref.fmt] = D.load_sequences(
                     self.sources[ref.fmt], split=ref.split, names=ref.sequences,
                     max_sequences=self.profile.max_test_sequences, max_frames=self.profile.max_frames,
-                    options=self.options[ref.fmt])
+                    options=self.options[ref.fmt], chosen=self.sequences)
         self.timings["data_s"] = time.perf_counter() - t0
 
     def _resolve(self, formats: SequenceABC[str]) -> None:
@@ -383,7 +390,8 @@ class Runner:
                     m.fit([D.training_view(entry.sequence, granted)], self._ctx(work))
                 _seed_everything(self.seed)
                 preds = m.predict(D.prediction_view(entry.sequence, entry.inputs), self._ctx(None))
-                preds = validate_predictions(spec.model, entry.sequence, preds, frozenset({self.suite.task.capability}))
+                preds = validate_predictions(spec.model, entry.sequence, preds, frozenset({self.suite.task.capability}),
+                                             every_frame=getattr(m, "predicts_every_frame", False))
             except Exception as exc:  # noqa: BLE001
                 entry.error = _error_text(exc)
                 self.log(f"[{self.suite.name}] {spec.label} on {entry.sequence.name}: {entry.error}")
@@ -438,6 +446,8 @@ class Runner:
 
             meta(R.STATUS, row.status)
             meta(R.SCALE, spec.scale.value)
+            if spec.paper_key:
+                meta(R.PAPER_KEY, spec.paper_key)
             meta(R.SUPERVISION, "+".join(sorted(x.value for x in spec.supervision)) or "none")
             if spec.inputs:
                 meta(R.TEST_INPUTS, "+".join(sorted(spec.inputs)))
@@ -479,13 +489,19 @@ class Runner:
                         records.append(Record(s, e.fmt, spec.model, spec.variant, e.sequence.name, "", R.NOTE,
                                               f"no {KITTI_RESULTS_DIR}/ file: a pair has no estimate, and the "
                                               "KITTI server needs every frame"))
-                if self.suite.task is Task.DEPTH:
+                if self.suite.task in (Task.DEPTH, Task.MASKS):
                     if e.fmt not in keys:
                         keys[e.fmt] = frame_keys(self.test_sets[e.fmt])
-                    write_depth(suite_dir / "predictions" / label_dir / e.fmt, e.sequence, preds, keys[e.fmt])
+                    if self.suite.task is Task.DEPTH:
+                        write_depth(suite_dir / "predictions" / label_dir / e.fmt, e.sequence, preds, keys[e.fmt])
+                    else:
+                        write_masks(suite_dir / "masks" / label_dir / e.fmt, preds, e.sequence.name, keys[e.fmt])
             if checkpoints:
                 row.checkpoint = ",".join(sorted(checkpoints))
                 meta(R.CHECKPOINT, row.checkpoint)
+            for sub in EXPORT_DIRS:   # what --results NAME=<a row's folder> needs to read it back as this row
+                if (suite_dir / sub / label_dir).is_dir() and label_dir != GROUND_TRUTH_DIR:
+                    write_text(suite_dir / sub / label_dir / ROW_FILE, row_file_text(spec, s))
         return records, preds_by_entry
 
 
@@ -495,13 +511,17 @@ def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str
               log: Callable[[str], None] | None = None,
               datasets: Mapping[str, SequenceABC[Sequence]] | None = None,
               data_options: Mapping[str, Mapping[str, Any]] | None = None,
-              only_datasets: SequenceABC[str] | None = None) -> SuiteRun:
+              only_datasets: SequenceABC[str] | None = None, sequences: SequenceABC[str] | None = None,
+              results: SequenceABC[MethodSpec] = ()) -> SuiteRun:
     """Run one suite into ``out`` (results cached under ``out/.cache``); no tables yet.
 
     ``datasets`` (format -> sequences) replaces data resolution for those formats (tests,
     notebooks); their fingerprint hashes the frames' content. ``data_options`` (format ->
     loader options) add to the suite's own (``--data-option``); ``only_datasets`` restricts the
-    suite to some of its test datasets (``--datasets``: the others are listed as skipped).
+    suite to some of its test datasets (``--datasets``: the others are listed as skipped);
+    ``sequences`` picks its test sequences (``--sequences``, :func:`~sfmbench.runner.data.sequence_matches`),
+    in place of the suite's own; ``results`` are rows read from files (``--results``,
+    :func:`sfmbench.evaluate.results_rows.results_spec`), scored after the suite's rows.
     """
     from ..report.manifest import git_state
 
@@ -510,10 +530,10 @@ def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str
     t_start = time.perf_counter()
     runner = Runner(suite, profile, out=Path(out), data_root=data_root, seed=seed, device=device, retrain=retrain,
                     models=models, progress=progress, environ=environ, log=log, data_options=data_options,
-                    only_datasets=only_datasets)
+                    only_datasets=only_datasets, sequences=sequences)
     runner.resolve(datasets)
     rows = []
-    for spec in select_rows(suite, models):
+    for spec in [*select_rows(suite, models), *results]:
         t0 = time.perf_counter()
         rows.append(runner.run_row(spec))
         runner.timings[f"row:{spec.label}_s"] = time.perf_counter() - t0

@@ -18,11 +18,14 @@ from ..types import Capability, Prediction, Sequence
 
 
 def validate_predictions(method: str, sequence: Sequence, predictions: Any,
-                         required: frozenset[Capability]) -> list[Prediction]:
+                         required: frozenset[Capability], every_frame: bool = False) -> list[Prediction]:
     """Return ``predictions`` as a list after checking it against ``sequence``.
 
     ``required`` are the capabilities the suite scores: e.g. a depth suite needs at least
     one frame with depth (an all-empty answer is a plugin bug, not a zero-coverage result).
+    ``every_frame`` (``Method.predicts_every_frame``): each frame with ground-truth depth needs a
+    depth, each labelled frame but the last masks, each pair a motion; a prediction's
+    ``info["missing"]`` names what was looked for.
     """
     where = f"model {method!r} on sequence {sequence.name!r}"
     if isinstance(predictions, Prediction) or not isinstance(predictions, SequenceABC):
@@ -64,6 +67,8 @@ def validate_predictions(method: str, sequence: Sequence, predictions: Any,
                 raise PluginError(f"{at}: flow has shape {f.shape}, expected {(h, w, 2)}")
             if not np.isfinite(f).all():
                 raise PluginError(f"{at}: flow contains NaN or inf")
+    if every_frame:
+        _check_every_frame(where, sequence, preds, required, names)
     if Capability.DEPTH in required and not any(p.depth is not None for p in preds):
         raise PluginError(f"{where}: the suite scores depth but no prediction has depth")
     if Capability.POSE in required and n > 1 and not any(p.cam1_from_cam0 is not None for p in preds[:-1]):
@@ -79,3 +84,20 @@ def _frame_names(sequence: Sequence) -> list[str]:
     if names is not None:
         return list(names)
     return [getattr(f, "name", str(i)) for i, f in enumerate(frames)]
+
+
+def _check_every_frame(where: str, sequence: Sequence, preds: list[Prediction], required: frozenset[Capability],
+                       names: list[str]) -> None:
+    n = len(preds)
+    for i, frame in enumerate(sequence.frames):   # one frame at a time (ground truth is decoded)
+        p = preds[i]
+        gaps = []
+        if Capability.DEPTH in required and frame.depth is not None and p.depth is None:
+            gaps.append("depth (the frame has ground-truth depth)")
+        if Capability.MASKS in required and frame.instance_mask is not None and p.masks is None and i < n - 1:
+            gaps.append("masks (the frame is labelled)")
+        if Capability.POSE in required and i < n - 1 and p.cam1_from_cam0 is None:
+            gaps.append("the motion to the next frame")
+        if gaps:
+            looked = f"; looked for {p.info['missing']}" if p.info.get("missing") else ""
+            raise PluginError(f"{where}, frame {i} ({names[i]}): no {' and no '.join(gaps)}{looked}")
