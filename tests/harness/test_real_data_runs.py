@@ -40,7 +40,7 @@ def test_kitti_depth_on_the_real_2015_frame_alone(tmp_path, capsys, kitti_raw_ti
                                                   partial_raw):
     root = _real_depth_root(tmp_path, kitti_raw_tiny, kitti_stereo_2015_sample, partial_raw=partial_raw)
     out = tmp_path / "out"
-    base = ["--suite", "kitti_depth", "--data-root", str(root), "--models", "const_depth,layout_prior",
+    base = ["--suite", "kitti_depth", "--data-root", str(root), "--models", "const_depth,layout_prior,opencv_sgbm",
             "--out", str(out)]
     rc, _, err = _run(base, capsys)
     assert rc == 2 and "no kitti_stereo_2012 dataset there" in err  # a missing test dataset stays an error
@@ -54,10 +54,16 @@ def test_kitti_depth_on_the_real_2015_frame_alone(tmp_path, capsys, kitti_raw_ti
     assert "calibration: monodepth's width-to-focal table (fx 721.5377 px for width 1242), baseline 0.54 m" in table
     assert "**Datasets not run**, so their columns are absent: KITTI 2012 (not run: --datasets kitti_stereo_2015)" in table
     assert "KITTI 2012 SI log RMSE" not in table
-    rows = {ln.split(" | ")[0][2:]: ln for ln in table.splitlines() if ln.startswith("| const_depth") or
-            ln.startswith("| layout_prior")}
-    for line in rows.values():
-        assert line.rstrip().endswith("| ok |") and " – |" not in line.split("|")[4]
+    head = next(ln for ln in table.splitlines() if ln.startswith("| method |")).split(" | ")
+    rows = {ln.split(" | ")[0][2:]: ln.split(" | ") for ln in table.splitlines()
+            if ln.startswith(("| const_depth", "| layout_prior", "| opencv_sgbm"))}
+    si, d1 = head.index("KITTI 2015 SI log RMSE"), head.index("KITTI 2015 D1-all (%)")
+    for cells in rows.values():
+        assert cells[-1].strip() == "ok |"
+    # the classical stereo row through the loader's monodepth calibration: the bounds of
+    # tests/baselines/test_opencv_sgbm.py on the same frame read directly
+    assert 0.075 <= float(rows["opencv_sgbm"][si]) <= 0.10 and 2.7 <= float(rows["opencv_sgbm"][d1]) <= 3.3
+    assert float(rows["layout_prior"][d1]) > 30 and float(rows["layout_prior"][si]) > float(rows["opencv_sgbm"][si])
     if partial_raw:
         assert "KITTI raw (kitti_raw): no camera poses (oxts/data or its calibration files absent)" in table
         assert "no frame timestamps (image_02/timestamps.txt absent)" in table
