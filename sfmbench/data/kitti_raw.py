@@ -261,6 +261,14 @@ class _DriveDepth:
             want = " or ".join(str(f) for _, f in choices[source])
             raise DatasetError(f"depth_source={source!r}: no {want}")
 
+    def has(self, index: int) -> bool:
+        """Whether frame ``index`` has a depth file (no file is read)."""
+        if self.folder is None:
+            return False
+        stem = f"{index:010d}"
+        suffixes = (".bin",) if self.kind == "velodyne_points" else (".png", ".npz")
+        return any((self.folder / f"{stem}{s}").is_file() for s in suffixes)
+
     def __call__(self, index: int, shape: tuple[int, int]) -> np.ndarray | None:
         if self.folder is None:
             return None
@@ -417,6 +425,7 @@ def _load_drive(
         "date": drive.date, "drive": drive.drive, "frame_indices": list(indices),
         "depth_source": depth_left.kind, "source": str(drive.folder), "has_poses": world_from_cam is not None,
         "calib_image_size": cam.image_size, "notes": tuple(notes),
+        "frames_with_depth": tuple(f"{i:010d}" for i in indices if depth_left.has(i)),
     }
     if split_indices is not None:
         meta["split_frame_indices"] = list(split_indices)

@@ -225,7 +225,8 @@ class StereoFormat:
             frames=LazyFrames([left_loader(s) for s in suffixes], names),
             right_frames=LazyFrames([right_loader(s) for s in suffixes], names),
             meta={"image_id": image_id, "source": str(base), "disparity": disparity, "flow": flow,
-                  "calibration": rig.source, "notes": notes},
+                  "calibration": rig.source, "notes": notes,
+                  "frames_with_depth": (names[0],) if disp_path.is_file() else ()},
         )
 
 

@@ -230,7 +230,7 @@ def _load_sequence(folder: Path, max_difference: float) -> Sequence:
     names = [Path(rgb[a][0]).stem for a, _ in pairs]
     meta = {"source": str(folder), "rgb_count": len(rgb), "depth_count": len(depth),
             "associated": len(pairs), "with_groundtruth": int(np.sum(gt_idx >= 0)),
-            "max_difference": max_difference}
+            "max_difference": max_difference, "frames_with_depth": tuple(names)}
     return Sequence(name=folder.name, intrinsics=K, frames=LazyFrames([make_loader(i) for i in range(len(pairs))], names),
                     dataset=NAME, meta=meta)
 

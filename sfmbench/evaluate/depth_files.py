@@ -7,8 +7,10 @@ Ground truth is either
   :mod:`sfmbench.evaluate.prediction_io`), frame key = path relative to the folder without
   suffix; or
 * a dataset root one of the loaders reads (``sfmbench.data``: kitti_raw, kitti_stereo_2015,
-  kitti_stereo_2012, tum_rgbd), frames with ground-truth depth only; frame key = the frame
-  name when names are unique across sequences, else ``<sequence>/<frame>``.
+  kitti_stereo_2012, tum_rgbd), frames with ground-truth depth only (the loaders'
+  ``Sequence.meta["frames_with_depth"]``: a KITTI stereo pair's ``_11`` frame has none, so the
+  folder ``sfmbench run`` exports scores without ``--subset``); frame key = the frame name when
+  names are unique across sequences, else ``<sequence>/<frame>``.
 
 ``gt_format="auto"`` takes the folder form when the folder holds depth files at any depth
 and no loader recognises it, else the first loader whose layout check passes.
@@ -53,7 +55,9 @@ class _Lazy(Sequence):
 
 
 def _dataset_frames(root: Path, fmt: str) -> dict[str, tuple[Any, int, str]]:
-    """Frame key -> (sequence, frame index, frame name) of a dataset root (nothing decoded)."""
+    """Frame key -> (sequence, frame index, frame name) of the frames of a dataset root that have
+    ground-truth depth (nothing decoded: the loaders' ``Sequence.meta["frames_with_depth"]``),
+    keyed over all frames as ``sfmbench run`` names its exports."""
     from ..data import load_dataset
 
     entries = []
@@ -61,7 +65,8 @@ def _dataset_frames(root: Path, fmt: str) -> dict[str, tuple[Any, int, str]]:
         names = seq.frames.names or [f"{i:06d}" for i in range(len(seq.frames))]
         entries += [(seq, i, name) for i, name in enumerate(names)]
     unique = len({n for _, _, n in entries}) == len(entries)
-    return {(n if unique else f"{seq.name}/{n}"): (seq, i, n) for seq, i, n in entries}
+    return {(n if unique else f"{seq.name}/{n}"): (seq, i, n) for seq, i, n in entries
+            if n in seq.meta.get("frames_with_depth", (n,))}
 
 
 def _dataset_depth(root: Path, fmt: str) -> dict[str, Callable[[], np.ndarray]]:

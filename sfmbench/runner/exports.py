@@ -125,8 +125,9 @@ def frame_keys(seqs: SequenceABC[Sequence]) -> dict[tuple[str, int], str]:
 def write_depth(directory: Path, gt_seq: Sequence, preds: SequenceABC[Prediction],
                 keys: dict[tuple[str, int], str]) -> int:
     """Write ``<directory>/<key>.npy`` for every frame with a depth estimate and ground-truth
-    depth (the frames the tables score), so ``sfmbench evaluate depth --gt ROOT --pred DIR
-    --subset`` scores exactly them again. Returns how many files were written."""
+    depth (the frames the tables score), so ``sfmbench evaluate depth --gt ROOT --pred DIR``
+    scores exactly them again (with ``--subset`` where the method gave no depth for some of
+    them). Returns how many files were written."""
     count = 0
     for i, p in enumerate(preds):
         if p.depth is None or gt_seq.frames[i].depth is None:

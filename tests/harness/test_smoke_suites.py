@@ -100,8 +100,9 @@ def test_exported_depth_is_scored_identically_by_sfmbench_evaluate_depth(model, 
             return [r.value for r in run.records if r.dataset == fmt and r.metric == metric]
 
         pred_dir = tmp_path / "kitti_depth" / "predictions" / model / ref.fmt
+        # the exported folder scores as it is: the _11 frames (no ground truth) are not expected
         evaluation, _ = evaluate_depth_folders(run.sources[ref.fmt].root, pred_dir, depth_protocol(suite, spec),
-                                               gt_format=ref.fmt, subset=True)
+                                               gt_format=ref.fmt)
         assert evaluation.n_images == len(ours("si_log_rmse")) > 0
         assert np.isclose(evaluation.summary["si_log"], np.mean(ours("si_log_rmse")), rtol=1e-9)
         assert evaluation.n_valid_pixels == sum(ours("n_valid_px"))
@@ -112,10 +113,10 @@ def test_exported_depth_is_scored_identically_by_sfmbench_evaluate_depth(model, 
         assert np.isclose(evaluation.extra["d1_all"], table_d1, rtol=1e-12)
         capsys.readouterr()
         assert main(["evaluate", "depth", "--gt", str(run.sources[ref.fmt].root), "--pred", str(pred_dir),
-                     "--protocol", "none", "--subset", "--json"]) == 0
+                     "--protocol", "none", "--json"]) == 0
         out = json.loads(capsys.readouterr().out)
         assert np.isclose(out["d1_all"], table_d1, rtol=1e-12)
         # a protocol that median-scales the prediction has no metric disparity: no D1
         assert main(["evaluate", "depth", "--gt", str(run.sources[ref.fmt].root), "--pred", str(pred_dir),
-                     "--protocol", "kitti", "--subset", "--json"]) == 0
+                     "--protocol", "kitti", "--json"]) == 0
         assert "d1_all" not in json.loads(capsys.readouterr().out)
