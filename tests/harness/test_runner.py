@@ -157,9 +157,10 @@ def test_presets_are_plain_data_with_unique_rows(name):
     suite = SUITES[name]
     labels = [m.label for m in suite.methods]
     assert len(labels) == len(set(labels))
-    for key in suite.paper:
-        assert key[0] in {m.paper_key for m in suite.methods}
-        assert key[1] in {ref.label for ref in suite.test}
+    for key in suite.paper:   # every paper number has its row (a method's, or a paper row) and its column
+        assert key[0] in {m.paper_key for m in suite.methods} | set(suite.paper_rows)
+        assert key[1] in {ref.label for ref in suite.test} | set(suite.paper_sequences)
+        assert key[2] in {c.metric for c in suite.columns}
 
 
 def test_a_shipped_checkpoint_is_named_in_the_header_and_retrain_drops_it(depth_data, tmp_path):
