@@ -20,7 +20,8 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 #: any test module is imported: ``import sfmbench_test_data_fixtures as fx``.
 TEST_HELPERS = {"sfmbench_test_data_fixtures": REPO_ROOT / "tests" / "data" / "fixtures.py",
                 "sfmbench_test_pose_checks": REPO_ROOT / "tests" / "baselines" / "pose_checks.py",
-                "sfmbench_test_sfmnet": REPO_ROOT / "tests" / "models" / "sfmnet_helpers.py"}
+                "sfmbench_test_sfmnet": REPO_ROOT / "tests" / "models" / "sfmnet_helpers.py",
+                "sfmbench_test_catalogue": REPO_ROOT / "tests" / "reliability" / "catalogue.py"}
 
 
 def _register_test_helpers() -> None:

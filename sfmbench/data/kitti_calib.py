@@ -27,7 +27,7 @@ def read_calib_file(path: str | Path) -> CalibDict:
     """Parse a KITTI ``key: values`` calibration file.
 
     Returns key -> float64 1-D array for numeric lines, key -> str for others (``calib_time``).
-    Lines without a colon and blank lines are ignored.
+    Lines without a colon and blank lines are ignored; a key given twice is refused at its line.
     """
     path = Path(path)
     if not path.is_file():
@@ -37,13 +37,15 @@ def read_calib_file(path: str | Path) -> CalibDict:
     except OSError as exc:
         raise DatasetError(f"{path}: cannot read calibration file ({exc})") from exc
     out: CalibDict = {}
-    for line in text.splitlines():
+    for no, line in enumerate(text.splitlines(), start=1):
         if ":" not in line:
             continue
         key, _, rest = line.partition(":")
         key = key.strip()
         if not key:
             continue
+        if key in out:  # which of the two would be meant cannot be known
+            raise DatasetError(f"{path}:{no}: key {key!r} appears a second time")
         try:
             out[key] = np.array([float(v) for v in rest.split()], dtype=np.float64)
         except ValueError:
