@@ -178,11 +178,18 @@ class LazyFrames(SequenceABC):
     """A read-only list of frames loaded on access (a KITTI drive does not fit in memory).
 
     ``loaders[i]()`` returns frame ``i``; nothing is cached, so memory stays flat.
+    ``files[i]`` (optional) maps a role (``sfmbench.data.preflight.Role`` values: ``"image"``,
+    ``"depth_png16"``, ...) to the file frame ``i`` reads for it, so that the files can be
+    checked before anything is decoded (``sfmbench.data.preflight``).
     """
 
-    def __init__(self, loaders: SequenceABC[Callable[[], Frame]], names: SequenceABC[str] | None = None):
+    def __init__(self, loaders: SequenceABC[Callable[[], Frame]], names: SequenceABC[str] | None = None,
+                 files: SequenceABC[Mapping[str, Any]] | None = None):
         self._loaders = list(loaders)
         self._names = list(names) if names is not None else None
+        self._files = [dict(f) for f in files] if files is not None else None
+        if self._files is not None and len(self._files) != len(self._loaders):
+            raise ValueError(f"LazyFrames: {len(self._files)} file maps for {len(self._loaders)} frames")
 
     def __len__(self) -> int:
         return len(self._loaders)
@@ -191,7 +198,8 @@ class LazyFrames(SequenceABC):
         if isinstance(index, slice):
             idx = range(*index.indices(len(self)))
             names = [self._names[i] for i in idx] if self._names is not None else None
-            return LazyFrames([self._loaders[i] for i in idx], names)
+            files = [self._files[i] for i in idx] if self._files is not None else None
+            return LazyFrames([self._loaders[i] for i in idx], names, files)
         return self._loaders[index]()
 
     def __iter__(self) -> Iterator[Frame]:
@@ -202,6 +210,11 @@ class LazyFrames(SequenceABC):
     def names(self) -> list[str] | None:
         """Frame names without loading images, where the loader knows them."""
         return list(self._names) if self._names is not None else None
+
+    @property
+    def files(self) -> list[dict[str, Any]] | None:
+        """Per frame, role -> file path, where the loader gave them (nothing is read)."""
+        return [dict(f) for f in self._files] if self._files is not None else None
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,11 +1,14 @@
 """Dataset loaders for the official on-disk layouts (KITTI raw / stereo 2012 / stereo 2015 /
 odometry, TUM RGB-D, FBMS/BMS MoSeg).
 
-    from sfmbench.data import FORMATS, load_dataset, check_dataset, CheckReport
+    from sfmbench.data import FORMATS, load_dataset, check_dataset, preflight, CheckReport
 
 Each format module has ``NAME``, ``EXPECTED_LAYOUT`` (a text tree), ``check(root) ->
-list[str]`` (problems, empty = OK) and ``load(root, split=None, **options) ->
-list[Sequence]`` (frames are :class:`~sfmbench.types.LazyFrames`, read on access).
+list[str]`` (problems, empty = OK: the layout and the index files, text only) and
+``load(root, split=None, **options) -> list[Sequence]`` (frames are
+:class:`~sfmbench.types.LazyFrames`, read on access, with each frame's files by role).
+:func:`preflight` adds the checks of every frame's files from their headers
+(:mod:`sfmbench.data.preflight`): what a run must know before it computes.
 The scene generator (``sfmbench.data.synth``) is not imported here.
 """
 from __future__ import annotations
@@ -20,6 +23,7 @@ from typing import Any
 from ..errors import DatasetError
 from ..types import Sequence
 from . import kitti_odometry, kitti_raw, kitti_stereo, moseg, tum_rgbd
+from . import preflight as _preflight
 
 FORMATS: dict[str, ModuleType | Any] = {
     "kitti_raw": kitti_raw,
@@ -31,7 +35,7 @@ FORMATS: dict[str, ModuleType | Any] = {
 }
 
 __all__ = ["FORMATS", "CheckReport", "check_dataset", "check_options", "dataset_notes", "load_dataset", "loader_options",
-           "format_module"]
+           "format_module", "preflight", "preflight_sequences"]
 
 
 def format_module(fmt: str):
@@ -104,9 +108,40 @@ def check_options(fmt: str, options: dict[str, Any]) -> None:
             raise DatasetError(f"{fmt}: no loader option {name!r}{hint} (its options: {', '.join(known) or 'none'})")
 
 
-def check_dataset(fmt: str, root: str | Path, **options: Any) -> CheckReport:
-    """Check the layout under ``root``, then load it (with the loader ``options``) and decode the
-    first frame of each sequence."""
+def preflight_sequences(sequences: list[Sequence]) -> list[str]:
+    """The pre-flight problems of loaded sequences (:mod:`sfmbench.data.preflight`: every
+    frame's files from their headers, then the format's own ``preflight_sequence``), in order."""
+    problems: list[str] = []
+    for seq in sequences:
+        problems += _preflight.sequence_problems(seq)
+        extra = getattr(FORMATS.get(seq.dataset), "preflight_sequence", None)
+        if extra is not None:
+            problems += extra(seq)
+    return problems
+
+
+def preflight(fmt: str, root: str | Path, *, split: str | Path | None = None, **options: Any) -> list[str]:
+    """Every problem a run on ``root`` would meet before it computes, without decoding a frame:
+    the layout and index files (the format's ``check``), then every frame's files from their
+    headers (:func:`preflight_sequences`). Empty = fine."""
+    module = format_module(fmt)
+    root = Path(root)
+    check_options(fmt, options)
+    check_params = inspect.signature(module.check).parameters
+    problems = list(module.check(root, **{k: v for k, v in options.items() if k in check_params}))
+    if problems:
+        return problems
+    try:
+        sequences = module.load(root, split=split, **options)
+    except DatasetError as exc:
+        return [str(exc)]
+    return preflight_sequences(sequences)
+
+
+def check_dataset(fmt: str, root: str | Path, *, headers: bool = True, **options: Any) -> CheckReport:
+    """Check the layout under ``root``, load it (with the loader ``options``), check every
+    frame's files from their headers (:func:`preflight_sequences`; ``headers=False`` skips this,
+    to recognise a layout) and decode the first frame of each sequence."""
     module = format_module(fmt)
     root = Path(root)
     check_options(fmt, options)
@@ -124,6 +159,10 @@ def check_dataset(fmt: str, root: str | Path, **options: Any) -> CheckReport:
     n_frames = 0
     for i, seq in enumerate(sequences):
         n_frames += len(seq)
+        found = preflight_sequences([seq]) if headers else []
+        problems += found
+        if found:  # the first frame's decode would report the same files again
+            continue
         try:
             first = seq.frames[0]
         except DatasetError as exc:

@@ -32,6 +32,7 @@ from ..types import Frame, Intrinsics, LazyFrames, Sequence
 from . import layouts
 from .kitti_calib import camera_translation, read_projection_calib
 from .kitti_format import read_kitti_poses, read_kitti_times
+from .preflight import Role
 
 NAME = "kitti_odometry"
 EXPECTED_LAYOUT = layouts.KITTI_ODOMETRY
@@ -167,7 +168,7 @@ def _load_sequence(root: Path, folder: Path, camera: int | str) -> Sequence:
     meta = {"camera": camera, "source": str(folder), "has_poses": poses is not None,
             "cam_from_cam0": cam_from_cam0(P), "velo_to_cam0": calib.Tr, "notes": tuple(notes)}
     return Sequence(name=folder.name, intrinsics=K, frames=LazyFrames([make_loader(i) for i in range(len(images))],
-                    [p.stem for p in images]), dataset=NAME, meta=meta)
+                    [p.stem for p in images], [{Role.IMAGE: p} for p in images]), dataset=NAME, meta=meta)
 
 
 def load(root: str | Path, split: str | Path | None = None, *, camera: int | str = AUTO_CAMERA) -> list[Sequence]:

@@ -57,6 +57,7 @@ from . import layouts
 from .kitti_calib import camera_translation, read_cam_to_cam, read_velo_to_cam
 from .kitti_flow import read_disparity_png
 from .kitti_velodyne import project_velodyne, read_velodyne_bin
+from .preflight import Role
 
 NAME = "kitti_raw"
 EXPECTED_LAYOUT = layouts.KITTI_RAW
@@ -269,6 +270,19 @@ class _DriveDepth:
         suffixes = (".bin",) if self.kind == "velodyne_points" else (".png", ".npz")
         return any((self.folder / f"{stem}{s}").is_file() for s in suffixes)
 
+    def file(self, index: int) -> tuple[Role, Path] | None:
+        """(role, path) of frame ``index``'s depth file where it has one (no file is read)."""
+        if self.folder is None:
+            return None
+        stem = f"{index:010d}"
+        if self.kind == "velodyne_points":
+            path = self.folder / f"{stem}.bin"
+            return (Role.VELODYNE_BIN, path) if path.is_file() else None
+        png, npz = self.folder / f"{stem}.png", self.folder / f"{stem}.npz"
+        if png.is_file():
+            return Role.DEPTH_PNG16, png
+        return (Role.DEPTH_NPZ, npz) if npz.is_file() else None
+
     def __call__(self, index: int, shape: tuple[int, int]) -> np.ndarray | None:
         if self.folder is None:
             return None
@@ -409,10 +423,17 @@ def _load_drive(
                          meta={"frame_index": index, "side": sides.get(index), "path": str(path)})
         return load
 
+    def files(paths: dict[int, Path], depth_fn: _DriveDepth | None) -> list[dict[Role, Path]]:
+        out = []
+        for i in indices:
+            depth_file = depth_fn.file(i) if depth_fn is not None else None
+            out.append({Role.IMAGE: paths[i], **(dict([depth_file]) if depth_file else {})})
+        return out
+
     names = [f"{i:010d}" for i in indices]
-    frames = LazyFrames([make_loader(left[i], i, depth_left, False) for i in indices], names)
-    right_frames = (LazyFrames([make_loader(right[i], i, depth_right, True) for i in indices], names)
-                    if has_right else None)
+    frames = LazyFrames([make_loader(left[i], i, depth_left, False) for i in indices], names, files(left, depth_left))
+    right_frames = (LazyFrames([make_loader(right[i], i, depth_right, True) for i in indices], names,
+                               files(right, depth_right)) if has_right else None)
     baseline = cam.baseline_m
     notes = []
     if world_from_cam is None:

@@ -44,6 +44,7 @@ from ..types import Frame, Intrinsics, LazyFrames, Sequence
 from . import layouts
 from .kitti_calib import StereoRig, monodepth_rig, read_cam_to_cam, read_projection_calib, read_rig_file, stereo_baseline
 from .kitti_flow import disparity_to_depth, read_disparity_png, read_flow_png
+from .preflight import Role
 
 IMAGE_RE = re.compile(r"^(\d{6})_(10|11)\.png$")
 FRAME_SUFFIXES = ("10", "11")
@@ -219,11 +220,16 @@ class StereoFormat:
             return load
 
         names = [f"{image_id}_{s}" for s in suffixes]
+        left_files = [{Role.IMAGE: base / self.left / f"{image_id}_{s}.png"} for s in suffixes]
+        right_files = [{Role.IMAGE: base / self.right / f"{image_id}_{s}.png"} for s in suffixes]
+        for role, path in ((Role.DISPARITY_PNG16, disp_path), (Role.FLOW_PNG16, flow_path), (Role.LABEL, obj_path)):
+            if path is not None and path.is_file():
+                left_files[0][role] = path
         notes = () if str(calibration) == CALIBRATION_FILES else (f"calibration: {rig.source}",)
         return Sequence(
             name=image_id, intrinsics=K, dataset=self.NAME, baseline_m=baseline,
-            frames=LazyFrames([left_loader(s) for s in suffixes], names),
-            right_frames=LazyFrames([right_loader(s) for s in suffixes], names),
+            frames=LazyFrames([left_loader(s) for s in suffixes], names, left_files),
+            right_frames=LazyFrames([right_loader(s) for s in suffixes], names, right_files),
             meta={"image_id": image_id, "source": str(base), "disparity": disparity, "flow": flow,
                   "calibration": rig.source, "notes": notes,
                   "frames_with_depth": (names[0],) if disp_path.is_file() else ()},

@@ -25,6 +25,7 @@ from ..errors import DatasetError
 from ..types import Frame, Intrinsics, LazyFrames, Sequence
 from . import layouts
 from .kitti_flow import read_u16_png
+from .preflight import Role
 from .tum_format import read_tum_trajectory
 
 NAME = "tum_rgbd"
@@ -228,10 +229,11 @@ def _load_sequence(folder: Path, max_difference: float) -> Sequence:
         return load
 
     names = [Path(rgb[a][0]).stem for a, _ in pairs]
+    files = [{Role.IMAGE: folder / rgb[a][0], Role.DEPTH_PNG16: folder / depth[b][0]} for a, b in pairs]
     meta = {"source": str(folder), "rgb_count": len(rgb), "depth_count": len(depth),
             "associated": len(pairs), "with_groundtruth": int(np.sum(gt_idx >= 0)),
             "max_difference": max_difference, "frames_with_depth": tuple(names)}
-    return Sequence(name=folder.name, intrinsics=K, frames=LazyFrames([make_loader(i) for i in range(len(pairs))], names),
+    return Sequence(name=folder.name, intrinsics=K, frames=LazyFrames([make_loader(i) for i in range(len(pairs))], names, files),
                     dataset=NAME, meta=meta)
 
 

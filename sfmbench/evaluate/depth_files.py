@@ -121,7 +121,7 @@ def _detect(root: Path) -> str:
 
     for fmt in DEPTH_DATASET_FORMATS:
         try:
-            if check_dataset(fmt, root).ok:
+            if check_dataset(fmt, root, headers=False).ok:
                 return fmt
         except Exception:  # a loader that chokes on a foreign layout simply does not match
             continue

@@ -137,7 +137,7 @@ def _from_data_root(fmt: str, root: Path, options: dict[str, Any]) -> DataSource
     from sfmbench.data import check_dataset
 
     try:
-        report = check_dataset(fmt, root, **options)
+        report = check_dataset(fmt, root, headers=False, **options)
     except DatasetError:
         return None
     return DataSource(fmt, root, SOURCE_REAL, "--data-root") if report.ok else None
@@ -283,6 +283,24 @@ def load_sequences(source: DataSource, *, split: str | None = None, names: Seque
     if not seqs:
         raise DatasetError(f"{source.fmt} at {source.root}: no sequences to score")
     return seqs
+
+
+def preflight_test_sets(test_sets: Mapping[str, SequenceABC[Sequence]], sources: Mapping[str, DataSource]) -> None:
+    """The pre-flight check of a suite's test data, before any row runs
+    (:func:`sfmbench.data.preflight_sequences`: every scored frame's files from their headers,
+    nothing decoded): a DatasetError listing every file with a problem, so that a run fails in
+    seconds instead of after computing. Sequences given in code (no files) pass."""
+    from sfmbench.data import preflight_sequences
+    from sfmbench.data.preflight import listing
+
+    for fmt, seqs in test_sets.items():
+        problems = preflight_sequences(list(seqs))
+        if problems:
+            src = sources.get(fmt)
+            where = f" at {src.root}" if src is not None and src.kind != SOURCE_GIVEN else ""
+            raise DatasetError(f"{fmt}{where}: {len(problems)} problem(s) in the test data, found before "
+                               f"computing anything (`sfmbench data check ROOT --format {fmt}` lists them all):\n"
+                               + listing(problems))
 
 
 def truncate(seq: Sequence, n: int) -> Sequence:

@@ -208,6 +208,7 @@ class Runner:
                     self.sources[ref.fmt], split=ref.split, names=ref.sequences,
                     max_sequences=self.profile.max_test_sequences, max_frames=self.profile.max_frames,
                     options=self.options[ref.fmt], chosen=self.sequences)
+        D.preflight_test_sets(self.test_sets, self.sources)  # bad files refused before any row computes
         self.timings["data_s"] = time.perf_counter() - t0
 
     def _resolve(self, formats: SequenceABC[str]) -> None:

@@ -49,8 +49,10 @@ def test_truncated_png(tmp_path):
         seq.frames[1]
     assert str(path) in str(info.value)
     assert "expected a complete PNG" in str(info.value)
-    report = check_dataset("kitti_raw", tmp_path)  # the check decodes only the first frame
-    assert report.ok
+    report = check_dataset("kitti_raw", tmp_path)  # every frame's header and end are checked, nothing decoded
+    assert not report.ok
+    assert [p for p in report.problems if p.startswith(f"{path}: truncated PNG: no IEND chunk")], report.problems
+    assert check_dataset("kitti_raw", tmp_path, headers=False).ok  # the layout alone is fine
 
 
 def test_truncated_depth_png(tmp_path):
@@ -60,7 +62,8 @@ def test_truncated_depth_png(tmp_path):
     path.write_bytes(path.read_bytes()[:60])
     report = check_dataset("kitti_raw", tmp_path)
     assert not report.ok and len(report.problems) == 1
-    assert str(path) in report.problems[0] and "cannot decode" in report.problems[0]
+    assert report.problems[0].startswith(f"{path}: truncated PNG")
+    assert check_dataset("kitti_raw", tmp_path, headers=False).problems[0].startswith(f"{path}: cannot decode")
 
 
 def test_calib_without_P_rect_02(tmp_path):
