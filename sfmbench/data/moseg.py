@@ -33,9 +33,13 @@ and ``GroundTruth/<seq>Def.dat``, the definition file the official evaluation
 "Scale of region k" is the value that marks region k in the marked frames: the grey level
 of a ``.pgm``, or ``R * 65536 + G * 256 + B`` of a ``.ppm``. Frame numbers are 0-based
 indices into the sequence (the "Input file name" stem, when it names a frame, wins).
-Labelled frames get ``instance_mask`` = region index (region 0 is the background); pixels
-whose value is not in the .dat map to region 0, as the official evaluation does (its
-colour -> region table is zero-filled). Unlabelled frames have ``instance_mask=None``.
+Labelled frames get ``instance_mask`` = region index (region 0 is the background). A marked
+value the .dat does not define is an error naming the file, the value (and its colour) and its
+pixel count (option ``unknown_values="error"``, the default); ``unknown_values="background"``
+maps them to region 0 as the official evaluation does (its colour -> region table is
+zero-filled), said in ``meta["notes"]``. Unlabelled frames have ``instance_mask=None``.
+File names in the .dat and the .bmf are relative to their folder: an absolute path or one
+with ``..`` (outside the dataset) is refused at its line.
 Intrinsics are unknown: the paper's defaults ``Intrinsics.from_normalized(width=W, height=H)``.
 """
 from __future__ import annotations
@@ -50,6 +54,7 @@ import numpy as np
 from ..errors import DatasetError
 from ..types import Frame, Intrinsics, LazyFrames, Sequence
 from . import layouts
+from .preflight import Role, file_problem
 
 NAME = "moseg"
 EXPECTED_LAYOUT = layouts.MOSEG
@@ -59,6 +64,9 @@ DEF_SUFFIX = "Def.dat"
 FRAME_SUFFIXES = (".jpg", ".jpeg", ".png", ".ppm", ".pgm", ".bmp")
 BMF_SUFFIX = ".bmf"
 RGB_WEIGHTS = (65536, 256, 1)     # colour value of a .ppm pixel: R * 65536 + G * 256 + B
+UNKNOWN_ERROR, UNKNOWN_BACKGROUND = "error", "background"
+UNKNOWN_VALUES = (UNKNOWN_ERROR, UNKNOWN_BACKGROUND)
+MAX_LISTED_VALUES = 5
 
 
 @dataclass(frozen=True)
@@ -66,6 +74,7 @@ class LabelledFrame:
     frame_number: int        # 0-based, as in the .dat
     file_name: str           # marked frame, relative to GroundTruth/
     input_name: str | None   # the original frame's file name
+    line: int = 0            # the .dat line of file_name
 
 
 @dataclass(frozen=True)
@@ -157,17 +166,19 @@ def parse_definition(path: str | Path) -> Definition:
         if not 0 <= number < max(total, 1):
             raise DatasetError(f"{path}: frame number {number} outside 0..{total - 1}")
         lines.label("File name")
-        _, file_name = lines.next("a marked-frame file name")
+        name_line, file_name = lines.next("a marked-frame file name")
+        outside_problem(path, name_line, file_name, raise_as=DatasetError)
         input_name = None
         if (lines.peek() or "").lower().startswith("input file name"):
             lines.label("Input file name")
             _, input_name = lines.next("an input file name")
-        labelled.append(LabelledFrame(number, file_name, input_name))
+        labelled.append(LabelledFrame(number, file_name, input_name, name_line))
     return Definition(path, tuple(values), penalty, total, tuple(labelled))
 
 
-def read_marked_frame(path: str | Path) -> np.ndarray:
-    """A marked frame -> HxW int64 values: grey level (.pgm / grey PNG) or R*65536+G*256+B (colour)."""
+def read_marked_values(path: str | Path) -> tuple[np.ndarray, bool]:
+    """A marked frame -> (HxW int64 values, grey): the grey level (.pgm / grey PNG, grey True)
+    or R*65536+G*256+B (colour, grey False)."""
     from PIL import Image
 
     path = Path(path)
@@ -177,20 +188,67 @@ def read_marked_frame(path: str | Path) -> np.ndarray:
         with Image.open(path) as img:
             img.load()
             if img.mode in ("L", "I", "I;16", "I;16B", "1"):
-                return np.asarray(img).astype(np.int64)
+                return np.asarray(img).astype(np.int64), True
             arr = np.asarray(img.convert("RGB")).astype(np.int64)
     except Exception as exc:
         raise DatasetError(f"{path}: cannot decode marked frame ({exc}); expected a complete PGM/PPM/PNG") from exc
-    return arr[:, :, 0] * RGB_WEIGHTS[0] + arr[:, :, 1] * RGB_WEIGHTS[1] + arr[:, :, 2] * RGB_WEIGHTS[2]
+    return arr[:, :, 0] * RGB_WEIGHTS[0] + arr[:, :, 1] * RGB_WEIGHTS[1] + arr[:, :, 2] * RGB_WEIGHTS[2], False
+
+
+def read_marked_frame(path: str | Path) -> np.ndarray:
+    """A marked frame -> HxW int64 values: grey level (.pgm / grey PNG) or R*65536+G*256+B (colour)."""
+    return read_marked_values(path)[0]
+
+
+def outside_problem(index: Path, line: int, name: str, raise_as: type[DatasetError] | None = None) -> str | None:
+    """The problem with a file name an index file (``index``, at ``line``) gives relative to its
+    folder: an absolute path or one with ``..`` points outside the dataset. Raised as
+    ``raise_as`` when given, else returned (None = fine)."""
+    p = Path(name)
+    if not (p.is_absolute() or ".." in p.parts):
+        return None
+    problem = (f"{index}:{line}: {name!r} is outside the dataset folder (an absolute path or '..'); "
+               "expected a file name relative to the folder of this file")
+    if raise_as is not None:
+        raise raise_as(problem)
+    return problem
 
 
 def values_to_regions(values: np.ndarray, region_values: tuple[int, ...]) -> np.ndarray:
-    """HxW marked values -> HxW int32 region index; values not in ``region_values`` -> 0 (background)."""
+    """HxW marked values -> HxW int32 region index; values not in ``region_values`` -> 0
+    (background, as MoSegEval; :func:`unknown_values` finds them first)."""
     values = np.asarray(values)
     out = np.zeros(values.shape, dtype=np.int32)
     for k, v in enumerate(region_values):
         out[values == v] = k
     return out
+
+
+def unknown_values(values: np.ndarray, region_values: tuple[int, ...]) -> dict[int, int]:
+    """HxW marked values -> {value not in ``region_values``: its pixel count}, most pixels first."""
+    found, counts = np.unique(np.asarray(values), return_counts=True)
+    out = {int(v): int(c) for v, c in zip(found, counts) if int(v) not in set(region_values)}
+    return dict(sorted(out.items(), key=lambda vc: (-vc[1], vc[0])))
+
+
+def _value_text(value: int, grey: bool) -> str:
+    if grey:
+        return f"grey {value}"
+    r, g, b = value // RGB_WEIGHTS[0], value // RGB_WEIGHTS[1] % 256, value % 256
+    return f"{value} (RGB {r}, {g}, {b})"
+
+
+def unknown_values_problem(path: Path, values: np.ndarray, definition: Definition, grey: bool) -> str | None:
+    """The error text for the marked values of ``path`` the .dat does not define (None = none)."""
+    unknown = unknown_values(values, definition.region_values)
+    if not unknown:
+        return None
+    listed = ", ".join(f"{_value_text(v, grey)}: {c} px" for v, c in list(unknown.items())[:MAX_LISTED_VALUES])
+    more = f" and {len(unknown) - MAX_LISTED_VALUES} more values" if len(unknown) > MAX_LISTED_VALUES else ""
+    return (f"{path}: {sum(unknown.values())} of {values.size} pixels have values that {definition.path.name} does "
+            f"not define ({listed}{more}; it defines {list(definition.region_values)}); expected only the "
+            f"regions' values (load with unknown_values='{UNKNOWN_BACKGROUND}' to count them as background, as "
+            f"MoSegEval does; sfmbench run: --data-option moseg.unknown_values={UNKNOWN_BACKGROUND})")
 
 
 def _natural_key(path: Path) -> list:
@@ -201,13 +259,16 @@ def frame_paths(folder: Path) -> list[Path]:
     """The sequence's frames: the ``.bmf`` list when present, else image files in natural order."""
     bmf = folder / f"{folder.name}{BMF_SUFFIX}"
     if bmf.is_file():
-        tokens = bmf.read_text(encoding="utf-8").split()
-        if len(tokens) < 2 or not tokens[0].isdigit():
+        tokens = [(no, t) for no, line in enumerate(bmf.read_text(encoding="utf-8").splitlines(), start=1)
+                  for t in line.split()]
+        if len(tokens) < 2 or not tokens[0][1].isdigit():
             raise DatasetError(f"{bmf}: expected '<number of frames> <views>' then one file name a line")
         names = tokens[2:]
-        if len(names) != int(tokens[0]):
-            raise DatasetError(f"{bmf}: header says {tokens[0]} frames, lists {len(names)}")
-        return [folder / n for n in names]
+        if len(names) != int(tokens[0][1]):
+            raise DatasetError(f"{bmf}: header says {tokens[0][1]} frames, lists {len(names)}")
+        for no, name in names:
+            outside_problem(bmf, no, name, raise_as=DatasetError)
+        return [folder / n for _, n in names]
     return sorted((p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in FRAME_SUFFIXES), key=_natural_key)
 
 
@@ -273,7 +334,7 @@ def check(root: str | Path) -> list[str]:
                                           _sequence_problems)
 
 
-def _load_sequence(folder: Path) -> Sequence:
+def _load_sequence(folder: Path, unknown: str) -> Sequence:
     dat = definition_path(folder)
     assert dat is not None
     definition = parse_definition(dat)
@@ -290,24 +351,66 @@ def _load_sequence(folder: Path) -> Sequence:
             image = layouts.read_frame_image(path, width, height)
             mask = None
             if label_path is not None:
-                values = read_marked_frame(label_path)
-                if values.shape != image.shape[:2]:
-                    raise DatasetError(f"{label_path}: marked frame is {values.shape[1]}x{values.shape[0]}, "
-                                       f"frame {path.name} is {image.shape[1]}x{image.shape[0]}")
-                mask = values_to_regions(values, definition.region_values)
+                mask = read_regions(label_path, definition, (height, width), unknown, path.name)
             return Frame(image=image, name=path.stem, instance_mask=mask,
                          meta={"frame_index": i, "labelled": label_path is not None, "path": str(path)})
         return load
 
+    files = [{Role.IMAGE: p, **({Role.MARKED: labels[i]} if i in labels else {})} for i, p in enumerate(frames)]
+    notes = (f"marked values not in the .dat counted as background (unknown_values='{UNKNOWN_BACKGROUND}', as "
+             "MoSegEval)",) if unknown == UNKNOWN_BACKGROUND else ()
     meta = {"source": str(folder), "definition": str(dat), "region_values": list(definition.region_values),
             "num_regions": len(definition.region_values), "labelled_frames": sorted(labels),
-            "total_frames_in_dat": definition.total_frames}
+            "total_frames_in_dat": definition.total_frames, "unknown_values": unknown, "notes": notes,
+            "marked_files": {int(i): str(p) for i, p in labels.items()}}
     return Sequence(name=folder.name, intrinsics=K, frames=LazyFrames([make_loader(i) for i in range(len(frames))],
-                    [p.stem for p in frames]), dataset=NAME, meta=meta)
+                    [p.stem for p in frames], files), dataset=NAME, meta=meta)
 
 
-def load(root: str | Path, split: str | Path | None = None) -> list[Sequence]:
-    """Load every sequence under ``root`` (or those a split names: file of names or comma list)."""
+def read_regions(path: Path, definition: Definition, shape: tuple[int, int], unknown: str = UNKNOWN_ERROR,
+                 frame: str | None = None) -> np.ndarray:
+    """A marked frame -> HxW int32 region indices, checked to be ``shape`` (H, W) and, with
+    ``unknown="error"``, to hold only values the .dat defines (DatasetError naming the file,
+    the values and their pixel counts)."""
+    values, grey = read_marked_values(path)
+    if values.shape != tuple(shape):
+        raise DatasetError(f"{path}: marked frame is {values.shape[1]}x{values.shape[0]}, "
+                           f"{f'frame {frame} is' if frame else 'the frames are'} {shape[1]}x{shape[0]}")
+    if unknown == UNKNOWN_ERROR:
+        problem = unknown_values_problem(path, values, definition, grey)
+        if problem:
+            raise DatasetError(problem)
+    return values_to_regions(values, definition.region_values)
+
+
+def preflight_sequence(seq: Sequence) -> list[str]:
+    """The pre-flight check MoSeg adds (``sfmbench.data.preflight``): every marked frame decoded
+    (they are few, and they are the ground truth) and its values checked against the .dat."""
+    if seq.meta.get("unknown_values", UNKNOWN_ERROR) != UNKNOWN_ERROR:
+        return []
+    definition = parse_definition(seq.meta["definition"])
+    shape = (int(seq.intrinsics.height), int(seq.intrinsics.width))
+    n = len(seq.frames)
+    problems = []
+    for i, path in sorted(seq.meta.get("marked_files", {}).items()):
+        if i >= n or file_problem(Role.MARKED, path, shape[1], shape[0]):  # beyond a truncated sequence,
+            continue                                                         # or reported from its header
+        try:
+            read_regions(Path(path), definition, shape)
+        except DatasetError as exc:
+            problems.append(str(exc))
+    return problems
+
+
+def _check_unknown(unknown: str) -> None:
+    if unknown not in UNKNOWN_VALUES:
+        raise DatasetError(f"{NAME}: unknown_values must be one of {', '.join(UNKNOWN_VALUES)}, got {unknown!r}")
+
+
+def load(root: str | Path, split: str | Path | None = None, *, unknown_values: str = UNKNOWN_ERROR) -> list[Sequence]:
+    """Load every sequence under ``root`` (or those a split names: file of names or comma list);
+    ``unknown_values``: ``"error"`` (default) or ``"background"`` (see the module docstring)."""
+    _check_unknown(unknown_values)
     root = Path(root)
     folders = find_sequences(root)
     folders = layouts.select_sequences(folders, split, root=root)
@@ -315,4 +418,4 @@ def load(root: str | Path, split: str | Path | None = None) -> list[Sequence]:
     for folder in folders:
         problems += _sequence_problems(folder)
     layouts.raise_if_problems(NAME, root, problems, EXPECTED_LAYOUT)
-    return [_load_sequence(f) for f in folders]
+    return [_load_sequence(f, unknown_values) for f in folders]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sfmbench.data import load_dataset
-from sfmbench.data.moseg import parse_definition, values_to_regions
+from sfmbench.data.moseg import parse_definition, unknown_values, values_to_regions
 from sfmbench.errors import DatasetError
 
 import sfmbench_test_data_fixtures as fx  # registered by tests/conftest.py
@@ -69,8 +69,11 @@ def test_parse_definition_errors_name_the_line(tmp_path):
         parse_definition(path)
 
 
-def test_values_not_in_the_dat_are_background():
-    values = np.array([[0, 255, 128, 77], [255, 3, 128, 0]])
+def test_values_not_in_the_dat_are_found_and_counted():
+    values = np.array([[0, 255, 128, 77], [255, 3, 128, 77]])
+    assert unknown_values(values, (0, 255, 128)) == {77: 2, 3: 1}
+    assert unknown_values(values, (0, 255, 128, 77, 3)) == {}
+    # MoSegEval's zero-filled table (the loader's unknown_values='background')
     assert values_to_regions(values, (0, 255, 128)).tolist() == [[0, 1, 2, 0], [1, 0, 2, 0]]
 
 
@@ -80,7 +83,11 @@ def test_pgm_sequence(tmp_path):
     marked[20:25, 30:35] = 128
     marked[0, :] = 77                       # a grey level the .dat does not define
     seq_dir = fx.write_moseg_sequence(tmp_path / "cars1", 4, [0, 255, 128], {0: marked, 2: marked[::-1]})
-    seq = load_dataset("moseg", tmp_path)[0]
+    with pytest.raises(DatasetError, match=r"cars1_01_gt\.pgm: 40 of 1200 pixels have values that cars1Def\.dat does "
+                                           r"not define \(grey 77: 40 px; it defines \[0, 255, 128\]\)"):
+        load_dataset("moseg", tmp_path)[0].frames[0]
+    seq = load_dataset("moseg", tmp_path, unknown_values="background")[0]
+    assert seq.meta["notes"] and "background" in seq.meta["notes"][0]
     assert seq.name == "cars1" and len(seq) == 4 and seq.frames.names == ["cars1_01", "cars1_02", "cars1_03", "cars1_04"]
     assert seq.meta["labelled_frames"] == [0, 2]
     K = seq.intrinsics  # paper defaults (0.5, 0.5, 1.0) in normalised units
@@ -102,7 +109,9 @@ def test_ppm_colours(tmp_path):
     marked[10:12, 10:12] = (0, 255, 0)      # 65280 -> region 2
     marked[20, 20] = (1, 2, 3)              # not in the .dat -> background
     fx.write_moseg_sequence(tmp_path / "people1", 3, [255, 16711680, 65280], {1: marked}, ext=".ppm", frame_ext=".png")
-    frame = load_dataset("moseg", tmp_path / "people1")[0].frames[1]
+    with pytest.raises(DatasetError, match=r"people1_02_gt\.ppm: 1 of 1200 pixels .* \(66051 \(RGB 1, 2, 3\): 1 px;"):
+        load_dataset("moseg", tmp_path / "people1")[0].frames[1]
+    frame = load_dataset("moseg", tmp_path / "people1", unknown_values="background")[0].frames[1]
     assert frame.instance_mask[3, 3] == 1 and frame.instance_mask[10, 11] == 2
     assert frame.instance_mask[20, 20] == 0 and frame.instance_mask[0, 0] == 0
     assert (frame.instance_mask == 1).sum() == 16 and (frame.instance_mask == 2).sum() == 4
@@ -120,3 +129,19 @@ def test_input_file_name_and_bmf_order(tmp_path):
     seq = load_dataset("moseg", tmp_path)[0]
     assert seq.meta["labelled_frames"] == [2]
     assert (seq.frames[2].instance_mask == 1).all()
+
+
+@pytest.mark.parametrize("name", ["/etc/cars1_01_gt.pgm", "../cars1_01_gt.pgm", "sub/../../x.pgm"])
+def test_dat_and_bmf_naming_a_path_outside_the_dataset_are_refused_at_their_line(tmp_path, name):
+    marked = np.full((fx.HEIGHT, fx.WIDTH), 255, np.uint8)
+    seq_dir = fx.write_moseg_sequence(tmp_path / "cars1", 2, [0, 255], {0: marked})
+    dat = seq_dir / "GroundTruth" / "cars1Def.dat"
+    text = dat.read_text()
+    dat.write_text(text.replace("cars1_01_gt.pgm", name))
+    line = text.splitlines().index("cars1_01_gt.pgm") + 1
+    with pytest.raises(DatasetError, match=rf"{dat}:{line}: '{name}' is outside the dataset folder"):
+        load_dataset("moseg", tmp_path)
+    dat.write_text(text)
+    (seq_dir / "cars1.bmf").write_text(f"2 1\ncars1_01.jpg\n{name}\n")
+    with pytest.raises(DatasetError, match=rf"cars1\.bmf:3: '{name}' is outside the dataset folder"):
+        load_dataset("moseg", tmp_path)

@@ -133,3 +133,16 @@ def test_frames_of_another_size_in_one_sequence(tmp_path):
                         f"{folder / 'rgb' / '2.000000.png'}: image is {W}x{H + 2}, expected {W}x{H} "
                         "(the size of the sequence's frames)"]
 
+
+def test_moseg_marked_frames_checked_and_decoded(tmp_path):
+    marked = np.zeros((H, W), np.uint8)
+    marked[3:6, 3:6] = 255
+    marked[0, :4] = 9  # not in the .dat
+    folder = fx.write_moseg_sequence(tmp_path / "cars1", 3, [0, 255], {0: marked, 2: marked[:, ::-1]})
+    problems = preflight("moseg", tmp_path)
+    assert len(problems) == 2 and all("grey 9: 4 px" in p for p in problems)
+    assert preflight("moseg", tmp_path, unknown_values="background") == []
+    _truncate(folder / "cars1_02.jpg")
+    _truncate(folder / "GroundTruth" / "cars1_03_gt.pgm")
+    problems = preflight("moseg", tmp_path, unknown_values="background")
+    assert [p.split(": ")[1] for p in problems] == ["truncated JPEG", "truncated PGM/PPM"]
