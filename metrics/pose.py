@@ -21,11 +21,23 @@ translation differs by the rotation of the estimated motion acting on the ground
 (sub-millimetre frame to frame on TUM, larger for large deltas). ``Association.TUM`` uses
 ``TUM_SCRIPT`` so that it reproduces the script; ``Association.EVO`` is evo's own code (PAPER).
 
+Timestamps and coverage (checked before any pair is formed, both associations)
+---------------------------------------------------------------------------
+* ``StampPolicy.STRICT`` (default): each trajectory's stamps must increase strictly; a repeated
+  or decreasing stamp is an error (a file with a duplicated stamp otherwise scores whichever
+  pose the repair keeps). ``StampPolicy.AS_EVALUATE_RPE`` (TUM association only) does what the
+  script does: stamps sorted and made unique, a repeated stamp keeping its last pose (the
+  script keys a dict by stamp); the result says so.
+* Coverage (:func:`time_coverage`): the fraction of the ground truth's time span that the
+  estimate's span overlaps, ``|[e_first, e_last] & [g_first, g_last]| / (g_last - g_first)``.
+  Below :data:`MIN_TIME_COVERAGE` the estimate is refused (an estimate that lost track after a
+  third of the sequence would be scored on the part it kept) unless ``allow_partial``, which the
+  result reports (``partial``). The coverage is in every result.
+
 Association (how pairs are formed)
 ----------------------------------
 * ``Association.TUM`` (evaluate_rpe.py, ``--fixed_delta``, offset 0, scale 1):
-  stamps of each trajectory are sorted and made unique (the script keys a dict by stamp, so a
-  repeated stamp keeps its last pose). ``index_est`` is the sorted estimated stamps (unit
+  stamps strictly increasing (or repaired as the script, above). ``index_est`` is the sorted estimated stamps (unit
   seconds) or ``0..M-1`` (unit frames). For each estimated index i,
   ``j = find_closest_index(index_est, index_est[i] + delta)`` and the pair (i, j) is kept unless
   ``j == M - 1`` (so the last estimated pose never ends a pair; with delta = 1 frame there are
@@ -116,6 +128,11 @@ KITTI_HALF = 0.5
 UMEYAMA_RANK_TOL = 1e-12
 #: The script reads at least two overlapping stamps and two pairs before it gives a number.
 MIN_MATCHES = 2
+#: Least fraction of the ground truth's time span an estimate must overlap (:func:`time_coverage`)
+#: to be scored without ``allow_partial``. TUM's motion capture starts before the camera (the
+#: estimate of a tracker that followed every frame does not begin at the ground truth's first
+#: stamp), so 1 would refuse complete estimates; a third or a half of the span is refused.
+MIN_TIME_COVERAGE = 0.75
 
 
 class Association(enum.Enum):
@@ -132,6 +149,13 @@ class ScaleProtocol(enum.Enum):
     METRIC = "metric"
     PER_PAIR_GT_NORM = "per_pair_gt_norm"
     SIM3 = "sim3"
+
+
+class StampPolicy(enum.Enum):
+    """How a trajectory's timestamps must run (see the module docstring)."""
+
+    STRICT = "strict"                    # strictly increasing, else an error
+    AS_EVALUATE_RPE = "as_evaluate_rpe"  # sorted, a repeated stamp keeps its last pose (the script's dict)
 
 
 class ErrorForm(enum.Enum):
@@ -164,6 +188,34 @@ def _as_stamps(name: str, stamps: Any, n: int) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{name}: timestamps contain NaN or inf")
     return arr
+
+
+def stamp_order_problem(stamps: Any) -> tuple[int, str] | None:
+    """(index, what) of the first of N stamps (seconds, file order) that does not increase
+    strictly over the one before it, or None when all do."""
+    s = np.asarray(stamps, dtype=np.float64).reshape(-1)
+    bad = np.nonzero(np.diff(s) <= 0)[0]
+    if bad.size == 0:
+        return None
+    k = int(bad[0]) + 1
+    earlier = np.nonzero(s[:k] == s[k])[0]
+    if earlier.size:
+        return k, f"timestamp {s[k]:.6f} repeats the one at index {int(earlier[0])}"
+    return k, f"timestamp {s[k]:.6f} is earlier than the one before it ({s[k - 1]:.6f})"
+
+
+def time_coverage(gt_stamps: Any, est_stamps: Any) -> float:
+    """Fraction in [0, 1] of the ground truth's time span ``[min, max]`` that the estimate's span
+    overlaps; stamps (N,), (M,) seconds, any order. A ground truth spanning no time is an error."""
+    g = np.asarray(gt_stamps, dtype=np.float64).reshape(-1)
+    e = np.asarray(est_stamps, dtype=np.float64).reshape(-1)
+    if g.size == 0 or e.size == 0:
+        raise InputError("time_coverage: empty trajectory")
+    span = float(g.max() - g.min())
+    if not span > 0:
+        raise InputError(f"the ground truth spans no time (all {g.size} stamps at {g[0]:.6f})")
+    overlap = min(float(e.max()), float(g.max())) - max(float(e.min()), float(g.min()))
+    return float(np.clip(overlap / span, 0.0, 1.0))
 
 
 def _inv(T: np.ndarray) -> np.ndarray:
@@ -347,6 +399,11 @@ class RpeResult:
     rotation_deg: np.ndarray = field(repr=False)
     stamps: np.ndarray = field(repr=False)
     sim3_scale: float | None = None
+    #: fraction of the ground truth's time span the estimate overlaps (:func:`time_coverage`)
+    coverage: float | None = None
+    #: True when the coverage is below MIN_TIME_COVERAGE and ``allow_partial`` let it be scored
+    partial: bool = False
+    stamp_policy: StampPolicy = StampPolicy.STRICT
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object ``sfmbench evaluate pose --json`` prints."""
@@ -360,6 +417,9 @@ class RpeResult:
             "scale_protocol": self.scale_protocol.value,
             "error_form": self.error_form.value,
             "sim3_scale": self.sim3_scale,
+            "coverage": self.coverage,
+            "partial": self.partial,
+            "stamps": self.stamp_policy.value,
         }
 
 
@@ -512,6 +572,8 @@ def relative_pose_error(
     max_pairs: int = 0,
     evo_max_diff: float = EVO_DEFAULT_MAX_DIFF_S,
     error_form: ErrorForm | None = None,
+    stamps: StampPolicy = StampPolicy.STRICT,
+    allow_partial: bool = False,
 ) -> RpeResult:
     """RPE of an estimated trajectory against ground truth (see the module docstring).
 
@@ -525,6 +587,10 @@ def relative_pose_error(
         evo_max_diff: EVO mode association tolerance in seconds.
         error_form: TUM mode only: None = TUM_SCRIPT (reproduces the script); PAPER gives
             the paper's/evo's composition with the script's pairs. EVO mode is always PAPER.
+        stamps: STRICT (strictly increasing stamps, else InputError) or AS_EVALUATE_RPE (TUM
+            mode: sorted, a repeated stamp keeps its last pose, as the script).
+        allow_partial: score an estimate overlapping less than MIN_TIME_COVERAGE of the
+            ground truth's time span (the result says ``partial``) instead of refusing it.
     """
     gt_poses = _as_poses("ground truth", gt_poses)
     est_poses = _as_poses("estimate", est_poses)
@@ -538,20 +604,44 @@ def relative_pose_error(
     if est_poses.shape[0] < MIN_MATCHES or gt_poses.shape[0] < MIN_MATCHES:
         raise InputError(f"need at least 2 poses in each trajectory, got {gt_poses.shape[0]} (ground truth) "
                          f"and {est_poses.shape[0]} (estimate)")
+    if not isinstance(stamps, StampPolicy):
+        raise TypeError("stamps must be a StampPolicy of sfmbench.metrics.pose")
+    if stamps is StampPolicy.STRICT:
+        for name, values in (("ground truth", gt_stamps), ("estimate", est_stamps)):
+            problem = stamp_order_problem(values)
+            if problem:
+                raise InputError(f"{name}: {problem[1]} (index {problem[0]}); expected strictly increasing "
+                                 "stamps (StampPolicy.AS_EVALUATE_RPE sorts them and keeps the last pose of a "
+                                 "repeated stamp, as evaluate_rpe.py)")
+    elif association is not Association.TUM:
+        raise InputError("StampPolicy.AS_EVALUATE_RPE reproduces evaluate_rpe.py: it needs association TUM")
+    coverage = time_coverage(gt_stamps, est_stamps)
+    if coverage == 0.0:
+        raise InputError(f"too few overlapping timestamps between ground truth ({gt_stamps.min():.6f}.."
+                         f"{gt_stamps.max():.6f} s) and estimate ({est_stamps.min():.6f}..{est_stamps.max():.6f} s): "
+                         "their time spans do not overlap; are these the right files?")
+    partial = coverage < MIN_TIME_COVERAGE
+    if partial and not allow_partial:
+        overlap = coverage * float(gt_stamps.max() - gt_stamps.min())
+        raise InputError(f"the estimate covers {100 * coverage:.1f} % of the ground truth's time span (overlapping "
+                         f"{overlap:.3f} s of {gt_stamps.min():.6f}..{gt_stamps.max():.6f} s; estimate "
+                         f"{est_stamps.min():.6f}..{est_stamps.max():.6f} s); at least {100 * MIN_TIME_COVERAGE:g} % "
+                         "is needed to score it (allow_partial / --allow-partial scores the overlap and says so)")
     if association is Association.TUM:
         form = ErrorForm.TUM_SCRIPT if error_form is None else error_form
-        te, re, stamps, s3 = _rpe_tum(gt_stamps, gt_poses, est_stamps, est_poses, delta, delta_unit, scale,
-                                      max_pairs, form)
+        te, re, pair_stamps, s3 = _rpe_tum(gt_stamps, gt_poses, est_stamps, est_poses, delta, delta_unit, scale,
+                                           max_pairs, form)
     else:
         if error_form not in (None, ErrorForm.PAPER):
             raise InputError("evo association computes evo's own error (PAPER form); TUM_SCRIPT needs association TUM")
         form = ErrorForm.PAPER
-        te, re, stamps, s3 = _rpe_evo(gt_stamps, gt_poses, est_stamps, est_poses, delta, delta_unit, scale,
-                                      evo_max_diff)
+        te, re, pair_stamps, s3 = _rpe_evo(gt_stamps, gt_poses, est_stamps, est_poses, delta, delta_unit, scale,
+                                           evo_max_diff)
     return RpeResult(
         pairs=int(te.size), translation=Stats.of(te), rotation=Stats.of(re), association=association,
         delta=float(delta), delta_unit=delta_unit, scale_protocol=scale, error_form=form,
-        translation_m=te, rotation_deg=re, stamps=stamps, sim3_scale=s3,
+        translation_m=te, rotation_deg=re, stamps=pair_stamps, sim3_scale=s3,
+        coverage=coverage, partial=partial, stamp_policy=stamps,
     )
 
 

@@ -1,7 +1,8 @@
 """``sfmbench evaluate``: score files you already have (no method, no cache).
 
     sfmbench evaluate pose  --gt GT --est EST [--format tum|kitti] [--times FILE] [--delta 1]
-                            [--delta-unit f|s] [--association tum|evo] [--scale metric|...] [--json]
+                            [--delta-unit f|s] [--association tum|evo] [--scale metric|...]
+                            [--as-evaluate-rpe] [--allow-partial] [--json]
     sfmbench evaluate depth --gt DIR --pred DIR [--protocol kitti|kitti_metric|none] [--json]
     sfmbench evaluate masks --gt MOSEG_SEQ_DIR --pred DIR [--json]
 
@@ -38,6 +39,13 @@ def register(subparsers) -> None:
                       help="scale protocol applied before scoring (default metric)")
     pose.add_argument("--max-pairs", type=int, default=0,
                       help="tum mode: subsample to this many pairs as the script (0 = all, default)")
+    pose.add_argument("--as-evaluate-rpe", action="store_true",
+                      help="read TUM stamps as evaluate_rpe.py does: sorted, a repeated stamp keeps its last pose "
+                           "(default: a repeated or decreasing stamp is an error naming the file and line); "
+                           "the output says what it changed")
+    pose.add_argument("--allow-partial", action="store_true",
+                      help="score an estimate that covers less than 75%% of the ground truth's time span on the "
+                           "overlap (default: refused); the output says partial and the coverage")
     pose.add_argument("--kitti-odometry", action="store_true",
                       help="also the KITTI devkit errors (segments 100..800 m: translation %%, deg/100 m), "
                            "one pose per frame in both files")
@@ -85,10 +93,14 @@ def _print_json(obj: dict[str, Any]) -> None:
 def run_pose(args: argparse.Namespace) -> int:
     from ..evaluate import evaluate_pose_files
 
-    result = evaluate_pose_files(args.gt, args.est, fmt=args.format, times=args.times, delta=args.delta,
-                                 delta_unit=args.delta_unit, association=args.association, scale=args.scale,
-                                 max_pairs=args.max_pairs)
+    result, notes = evaluate_pose_files(args.gt, args.est, fmt=args.format, times=args.times, delta=args.delta,
+                                        delta_unit=args.delta_unit, association=args.association, scale=args.scale,
+                                        max_pairs=args.max_pairs, as_evaluate_rpe=args.as_evaluate_rpe,
+                                        allow_partial=args.allow_partial)
     out = result.to_dict()
+    out["notes"] = notes
+    for note in notes:
+        print(f"sfmbench: note: {note}", file=sys.stderr)
     if args.kitti_odometry:
         from ..evaluate.pose_files import evaluate_kitti_odometry_files
 
@@ -98,7 +110,10 @@ def run_pose(args: argparse.Namespace) -> int:
         _print_json(out)
         return 0
     print(f"RPE ({out['association']} association, delta {args.delta:g} {args.delta_unit}, "
-          f"scale {out['scale_protocol']}, error form {out['error_form']}): {out['pairs']} pairs")
+          f"scale {out['scale_protocol']}, error form {out['error_form']}): {out['pairs']} pairs; the estimate "
+          f"covers {100 * out['coverage']:.1f} % of the ground truth's time span" + (" (partial)" if out["partial"] else ""))
+    for note in notes:
+        print(f"  note: {note}")
     for label, key, unit in (("translation", "translation_m", "m"), ("rotation", "rotation_deg", "deg")):
         stats = out[key]
         print(f"  {label:<12}" + "  ".join(f"{k} {stats[k]:.6f}" for k in STAT_KEYS) + f"  [{unit}]")

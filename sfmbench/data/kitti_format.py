@@ -85,5 +85,10 @@ def read_kitti_poses(path: str | Path, error: type[SfmbenchError] = InputError) 
 
 def read_kitti_times(path: str | Path, error: type[SfmbenchError] = InputError) -> np.ndarray:
     """``times.txt`` -> (N,) float64 seconds."""
-    rows, _ = _number_lines(Path(path), error, 1, "one timestamp in seconds")
-    return rows[:, 0]
+    return read_kitti_times_lines(path, error)[0]
+
+
+def read_kitti_times_lines(path: str | Path, error: type[SfmbenchError] = InputError) -> tuple[np.ndarray, list[int]]:
+    """``times.txt`` -> ((N,) float64 seconds, their 1-based line numbers)."""
+    rows, linenos = _number_lines(Path(path), error, 1, "one timestamp in seconds")
+    return rows[:, 0], linenos

@@ -6,7 +6,13 @@ root itself when it holds ``rgb.txt``). RGB and depth images are paired by
 RGB frames without a depth partner are left out, as the benchmark's tools do. Depth PNGs are
 16-bit, metres = value / 5000, 0 = missing. ``world_from_cam`` comes from ``groundtruth.txt``
 at the ground-truth stamp nearest the RGB stamp when it is closer than ``max_difference``
-(else None). Intrinsics by the sequence name: freiburg1/2/3 published values (distortion
+(else None). ``groundtruth.txt`` is validated, not repaired: a repeated or decreasing stamp,
+an empty file or a quaternion off unit norm (:mod:`sfmbench.data.tum_format`) is a
+DatasetError at its line; the option ``groundtruth="as_evaluate_rpe"`` reads it as the
+benchmark's ``evaluate_rpe.py`` does (stamps sorted, a repeated stamp keeps its last line) and
+says so in ``meta["notes"]``. The lists ``rgb.txt`` / ``depth.txt`` must name files inside the
+sequence folder (an absolute path or ``..`` is refused at its line) and must not repeat a stamp
+(``associate.py``'s dict would keep the last line silently). Intrinsics by the sequence name: freiburg1/2/3 published values (distortion
 kept in ``Intrinsics.distortion``; images are used as stored), the ROS default otherwise;
 they are for 640x480 and are scaled to the images' size when that differs.
 ``Frame.name`` is the RGB file stem, ``Frame.timestamp`` the RGB stamp.
@@ -26,7 +32,8 @@ from ..types import Frame, Intrinsics, LazyFrames, Sequence
 from . import layouts
 from .kitti_flow import read_u16_png
 from .preflight import Role
-from .tum_format import read_tum_trajectory
+from ..metrics.pose import StampPolicy
+from .tum_format import TumTrajectory, read_tum_file
 
 NAME = "tum_rgbd"
 EXPECTED_LAYOUT = layouts.TUM_RGBD
@@ -57,16 +64,18 @@ def intrinsics_for(sequence_name: str, width: int, height: int) -> Intrinsics:
     return K if (int(width), int(height)) == PUBLISHED_SIZE else K.scaled(int(width), int(height))
 
 
-def read_file_list(path: str | Path) -> dict[float, list[str]]:
-    """associate.py's ``read_file_list``: ``stamp data...`` lines -> {stamp: [data...]}.
+def read_file_list_lines(path: str | Path) -> dict[float, tuple[list[str], int]]:
+    """associate.py's ``read_file_list`` with line numbers: ``stamp data...`` lines ->
+    {stamp: ([data...], line)}.
 
     Commas and tabs count as spaces, lines starting with '#' are skipped, lines with a
-    single field are ignored; a repeated stamp keeps its last line (dict semantics).
+    single field are ignored. A repeated stamp is a DatasetError naming both lines (the
+    script's dict would keep the last one and drop a frame without a word).
     """
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f"{path}: file list not found")
-    out: dict[float, list[str]] = {}
+    out: dict[float, tuple[list[str], int]] = {}
     for no, line in enumerate(path.read_text(encoding="utf-8", errors="replace").split("\n"), start=1):
         if len(line) == 0 or line[0] == "#":
             continue
@@ -77,8 +86,65 @@ def read_file_list(path: str | Path) -> dict[float, list[str]]:
             stamp = float(fields[0])
         except ValueError:
             raise DatasetError(f"{path}:{no}: expected '<timestamp> <data...>', got {line.strip()!r}") from None
-        out[stamp] = fields[1:]
+        if not np.isfinite(stamp):
+            raise DatasetError(f"{path}:{no}: timestamp {fields[0]!r} is not a finite number")
+        if stamp in out:
+            raise DatasetError(f"{path}:{no}: timestamp {fields[0]} repeats line {out[stamp][1]} "
+                               "(expected one file per stamp)")
+        out[stamp] = (fields[1:], no)
     return out
+
+
+def read_file_list(path: str | Path) -> dict[float, list[str]]:
+    """associate.py's ``read_file_list``: ``stamp data...`` lines -> {stamp: [data...]}
+    (:func:`read_file_list_lines`: a repeated stamp is an error)."""
+    return {stamp: fields for stamp, (fields, _) in read_file_list_lines(path).items()}
+
+
+def listed_file_problems(folder: Path, listing: str) -> list[str]:
+    """Problems with the files an index file (``rgb.txt``, ``depth.txt``) names: a path outside
+    ``folder`` (absolute, or with ``..``) at its line, and files that do not exist."""
+    path = folder / listing
+    problems, missing = [], []
+    for fields, no in read_file_list_lines(path).values():
+        name = Path(fields[0])
+        if name.is_absolute() or ".." in name.parts:
+            problems.append(f"{path}:{no}: {fields[0]!r} is outside the sequence folder {folder} (an absolute path "
+                            "or '..'); expected a path relative to it, like rgb/<timestamp>.png")
+        elif not (folder / name).is_file():
+            missing.append((no, name))
+    if missing:
+        no, name = missing[0]
+        problems.append(f"{path}: {len(missing)} listed files missing (first {folder / name}, line {no})")
+    return problems
+
+
+GROUNDTRUTH_POLICIES = tuple(p.value for p in StampPolicy)
+
+
+def _policy(groundtruth: str) -> StampPolicy:
+    try:
+        return StampPolicy(groundtruth)
+    except ValueError:
+        raise DatasetError(f"{NAME}: groundtruth must be one of {', '.join(GROUNDTRUTH_POLICIES)}, "
+                           f"got {groundtruth!r}") from None
+
+
+def _groundtruth_hint() -> str:
+    return (f"load with groundtruth='{StampPolicy.AS_EVALUATE_RPE.value}' to sort them and keep the last pose of a "
+            "repeated stamp, as evaluate_rpe.py does (sfmbench run: --data-option "
+            f"{NAME}.groundtruth={StampPolicy.AS_EVALUATE_RPE.value})")
+
+
+def read_groundtruth(path: Path, policy: StampPolicy = StampPolicy.STRICT) -> TumTrajectory:
+    """``groundtruth.txt`` -> TumTrajectory (DatasetError at the line of a bad stamp or pose,
+    or for a file without poses)."""
+    traj = read_tum_file(path, DatasetError, policy, _groundtruth_hint())
+    if traj.stamps.size == 0:
+        raise DatasetError(f"{path}: no poses (expected '<timestamp> tx ty tz qx qy qz qw' lines); an empty "
+                           f"{GT_LIST} would leave every frame without ground truth (remove the file to load "
+                           "the sequence without poses)")
+    return traj
 
 
 def associate(first: Mapping[float, Any], second: Mapping[float, Any], offset: float = OFFSET_S,
@@ -156,7 +222,7 @@ def find_sequences(root: Path) -> list[Path]:
     return sorted(p for p in root.iterdir() if p.is_dir() and (p / RGB_LIST).is_file())
 
 
-def _sequence_problems(folder: Path, max_difference: float) -> list[str]:
+def _sequence_problems(folder: Path, max_difference: float, groundtruth: str = StampPolicy.STRICT.value) -> list[str]:
     problems = []
     for name in (RGB_LIST, DEPTH_LIST):
         if not (folder / name).is_file():
@@ -175,21 +241,26 @@ def _sequence_problems(folder: Path, max_difference: float) -> list[str]:
     if not associate(rgb, depth, OFFSET_S, max_difference):
         return [f"{folder / RGB_LIST}: none of its {len(rgb)} stamps has a depth stamp in {folder / DEPTH_LIST} "
                 f"within {max_difference} s (expected rgb and depth lists of the same recording)"]
-    for listing, entries in ((RGB_LIST, rgb), (DEPTH_LIST, depth)):
-        missing = [v[0] for v in entries.values() if not (folder / v[0]).is_file()]
-        if missing:
-            problems.append(f"{folder / listing}: {len(missing)} listed files missing (first {folder / missing[0]})")
+    for listing in (RGB_LIST, DEPTH_LIST):
+        problems += listed_file_problems(folder, listing)
+    if (folder / GT_LIST).is_file():
+        try:
+            read_groundtruth(folder / GT_LIST, _policy(groundtruth))
+        except DatasetError as exc:
+            problems.append(str(exc))
     return problems
 
 
-def check(root: str | Path, max_difference: float = MAX_DIFFERENCE_S) -> list[str]:
-    """Problems with the layout under ``root`` (empty list = OK)."""
+def check(root: str | Path, max_difference: float = MAX_DIFFERENCE_S,
+          groundtruth: str = StampPolicy.STRICT.value) -> list[str]:
+    """Problems with the layout and the index files under ``root`` (empty list = OK)."""
     root = Path(root)
+    _policy(groundtruth)
     return layouts.check_sequence_folders(root, find_sequences(root), f"no sequence folder with {RGB_LIST} under {root}",
-                                          lambda folder: _sequence_problems(folder, max_difference))
+                                          lambda folder: _sequence_problems(folder, max_difference, groundtruth))
 
 
-def _load_sequence(folder: Path, max_difference: float) -> Sequence:
+def _load_sequence(folder: Path, max_difference: float, policy: StampPolicy = StampPolicy.STRICT) -> Sequence:
     rgb = read_file_list(folder / RGB_LIST)
     depth = read_file_list(folder / DEPTH_LIST)
     pairs = associate(rgb, depth, OFFSET_S, max_difference)
@@ -197,10 +268,11 @@ def _load_sequence(folder: Path, max_difference: float) -> Sequence:
     gt_idx = np.full(len(pairs), -1, dtype=np.int64)
     gt_stamps = np.zeros(0)
     gt_poses = np.zeros((0, 4, 4))
+    notes: tuple[str, ...] = ()
     if gt_path.is_file():
-        gt_stamps, gt_poses = read_tum_trajectory(gt_path, error=DatasetError)
-        order = np.argsort(gt_stamps, kind="stable")
-        gt_stamps, gt_poses = gt_stamps[order], gt_poses[order]
+        gt = read_groundtruth(gt_path, policy)
+        gt_stamps, gt_poses = gt.stamps, gt.poses
+        notes = (gt.note(),) if gt.note() else ()
         rgb_stamps = np.array([a for a, _ in pairs])
         gt_idx = nearest_stamps(rgb_stamps, gt_stamps, max_difference)
         if gt_stamps.size and not (gt_idx >= 0).any():  # some frames without a pose is normal; none is not
@@ -232,18 +304,21 @@ def _load_sequence(folder: Path, max_difference: float) -> Sequence:
     files = [{Role.IMAGE: folder / rgb[a][0], Role.DEPTH_PNG16: folder / depth[b][0]} for a, b in pairs]
     meta = {"source": str(folder), "rgb_count": len(rgb), "depth_count": len(depth),
             "associated": len(pairs), "with_groundtruth": int(np.sum(gt_idx >= 0)),
-            "max_difference": max_difference, "frames_with_depth": tuple(names)}
+            "max_difference": max_difference, "frames_with_depth": tuple(names), "notes": notes}
     return Sequence(name=folder.name, intrinsics=K, frames=LazyFrames([make_loader(i) for i in range(len(pairs))], names, files),
                     dataset=NAME, meta=meta)
 
 
-def load(root: str | Path, split: str | Path | None = None, *, max_difference: float = MAX_DIFFERENCE_S) -> list[Sequence]:
-    """Load every sequence under ``root`` (or those a split names: file of names or comma list)."""
+def load(root: str | Path, split: str | Path | None = None, *, max_difference: float = MAX_DIFFERENCE_S,
+         groundtruth: str = StampPolicy.STRICT.value) -> list[Sequence]:
+    """Load every sequence under ``root`` (or those a split names: file of names or comma list);
+    ``groundtruth``: ``"strict"`` (default) or ``"as_evaluate_rpe"`` (see the module docstring)."""
+    policy = _policy(groundtruth)
     root = Path(root)
     folders = find_sequences(root)
     folders = layouts.select_sequences(folders, split, root=root)
     problems = layouts.root_problems(root) or ([] if folders else [f"no sequence folder with {RGB_LIST} under {root}"])
     for folder in folders:
-        problems += _sequence_problems(folder, max_difference)
+        problems += _sequence_problems(folder, max_difference, groundtruth)
     layouts.raise_if_problems(NAME, root, problems, EXPECTED_LAYOUT)
-    return [_load_sequence(f, max_difference) for f in folders]
+    return [_load_sequence(f, max_difference, policy) for f in folders]

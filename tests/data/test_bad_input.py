@@ -103,7 +103,7 @@ def test_tum_listed_file_missing(tmp_path):
     (folder / "depth" / "2.000000.png").unlink()
     report = check_dataset("tum_rgbd", tmp_path)
     assert not report.ok
-    assert report.problems == [f"{folder / 'depth.txt'}: 1 listed files missing (first {folder / 'depth/2.000000.png'})"]
+    assert report.problems == [f"{folder / 'depth.txt'}: 1 listed files missing (first {folder / 'depth/2.000000.png'}, line 5)"]
 
 
 def test_tum_bad_groundtruth_line(tmp_path):

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from sfmbench.data.tum_format import read_tum_trajectory, write_tum_trajectory
+from sfmbench.data.tum_format import QUAT_NORM_TOL, read_tum_file, read_tum_trajectory, write_tum_trajectory
+from sfmbench.metrics.pose import StampPolicy
 from sfmbench.errors import DatasetError, InputError
 from sfmbench.geometry.transforms import axis_angle_to_rotmat, make_se3
 
@@ -44,7 +45,7 @@ def test_round_trip(tmp_path):
 
 def test_comments_blank_lines_commas_and_tabs(tmp_path):
     path = tmp_path / "t.txt"
-    path.write_text("# header\n\n1.0 0 0 0 0 0 0 1\n  \n2.0,1,2,3,0,0,0,2\n3.0\t1\t1\t1\t0\t0\t1\t0\n")
+    path.write_text("# header\n\n1.0 0 0 0 0 0 0 1\n  \n2.0,1,2,3,0,0,0,1.005\n3.0\t1\t1\t1\t0\t0\t1\t0\n")
     stamps, poses = read_tum_trajectory(path)
     assert stamps.tolist() == [1.0, 2.0, 3.0]
     np.testing.assert_allclose(poses[1], make_se3(np.eye(3), np.array([1.0, 2, 3])))   # quaternion normalised
@@ -56,6 +57,10 @@ def test_comments_blank_lines_commas_and_tabs(tmp_path):
     ("1.0 0 0 zero 0 0 0 1", r"t\.txt:3: expected numbers"),
     ("1.0 0 0 nan 0 0 0 1", r"t\.txt:3: NaN or inf"),
     ("1.0 0 0 0 0 0 0 0", r"t\.txt:3: zero quaternion"),
+    ("1.0 0 0 0 0 0 0 1.02", r"t\.txt:3: quaternion \(qx qy qz qw\) has norm 1\.02, expected 1 within 0\.01"),
+    ("1.0 0 0 0 0.1 0.2 0.3 0.9", r"t\.txt:3: quaternion \(qx qy qz qw\) has norm 0\.974679"),
+    ("0.5 0 0 0 0 0 0 1", r"t\.txt:3: timestamp 0\.500000 repeats line 2 \(expected strictly increasing"),
+    ("0.4 0 0 0 0 0 0 1", r"t\.txt:3: timestamp 0\.400000 is earlier than line 2's 0\.500000"),
 ])
 def test_bad_lines_name_file_and_line(tmp_path, line, message):
     path = tmp_path / "t.txt"
@@ -69,3 +74,26 @@ def test_bad_lines_name_file_and_line(tmp_path, line, message):
 def test_missing_file(tmp_path):
     with pytest.raises(InputError, match="trajectory file not found"):
         read_tum_trajectory(tmp_path / "nope.txt")
+
+
+def test_real_quaternions_are_within_the_tolerance(tum_trajectories):
+    """The tolerance admits the real files with a wide margin (their worst norm is printed in the
+    report), and the rounding bound of a 4-decimal print (the ground truth's) is inside it."""
+    for name in ("freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt"):
+        rows = np.array([[float(v) for v in ln.split()] for ln in (tum_trajectories / name).read_text().splitlines()
+                         if ln.strip() and not ln.startswith("#")])
+        assert np.abs(np.linalg.norm(rows[:, 4:8], axis=1) - 1).max() < QUAT_NORM_TOL / 10
+    assert 4 * 0.5e-4 < QUAT_NORM_TOL
+
+
+def test_as_evaluate_rpe_sorts_and_keeps_the_last_of_a_repeated_stamp(tmp_path):
+    path = tmp_path / "t.txt"
+    path.write_text("2.0 2 0 0 0 0 0 1\n1.0 1 0 0 0 0 0 1\n3.0 3 0 0 0 0 0 1\n2.0 9 0 0 0 0 0 1\n")
+    with pytest.raises(InputError, match=r"t\.txt:2: timestamp 1\.000000 is earlier than line 1's"):
+        read_tum_file(path)
+    traj = read_tum_file(path, policy=StampPolicy.AS_EVALUATE_RPE)
+    assert traj.stamps.tolist() == [1.0, 2.0, 3.0]
+    assert traj.poses[:, 0, 3].tolist() == [1.0, 9.0, 3.0]   # stamp 2.0: its last line wins, as a dict
+    assert (traj.repeated, traj.out_of_order) == (1, 2)
+    assert "read as evaluate_rpe.py does" in traj.note() and "1 repeated-stamp line(s) dropped, 2 line(s) out" in traj.note()
+    assert read_tum_file(path, policy=StampPolicy.AS_EVALUATE_RPE).note() == traj.note()

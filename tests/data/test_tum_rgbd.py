@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from sfmbench.data import load_dataset
+from sfmbench.data import check_dataset, load_dataset
 from sfmbench.data.tum_rgbd import associate, read_depth, read_file_list
 from sfmbench.errors import DatasetError
 
@@ -137,3 +137,42 @@ def test_split_selects_sequences(tmp_path):
         fx.write_tum_sequence(tmp_path / name, [1.0, 2.0], [1.0, 2.0])
     assert [s.name for s in load_dataset("tum_rgbd", tmp_path)] == ["rgbd_dataset_freiburg3_a", "rgbd_dataset_freiburg3_b"]
     assert [s.name for s in load_dataset("tum_rgbd", tmp_path, split="rgbd_dataset_freiburg3_b")] == ["rgbd_dataset_freiburg3_b"]
+
+
+GT_DUPLICATE = GT + "1.001 7.0 8.0 9.0 0 0 0 1\n"   # line 5 repeats line 3's stamp
+
+
+def test_groundtruth_is_validated_not_repaired(tmp_path):
+    folder = fx.write_tum_sequence(tmp_path / "rgbd_dataset_freiburg1_desk", [1.000, 1.033], [1.010, 1.030],
+                                   groundtruth=GT_DUPLICATE)
+    gt = folder / "groundtruth.txt"
+    with pytest.raises(DatasetError, match=rf"{gt}:5: timestamp 1\.001000 repeats line 3 \(expected strictly "
+                                           r"increasing timestamps; load with groundtruth='as_evaluate_rpe'"):
+        load_dataset("tum_rgbd", tmp_path)
+    seq = load_dataset("tum_rgbd", tmp_path, groundtruth="as_evaluate_rpe")[0]
+    np.testing.assert_allclose(seq.frames[0].world_from_cam[:3, 3], [7, 8, 9])   # the script's last line
+    assert seq.meta["notes"] == (f"{gt} read as evaluate_rpe.py does (stamps sorted, a repeated stamp keeps its last "
+                                 "line): 1 repeated-stamp line(s) dropped, 1 line(s) out of order",)
+    gt.write_text("# ground truth trajectory\n")
+    with pytest.raises(DatasetError, match=rf"{gt}: no poses \(expected"):
+        load_dataset("tum_rgbd", tmp_path, groundtruth="as_evaluate_rpe")
+    with pytest.raises(DatasetError, match="groundtruth must be one of strict, as_evaluate_rpe"):
+        load_dataset("tum_rgbd", tmp_path, groundtruth="sorted")
+
+
+@pytest.mark.parametrize("entry", ["/tmp/rgb/1.000000.png", "../x/rgb/1.000000.png", "rgb/../../1.000000.png"])
+def test_lists_naming_a_path_outside_the_sequence_are_refused_at_their_line(tmp_path, entry):
+    folder = fx.write_tum_sequence(tmp_path / "s", [1.0, 2.0], [1.0, 2.0])
+    text = (folder / "rgb.txt").read_text()
+    (folder / "rgb.txt").write_text(text.replace("1.000000 rgb/1.000000.png", f"1.000000 {entry}"))
+    report = check_dataset("tum_rgbd", tmp_path)
+    assert report.problems == [f"{folder / 'rgb.txt'}:4: '{entry}' is outside the sequence folder {folder} (an "
+                               "absolute path or '..'); expected a path relative to it, like rgb/<timestamp>.png"]
+
+
+def test_a_list_repeating_a_stamp_is_refused(tmp_path):
+    folder = fx.write_tum_sequence(tmp_path / "s", [1.0, 2.0], [1.0, 2.0])
+    with open(folder / "depth.txt", "a") as f:
+        f.write("1.000000 depth/2.000000.png\n")
+    with pytest.raises(DatasetError, match=r"depth\.txt:6: timestamp 1\.000000 repeats line 4"):
+        load_dataset("tum_rgbd", tmp_path)

@@ -237,7 +237,7 @@ def test_a_kitti_trajectory_of_the_wrong_length_or_two_files_for_a_sequence(tmp_
         method.predict(seq2, FitContext())
     (folder / "05.tum").write_text("0 0 0 0 0 0 0 1\n0 0 0 1 0 0 0 1\n")
     seq5 = Sequence("05", seq.intrinsics, seq.frames, dataset="kitti_odometry")
-    with pytest.raises(PluginError, match=r"05\.tum: the stamp 0\.000000 appears twice"):
+    with pytest.raises(PluginError, match=r"05\.tum:2: timestamp 0\.000000 repeats line 1"):
         method.predict(seq5, FitContext())
     with pytest.raises(PluginError, match=r"no trajectory file for sequence 06 \(expected 06\.kitti or 06\.txt or 06\.tum\)"):
         method.predict(Sequence("06", seq.intrinsics, seq.frames, dataset="kitti_odometry"), FitContext())

@@ -141,7 +141,11 @@ def test_pose_errors_are_clear(capsys, tmp_path):
     assert rc == 2 and "too few overlapping" in err
     rc, _, err = _run(capsys, ["evaluate", "pose", "--gt", str(tmp_path / "a.txt"), "--est", str(tmp_path / "far.txt"),
                                "--association", "evo"])
-    assert rc == 2 and "evo association failed" in err
+    assert rc == 2 and "too few overlapping" in err   # refused before evo is asked
+    (tmp_path / "offset.txt").write_text("1.5 0 0 0 0 0 0 1\n2.5 0 0 0 0 0 0 1\n3.5 0 0 0 0 0 0 1\n")
+    rc, _, err = _run(capsys, ["evaluate", "pose", "--gt", str(tmp_path / "a.txt"), "--est", str(tmp_path / "offset.txt"),
+                               "--association", "evo"])
+    assert rc == 2 and "evo association failed" in err  # 75 % covered, no stamp within 0.01 s
     rc, _, err = _run(capsys, ["evaluate", "pose", "--gt", str(tmp_path / "a.txt"), "--est", str(tmp_path / "bad.txt")])
     assert rc == 2 and "bad.txt:1" in err
     rc, _, err = _run(capsys, ["evaluate", "pose", "--gt", str(tmp_path / "nope.txt"), "--est", str(tmp_path / "a.txt")])
@@ -321,3 +325,31 @@ def test_d1_of_depth_files_pools_and_refuses_a_resized_prediction(tmp_path):
     assert (out["d1_bad_px"], out["d1_gt_px"], out["d1_images"]) == (1, 4, 2)
     assert out["d1_all"] == pytest.approx(25.0) and out["d1_density"] == pytest.approx(3 / 4)
     assert "is not the ground truth's 3x1" in d1_of_files(gts, files, ["a", "c"])["d1_skipped"]
+
+
+def test_pose_stamp_repair_and_partial_coverage_are_opt_in_and_reported(capsys, tmp_path, tum_trajectories):
+    gt = tum_trajectories / "freiburg1_xyz-groundtruth.txt"
+    lines = (tum_trajectories / "freiburg1_xyz-rgbdslam.txt").read_text().splitlines()
+    est = tmp_path / "est.txt"
+    est.write_text("\n".join([*lines, lines[100]]) + "\n")          # a stamp written twice: the last line
+    rc, _, err = _run(capsys, ["evaluate", "pose", "--gt", str(gt), "--est", str(est)])
+    assert rc == 2 and f"{est}:{len(lines) + 1}: timestamp" in err and "repeats line 101" in err
+    assert "--as-evaluate-rpe sorts them" in err and "Traceback" not in err
+    out = _json(capsys, ["evaluate", "pose", "--gt", str(gt), "--est", str(est), "--as-evaluate-rpe", "--json"])
+    assert out["stamps"] == "as_evaluate_rpe"
+    said = "read as evaluate_rpe.py does (stamps sorted, a repeated stamp keeps its last line)"
+    assert out["notes"] == [f"{gt} {said}: 0 repeated-stamp line(s) dropped, 0 line(s) out of order",
+                            f"{est} {said}: 1 repeated-stamp line(s) dropped, 1 line(s) out of order"]
+    ref = _reference_module()
+    n, ts, _, _ = ref._ref_evaluate(ref._ref_read(gt), ref._ref_read(est))
+    assert out["pairs"] == n and out["translation_m"]["rmse"] == pytest.approx(ts["rmse"], rel=1e-9)
+    third = tmp_path / "third.txt"
+    third.write_text("\n".join(lines[: len(lines) // 3]) + "\n")
+    g_stamps = [float(ln.split()[0]) for ln in gt.read_text().splitlines() if ln[0] != "#"]
+    e_stamps = [float(ln.split()[0]) for ln in lines[: len(lines) // 3] if ln[0] != "#"]
+    pct = f"{100 * (e_stamps[-1] - e_stamps[0]) / (g_stamps[-1] - g_stamps[0]):.1f} %"   # inside the GT's span
+    rc, _, err = _run(capsys, ["evaluate", "pose", "--gt", str(gt), "--est", str(third)])
+    assert rc == 2 and f"the estimate covers {pct} of the ground truth's time span" in err
+    rc, text, err = _run(capsys, ["evaluate", "pose", "--gt", str(gt), "--est", str(third), "--allow-partial"])
+    assert rc == 0 and f"covers {pct} of the ground truth's time span (partial)" in text
+    assert "partial: the estimate" in text and "--allow-partial" in err

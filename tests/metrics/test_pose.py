@@ -677,3 +677,83 @@ def test_translation_direction_error_known_angles():
     np.testing.assert_allclose(P.translation_direction_error_deg(T_gt, T_est), [0.0, 10.0], atol=1e-6)
     with pytest.raises(ValueError, match="matching"):
         P.translation_direction_error_deg(T_gt, est[:2])
+
+
+# ---- stamps and coverage ----------------------------------------------------------------------
+
+def _raw_tum(path):
+    """(stamps, poses) in file order, duplicates kept: what a reader that repairs nothing sees."""
+    rows = [[float(v) for v in ln.split()] for ln in path.read_text().splitlines() if ln and ln[0] != "#"]
+    return np.array([r[0] for r in rows]), np.array([_ref_transform44(r) for r in rows])
+
+
+def test_strict_stamps_are_refused_and_as_evaluate_rpe_reproduces_the_script(tmp_path):
+    from sfmbench.evaluate.trajectory_io import read_tum_trajectory
+
+    rng = np.random.default_rng(21)
+    gt = _random_walk(120, 22)
+    gt_stamps = 50.0 + np.cumsum(rng.uniform(0.009, 0.011, 120))
+    idx = np.sort(rng.choice(120, 50, replace=False))
+    est, est_stamps = _perturb(gt[idx], 23), gt_stamps[idx] + rng.uniform(-0.003, 0.003, 50)
+    _write_tum(tmp_path / "gt.txt", gt_stamps, gt)
+    # the estimate's lines shuffled, and one stamp written twice with another pose after the first
+    order = rng.permutation(50)
+    dup = _perturb(est[[7]], 24)
+    _write_tum(tmp_path / "est.txt", np.append(est_stamps[order], est_stamps[7]), np.concatenate([est[order], dup]))
+    n, ts, rs, _ = _ref_evaluate(_ref_read(tmp_path / "gt.txt"), _ref_read(tmp_path / "est.txt"))
+    with pytest.raises(InputError, match=r"est\.txt:3: timestamp .* (is earlier than line 2|repeats line)"):
+        read_tum_trajectory(tmp_path / "est.txt")
+    g = read_tum_trajectory(tmp_path / "gt.txt")
+    e_stamps, e_poses = _raw_tum(tmp_path / "est.txt")
+    with pytest.raises(InputError, match=r"estimate: timestamp .*; expected strictly increasing stamps"):
+        P.relative_pose_error(g.stamps, g.poses, e_stamps, e_poses)
+    repaired = P.relative_pose_error(g.stamps, g.poses, e_stamps, e_poses, stamps=P.StampPolicy.AS_EVALUATE_RPE)
+    e = read_tum_trajectory(tmp_path / "est.txt", P.StampPolicy.AS_EVALUATE_RPE)
+    from_file = P.relative_pose_error(g.stamps, g.poses, e.stamps, e.poses, stamps=P.StampPolicy.AS_EVALUATE_RPE)
+    for r in (repaired, from_file):
+        assert r.pairs == n and r.to_dict()["stamps"] == "as_evaluate_rpe"
+        for k, v in ts.items():
+            assert r.translation.to_dict()[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+        for k, v in rs.items():
+            assert r.rotation.to_dict()[k] == pytest.approx(v, rel=1e-6, abs=1e-9), k
+    assert "1 repeated-stamp line(s) dropped" in e.note
+    with pytest.raises(InputError, match="needs association TUM"):
+        P.relative_pose_error(g.stamps, g.poses, e_stamps, e_poses, stamps=P.StampPolicy.AS_EVALUATE_RPE,
+                              association=P.Association.EVO)
+
+
+def test_time_coverage_known_answers():
+    g = np.arange(11.0)                                         # 0..10 s
+    assert P.time_coverage(g, np.arange(11.0)) == 1.0
+    assert P.time_coverage(g, np.array([2.0, 6.0])) == pytest.approx(0.4)
+    assert P.time_coverage(g, np.array([-5.0, 2.5])) == pytest.approx(0.25)   # only the overlap counts
+    assert P.time_coverage(g, np.array([20.0, 30.0])) == 0.0
+    assert P.time_coverage(g, np.array([9.0, -1.0, 12.0])) == 1.0             # any order
+    with pytest.raises(InputError, match="spans no time"):
+        P.time_coverage(np.array([3.0, 3.0]), g)
+
+
+def test_an_estimate_covering_part_of_the_ground_truth_is_refused_unless_allowed():
+    m = 90
+    gt = _random_walk(m, 25)
+    stamps = np.arange(m) * 0.1
+    third = slice(0, m // 3)
+    with pytest.raises(InputError, match=r"the estimate covers 32\.6 % of the ground truth's time span .* at least 75 %"):
+        P.relative_pose_error(stamps, gt, stamps[third], gt[third])
+    r = P.relative_pose_error(stamps, gt, stamps[third], gt[third], allow_partial=True)
+    assert r.partial and r.coverage == pytest.approx(2.9 / 8.9) and r.pairs == m // 3 - 2
+    full = P.relative_pose_error(stamps, gt, stamps[5:], gt[5:])     # a late start, 94 % covered
+    assert not full.partial and full.coverage == pytest.approx(8.4 / 8.9)
+    assert full.to_dict()["coverage"] == full.coverage and full.to_dict()["partial"] is False
+
+
+def test_the_real_estimate_covers_enough_of_its_ground_truth(tum_trajectories):
+    """freiburg1_xyz: the motion capture starts before the camera, so a complete estimate covers
+    less than all of the ground truth's span; the threshold must leave it scored."""
+    from sfmbench.evaluate.trajectory_io import read_tum_trajectory
+
+    g = read_tum_trajectory(tum_trajectories / "freiburg1_xyz-groundtruth.txt")
+    e = read_tum_trajectory(tum_trajectories / "freiburg1_xyz-rgbdslam.txt")
+    coverage = P.time_coverage(g.stamps, e.stamps)
+    assert P.MIN_TIME_COVERAGE < coverage < 1.0
+    assert not P.relative_pose_error(g.stamps, g.poses, e.stamps, e.poses).partial
