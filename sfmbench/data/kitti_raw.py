@@ -35,7 +35,8 @@ Split files select frames, one per line, in any of these forms:
 ``<date>/<drive_folder> <frame_index> [l|r]`` (Eigen / monodepth), ``<drive_folder>
 <frame_index>``, or a pair list of image paths ``.../<drive_folder>/image_02/data/<frame>.png
 ...`` (PackNet's ``kitti_tiny.txt``). The side letter is kept in ``meta`` but frames always
-come from camera 2. ``with_next=True`` adds the frame after each selected one where it exists,
+come from camera 2. A split line naming a path outside the dataset (absolute, or with ``..``) is refused at its line.
+``with_next=True`` adds the frame after each selected one where it exists,
 ``with_prev=True`` the frame before it (training pairs with a previous frame, SfM-Net's
 ``min_reprojection``); ``meta`` keeps the split's own frames in ``split_frame_indices``.
 """
@@ -166,6 +167,10 @@ def parse_split_file(path: Path) -> list[tuple[str, int, str | None, int]]:
         if not tokens or tokens[0].startswith("#"):
             continue
         first = tokens[0]
+        for token in tokens[:1] + [t for t in tokens[1:] if t.lower().endswith((".png", ".jpg"))]:
+            if Path(token).is_absolute() or ".." in Path(token).parts:
+                raise DatasetError(f"{path}:{no}: {token!r} is outside the dataset (an absolute path or '..'); "
+                                   "expected a path relative to the dataset root, like <date>/<drive_folder>")
         if first.lower().endswith((".png", ".jpg")):
             parts = Path(first).parts
             if len(parts) < 4 or not parts[-1].split(".")[0].isdigit():

@@ -138,6 +138,18 @@ def test_split_naming_an_unknown_drive_or_frame_names_the_line(tmp_path):
         load_dataset("kitti_raw", tmp_path, split=split)
 
 
+@pytest.mark.parametrize("line", ["/data/2011_09_26/2011_09_26_drive_0001_sync 0",
+                                  "../2011_09_26/2011_09_26_drive_0001_sync 0 l",
+                                  "2011_09_26/2011_09_26_drive_0001_sync/image_02/data/0000000000.png "
+                                  "../../x/image_03/data/0000000000.png"])
+def test_split_naming_a_path_outside_the_dataset_is_refused_at_its_line(tmp_path, line):
+    fx.write_kitti_raw(tmp_path, 2)
+    split = tmp_path / "bad.txt"
+    split.write_text(f"2011_09_26_drive_0001_sync 1\n{line}\n")
+    with pytest.raises(DatasetError, match=r"bad\.txt:2: '[^']+' is outside the dataset \(an absolute path or '\.\.'\)"):
+        load_dataset("kitti_raw", tmp_path, split=split)
+
+
 # --- Velodyne projection --------------------------------------------------------------------
 
 R_RECT = axis_angle_to_rotmat(np.array([0.0, np.deg2rad(2.0), 0.0]))
