@@ -285,6 +285,30 @@ def valid_gt_mask(gt: np.ndarray, protocol: DepthProtocol) -> np.ndarray:
     return valid & _crop_mask_cached(gt.shape[0], gt.shape[1], protocol.crop)
 
 
+def integer_scale(pred_shape: tuple[int, int], gt_shape: tuple[int, int]) -> int | None:
+    """The integer factor relating a prediction's (h, w) to the ground truth's (H, W), or None.
+
+    1 for the same shape; k >= 2 for a prediction k times smaller, ``h`` and ``w`` each
+    ``floor`` or ``ceil`` of ``H / k`` and ``W / k`` (a half-size map of a 375-row image has 187
+    or 188 rows); -k for one k times larger, ``(h, w) = (k H, k W)`` exactly. Any other shape,
+    a transposed map included, has no integer factor: resizing it would score a picture of
+    another image (``sfmbench evaluate depth`` refuses it unless asked to resize any shape).
+    """
+    h, w = (int(v) for v in pred_shape)
+    H, W = (int(v) for v in gt_shape)
+    if min(h, w, H, W) < 1:
+        return None
+    if (h, w) == (H, W):
+        return 1
+    if h > H:
+        k = h // H
+        return -k if k >= 2 and (h, w) == (k * H, k * W) else None
+    for k in range(2, H // max(h, 1) + 2):
+        if h in (H // k, -(-H // k)) and w in (W // k, -(-W // k)):
+            return k
+    return None
+
+
 def resize_prediction(pred: np.ndarray, shape: tuple[int, int], method: Resize) -> np.ndarray:
     """Resize an hxw depth map to ``shape`` = (H, W) with the named interpolation (see module doc)."""
     pred = _as_depth("pred", pred)

@@ -3,7 +3,7 @@
     sfmbench evaluate pose  --gt GT --est EST [--format tum|kitti] [--times FILE] [--delta 1]
                             [--delta-unit f|s] [--association tum|evo] [--scale metric|...]
                             [--as-evaluate-rpe] [--allow-partial] [--json]
-    sfmbench evaluate depth --gt DIR --pred DIR [--protocol kitti|kitti_metric|none] [--json]
+    sfmbench evaluate depth --gt DIR --pred DIR [--protocol kitti|kitti_metric|none] [--any-size] [--json]
     sfmbench evaluate masks --gt MOSEG_SEQ_DIR --pred DIR [--json]
 
 The metric definitions are in ``sfmbench.metrics`` (pose, depth, segmentation); this module
@@ -63,6 +63,10 @@ def register(subparsers) -> None:
                        help="auto, folder, or a loader format (kitti_raw, kitti_stereo_2015, kitti_stereo_2012, tum_rgbd)")
     depth.add_argument("--subset", action="store_true", help="score only the frames that have a prediction")
     depth.add_argument("--strict", action="store_true", help="fail on NaN/inf/non-positive predictions (default: count and exclude)")
+    depth.add_argument("--any-size", action="store_true",
+                       help="resize a prediction of any shape to the ground truth's (default: only the ground "
+                            "truth's shape or an integer fraction or multiple of it, e.g. half size); the output "
+                            "says which frames were resized")
     depth.add_argument("--json", action="store_true", help="print one JSON object")
     depth.set_defaults(func=run_depth)
 
@@ -128,10 +132,14 @@ def run_depth(args: argparse.Namespace) -> int:
     from ..evaluate import evaluate_depth_folders
 
     evaluation, fmt = evaluate_depth_folders(args.gt, args.pred, args.protocol, gt_format=args.gt_format,
-                                             subset=args.subset, strict=args.strict)
+                                             subset=args.subset, strict=args.strict, any_size=args.any_size)
     out = evaluation.to_dict()
     out.update(evaluation.extra)
     out["gt_format"] = fmt
+    resized = out.get("resized_any_size") or []
+    if resized:
+        print(f"sfmbench: note: --any-size: {len(resized)} prediction(s) of a shape without an integer factor to "
+              f"the ground truth's were resized to it (e.g. {resized[0]})", file=sys.stderr)
     if evaluation.n_invalid_pred:
         print(f"sfmbench: warning: {evaluation.n_invalid_pred} scored pixels had NaN/inf/non-positive predicted "
               "depth; they were excluded and are counted in n_invalid_pred", file=sys.stderr)

@@ -16,6 +16,12 @@ Ground truth is either
 and no loader recognises it, else the first loader whose layout check passes.
 Maps are read lazily, one at a time.
 
+A prediction must have the ground truth's shape or an integer fraction or multiple of it with
+the same aspect (:func:`sfmbench.metrics.depth.integer_scale`; a half-size map is resized by the
+protocol): any other shape, a transposed map included, is an InputError naming the file and
+both shapes, unless ``any_size`` (``--any-size``) asks for the resize of any shape, which the
+result reports (``extra["resized_any_size"]``: the frames it resized).
+
 On a KITTI stereo root with a protocol that does not rescale (``kitti_metric``, ``none``: metric
 predictions), KITTI's D1 is computed too (:func:`d1_of_files`: the devkit's hole fill, pooled
 counts, over every pixel with ground-truth disparity, the predicted depth turned into disparity
@@ -42,16 +48,40 @@ FOLDER = "folder"
 
 
 class _Lazy(Sequence):
-    """An indexable sequence whose items are produced on access."""
+    """An indexable sequence whose items are produced on access; the last item is kept, so that
+    a prediction's check can see its ground truth's shape without reading it again."""
 
     def __init__(self, loaders: list[Callable[[], Any]]):
         self._loaders = loaders
+        self._last: tuple[int, Any] | None = None
 
     def __len__(self) -> int:
         return len(self._loaders)
 
     def __getitem__(self, i):  # type: ignore[override]
-        return self._loaders[i]()
+        if self._last is None or self._last[0] != i:
+            self._last = (i, self._loaders[i]())
+        return self._last[1]
+
+
+def _checked_prediction(path: Path, key: str, gts: _Lazy, i: int, any_size: bool,
+                        resized: list[str]) -> Callable[[], np.ndarray]:
+    """A loader of the prediction ``path`` for ground truth ``gts[i]`` (frame ``key``) that
+    refuses a shape without an integer factor to the ground truth's (see the module docstring)."""
+    def load() -> np.ndarray:
+        pred = read_depth_file(path)
+        gt_shape = np.shape(gts[i])[:2]
+        if pred.shape != gt_shape and dm.integer_scale(pred.shape, gt_shape) is None:
+            if not any_size:
+                transposed = " (a transposed map)" if pred.shape == gt_shape[::-1] else ""
+                raise InputError(f"{path}: prediction is {pred.shape[0]}x{pred.shape[1]} (HxW){transposed}, the ground "
+                                 f"truth of {key} is {gt_shape[0]}x{gt_shape[1]}: expected that size, or an integer "
+                                 "fraction or multiple of it with the same aspect (e.g. half size); --any-size "
+                                 "resizes any shape to the ground truth's, and says so")
+            if key not in resized:
+                resized.append(key)
+        return pred
+    return load
 
 
 def _dataset_frames(root: Path, fmt: str) -> dict[str, tuple[Any, int, str]]:
@@ -156,11 +186,14 @@ def evaluate_depth_folders(
     gt_format: str = "auto",
     subset: bool = False,
     strict: bool = False,
+    any_size: bool = False,
 ) -> tuple[dm.DepthEvaluation, str]:
     """Score every prediction file against the ground truth of the same frame.
 
     ``protocol``: a DepthProtocol or a name in ``sfmbench.metrics.depth.PROTOCOLS``.
     ``strict``: NaN/inf/non-positive predictions raise instead of being counted and excluded.
+    ``any_size``: resize a prediction of any shape (default: only integer factors, see the
+    module docstring); the frames it resized are in ``extra["resized_any_size"]``.
     Returns (evaluation, ground-truth format used).
     """
     if isinstance(protocol, str):
@@ -177,8 +210,14 @@ def evaluate_depth_folders(
         raise InputError(f"{pred}: no prediction files (.npy, .npz, .png uint16/256)")
     keys = match_names(list(gts), list(preds), subset=subset, gt_source=str(gt), pred_source=str(pred))
 
-    pred_loaders = [lambda p=preds[k]: read_depth_file(p) for k in keys]
-    evaluation = dm.evaluate_depth(_Lazy(pred_loaders), _Lazy([gts[k] for k in keys]), protocol, names=keys)
+    gt_maps = _Lazy([gts[k] for k in keys])
+    resized: list[str] = []
+    pred_loaders = [_checked_prediction(preds[k], k, gt_maps, i, any_size, resized) for i, k in enumerate(keys)]
+    evaluation = dm.evaluate_depth(_Lazy(pred_loaders), gt_maps, protocol, names=keys)
+    if any_size:
+        from dataclasses import replace as _replace
+
+        evaluation = _replace(evaluation, extra={**evaluation.extra, "resized_any_size": list(resized)})
     if fmt in DISPARITY_FORMATS and protocol.scaling is dm.Scaling.NONE:
         from dataclasses import replace as _replace
 

@@ -26,8 +26,9 @@ def _evaluate_one(seq, pred_root: Path) -> sm.SegmentationResult:
     missing = []
     for i in labelled:
         name = names[i]
+        shape = (int(seq.intrinsics.height), int(seq.intrinsics.width))
         try:
-            m = read_mask_set(pred_root, name)
+            m = read_mask_set(pred_root, name, shape)
         except InputError as exc:
             if "no masks for frame" in str(exc):
                 missing.append(name)
@@ -36,9 +37,6 @@ def _evaluate_one(seq, pred_root: Path) -> sm.SegmentationResult:
         frame = seq.frames[i]
         if frame.instance_mask is None:
             raise InputError(f"{seq.name}: labelled frame {name} has no instance mask")
-        if m.shape[1:] != frame.instance_mask.shape:
-            raise InputError(f"{pred_root}: masks of {name} are {m.shape[2]}x{m.shape[1]}, the frame is "
-                             f"{frame.instance_mask.shape[1]}x{frame.instance_mask.shape[0]}")
         gts.append(frame.instance_mask)
         masks.append(m)
         frame_names.append(name)

@@ -98,8 +98,26 @@ def read_depth_file(path: str | Path) -> np.ndarray:
     raise InputError(f"{p}: unsupported depth file type {suffix!r}; expected {', '.join(DEPTH_SUFFIXES)}")
 
 
-def read_mask_set(folder: str | Path, frame: str) -> np.ndarray:
-    """KxHxW float64 masks in [0, 1] of ``frame`` from ``folder`` (``<frame>.npy`` or ``<frame>_<k>.png``)."""
+def _checked_masks(arr: np.ndarray, where: str, frame: str, shape: tuple[int, int] | None) -> np.ndarray:
+    """KxHxW masks checked to be finite, in [0, 1] and (when ``shape`` is given) of the frame's
+    ``shape`` (H, W), exactly: masks are not resized. ``where`` names the file(s)."""
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{where}: {int(np.sum(~np.isfinite(arr)))} mask values are NaN or infinite "
+                         "(expected values in [0, 1])")
+    if arr.size and (arr.min() < 0 or arr.max() > 1):
+        raise InputError(f"{where}: mask values lie in [{arr.min():.6g}, {arr.max():.6g}], expected [0, 1] "
+                         "(probabilities, or 8-bit PNGs / 255)")
+    if shape is not None and arr.shape[1:] != tuple(shape):
+        transposed = " (transposed)" if arr.shape[1:] == tuple(shape)[::-1] else ""
+        raise InputError(f"{where}: masks of {frame} are {arr.shape[2]}x{arr.shape[1]}{transposed}, the frame is "
+                         f"{shape[1]}x{shape[0]} (WxH; masks are scored pixel for pixel, not resized)")
+    return arr
+
+
+def read_mask_set(folder: str | Path, frame: str, shape: tuple[int, int] | None = None) -> np.ndarray:
+    """KxHxW float64 masks in [0, 1] of ``frame`` from ``folder`` (``<frame>.npy`` or
+    ``<frame>_<k>.png``); values outside [0, 1], NaN, or (with ``shape`` = the frame's (H, W))
+    another size are an InputError naming the file."""
     root = Path(folder)
     npy = root / f"{frame}.npy"
     pattern = re.compile(re.escape(Path(frame).name) + r"_(\d+)\.png$", re.IGNORECASE)
@@ -118,7 +136,7 @@ def read_mask_set(folder: str | Path, frame: str) -> np.ndarray:
             arr = arr[None]
         if arr.ndim != 3:
             raise InputError(f"{npy}: expected KxHxW masks, got shape {arr.shape}")
-        return arr
+        return _checked_masks(arr, str(npy), frame, shape)
     if not pngs:
         raise InputError(f"{root}: no masks for frame {frame!r} (expected {frame}.npy or {frame}_0.png, ...)")
     ks = [k for k, _ in pngs]
@@ -141,7 +159,7 @@ def read_mask_set(folder: str | Path, frame: str) -> np.ndarray:
     shapes = {a.shape for a in out}
     if len(shapes) != 1:
         raise InputError(f"{root}: masks of frame {frame!r} differ in size: {sorted(shapes)}")
-    return np.stack(out)
+    return _checked_masks(np.stack(out), str(pngs[0][1]), frame, shape)
 
 
 def match_names(gt_keys: list[str], pred_keys: list[str], *, subset: bool, gt_source: str, pred_source: str) -> list[str]:

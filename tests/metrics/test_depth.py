@@ -307,3 +307,15 @@ def test_kitti_protocol_matches_monodepth2_style_loop():
     for k, v in zip(names, ref):
         assert ours[k] == pytest.approx(v, rel=1e-9), k
     assert ours["si_log"] == pytest.approx(ref_silog, rel=1e-7)
+
+
+def test_integer_scale_known_answers():
+    kitti = (375, 1242)
+    assert D.integer_scale(kitti, kitti) == 1
+    assert D.integer_scale((188, 621), kitti) == 2 and D.integer_scale((187, 621), kitti) == 2   # 375 / 2 rounded
+    assert D.integer_scale((94, 311), kitti) == 4
+    assert D.integer_scale((750, 2484), kitti) == -2                                            # twice as large
+    assert D.integer_scale((1242, 375), kitti) is None                                          # transposed
+    assert D.integer_scale((192, 640), kitti) is None                                           # another aspect
+    assert D.integer_scale((186, 621), kitti) is None and D.integer_scale((751, 2484), kitti) is None
+    assert D.integer_scale((40, 30), (30, 40)) is None and D.integer_scale((15, 20), (30, 40)) == 2

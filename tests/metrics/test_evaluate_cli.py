@@ -353,3 +353,21 @@ def test_pose_stamp_repair_and_partial_coverage_are_opt_in_and_reported(capsys, 
     rc, text, err = _run(capsys, ["evaluate", "pose", "--gt", str(gt), "--est", str(third), "--allow-partial"])
     assert rc == 0 and f"covers {pct} of the ground truth's time span (partial)" in text
     assert "partial: the estimate" in text and "--allow-partial" in err
+
+
+def test_depth_prediction_shapes_must_have_an_integer_factor(capsys, tmp_path):
+    gts, preds = _depth_case(tmp_path)
+    gt_dir, pred_dir = str(tmp_path / "gt"), str(tmp_path / "pred")
+    np.save(tmp_path / "pred" / "0000.npy", preds[0].T.copy())                       # transposed: 40x30
+    rc, _, err = _run(capsys, ["evaluate", "depth", "--gt", gt_dir, "--pred", pred_dir])
+    assert rc == 2 and "Traceback" not in err
+    assert f"{tmp_path / 'pred' / '0000.npy'}: prediction is 40x30 (HxW) (a transposed map), the ground truth of " \
+           "0000 is 30x40" in err
+    out = _json(capsys, ["evaluate", "depth", "--gt", gt_dir, "--pred", pred_dir, "--any-size", "--json"])
+    assert out["resized_any_size"] == ["0000"]
+    rc, _, err = _run(capsys, ["evaluate", "depth", "--gt", gt_dir, "--pred", pred_dir, "--any-size"])
+    assert rc == 0 and "sfmbench: note: --any-size: 1 prediction(s)" in err
+    np.save(tmp_path / "pred" / "0000.npy", preds[0][::2, ::2].copy())               # half size: resized, scored
+    half = _json(capsys, ["evaluate", "depth", "--gt", gt_dir, "--pred", pred_dir, "--protocol", "none", "--json"])
+    ref = D.evaluate_depth([preds[0][::2, ::2], *preds[1:]], gts, D.NO_PROTOCOL)
+    assert half["si_log"] == pytest.approx(ref.summary["si_log"], rel=1e-6) and "resized_any_size" not in half
