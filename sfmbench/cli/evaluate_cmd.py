@@ -18,6 +18,8 @@ import sys
 from typing import Any
 
 STAT_KEYS = ("rmse", "mean", "median", "std", "min", "max")
+#: A warning about some frames lists this many of them.
+MAX_LISTED_FRAMES = 5
 
 
 def register(subparsers) -> None:
@@ -141,8 +143,12 @@ def run_depth(args: argparse.Namespace) -> int:
         print(f"sfmbench: note: --any-size: {len(resized)} prediction(s) of a shape without an integer factor to "
               f"the ground truth's were resized to it (e.g. {resized[0]})", file=sys.stderr)
     if evaluation.n_invalid_pred:
+        worst = sorted((r for r in evaluation.per_image if r.n_invalid_pred), key=lambda r: -r.n_invalid_pred)
+        frames = ", ".join(f"{r.name} ({r.n_invalid_pred} px)" for r in worst[:MAX_LISTED_FRAMES])
+        more = f" and {len(worst) - MAX_LISTED_FRAMES} more" if len(worst) > MAX_LISTED_FRAMES else ""
         print(f"sfmbench: warning: {evaluation.n_invalid_pred} scored pixels had NaN/inf/non-positive predicted "
-              "depth; they were excluded and are counted in n_invalid_pred", file=sys.stderr)
+              f"depth; they were excluded and are counted in n_invalid_pred (frames {frames}{more}; --strict "
+              "refuses them)", file=sys.stderr)
     if args.json:
         _print_json(out)
         return 0

@@ -138,10 +138,10 @@ def preflight(fmt: str, root: str | Path, *, split: str | Path | None = None, **
     return preflight_sequences(sequences)
 
 
-def check_dataset(fmt: str, root: str | Path, *, headers: bool = True, **options: Any) -> CheckReport:
+def check_dataset(fmt: str, root: str | Path, *, files: bool = True, **options: Any) -> CheckReport:
     """Check the layout under ``root``, load it (with the loader ``options``), check every
-    frame's files from their headers (:func:`preflight_sequences`; ``headers=False`` skips this,
-    to recognise a layout) and decode the first frame of each sequence."""
+    frame's files from their headers (:func:`preflight_sequences`) and decode the first frame of
+    each sequence; ``files=False`` checks the layout and index files only (to recognise a layout)."""
     module = format_module(fmt)
     root = Path(root)
     check_options(fmt, options)
@@ -159,9 +159,11 @@ def check_dataset(fmt: str, root: str | Path, *, headers: bool = True, **options
     n_frames = 0
     for i, seq in enumerate(sequences):
         n_frames += len(seq)
-        found = preflight_sequences([seq]) if headers else []
+        found = preflight_sequences([seq]) if files else []
         problems += found
-        if found:  # the first frame's decode would report the same files again
+        if found or not files:  # the first frame's decode would report the same files again
+            if i < MAX_LISTED_SEQUENCES and not found:
+                lines.append(f"  {seq.name}: {len(seq)} frames (files not checked)")
             continue
         try:
             first = seq.frames[0]

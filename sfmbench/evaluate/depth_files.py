@@ -151,7 +151,7 @@ def _detect(root: Path) -> str:
 
     for fmt in DEPTH_DATASET_FORMATS:
         try:
-            if check_dataset(fmt, root, headers=False).ok:
+            if check_dataset(fmt, root, files=False).ok:
                 return fmt
         except Exception:  # a loader that chokes on a foreign layout simply does not match
             continue

@@ -137,7 +137,7 @@ def _from_data_root(fmt: str, root: Path, options: dict[str, Any]) -> DataSource
     from sfmbench.data import check_dataset
 
     try:
-        report = check_dataset(fmt, root, headers=False, **options)
+        report = check_dataset(fmt, root, files=False, **options)
     except DatasetError:
         return None
     return DataSource(fmt, root, SOURCE_REAL, "--data-root") if report.ok else None

@@ -52,7 +52,7 @@ def test_truncated_png(tmp_path):
     report = check_dataset("kitti_raw", tmp_path)  # every frame's header and end are checked, nothing decoded
     assert not report.ok
     assert [p for p in report.problems if p.startswith(f"{path}: truncated PNG: no IEND chunk")], report.problems
-    assert check_dataset("kitti_raw", tmp_path, headers=False).ok  # the layout alone is fine
+    assert check_dataset("kitti_raw", tmp_path, files=False).ok  # the layout alone is fine
 
 
 def test_truncated_depth_png(tmp_path):
@@ -63,7 +63,7 @@ def test_truncated_depth_png(tmp_path):
     report = check_dataset("kitti_raw", tmp_path)
     assert not report.ok and len(report.problems) == 1
     assert report.problems[0].startswith(f"{path}: truncated PNG")
-    assert check_dataset("kitti_raw", tmp_path, headers=False).problems[0].startswith(f"{path}: cannot decode")
+    assert check_dataset("kitti_raw", tmp_path, files=False).ok
 
 
 def test_calib_without_P_rect_02(tmp_path):
