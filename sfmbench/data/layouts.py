@@ -71,7 +71,8 @@ ROOT/                                        (FBMS-59 / BMS-26; ROOT may also be
     GroundTruth/
       <seq>Def.dat                           definition file: regions and their grey/colour
                                              values, labelled frame numbers, file names
-      <files named in the .dat>.pgm|ppm|png  marked frames (colours not in the .dat = background)"""
+      <files named in the .dat>.pgm|ppm|png  marked frames (only the .dat's values; option
+                                             unknown_values=background counts others as background)"""
 
 
 def layout_problem_message(fmt: str, root: Path, problems: Iterable[str], layout: str) -> str:
