@@ -386,8 +386,8 @@ def read_regions(path: Path, definition: Definition, shape: tuple[int, int], unk
 def preflight_sequence(seq: Sequence) -> list[str]:
     """The pre-flight check MoSeg adds (``sfmbench.data.preflight``): every marked frame decoded
     (they are few, and they are the ground truth) and its values checked against the .dat."""
-    if seq.meta.get("unknown_values", UNKNOWN_ERROR) != UNKNOWN_ERROR:
-        return []
+    if "definition" not in seq.meta or seq.meta.get("unknown_values", UNKNOWN_ERROR) != UNKNOWN_ERROR:
+        return []   # sequences given in code (no files), or unknown values asked to be background
     definition = parse_definition(seq.meta["definition"])
     shape = (int(seq.intrinsics.height), int(seq.intrinsics.width))
     n = len(seq.frames)
