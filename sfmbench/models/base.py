@@ -8,6 +8,11 @@ A method is created by a factory registered in the ``sfmbench.models`` entry-poi
 and answers only what its ``capabilities`` declare. The harness calls ``fit`` once with the
 training sequences (learned methods train, floors take statistics, classical methods
 ignore it), then ``predict`` once per test sequence.
+
+A fit that trains for long measures its first steps and passes the estimate to
+``ctx.confirm`` (:func:`sfmbench.longwork.check_estimate` prints it and asks): where the answer
+is no it stops by raising :class:`~sfmbench.longwork.RunDeclined`. A method that never calls
+``ctx.confirm`` works as before.
 """
 from __future__ import annotations
 
@@ -17,14 +22,21 @@ from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..longwork import StepEstimate
 from ..types import Capability, Prediction, Sequence, Supervision
 
 ProgressFn = Callable[[str], None]
+#: ``ctx.confirm(estimate) -> bool``: whether a fit goes on after measuring its first steps.
+ConfirmFn = Callable[[StepEstimate], bool]
 
 
 @dataclass(frozen=True)
 class FitContext:
-    """What the harness passes to ``fit``/``predict``: seed, torch device string, work folder."""
+    """What the harness passes to ``fit``/``predict``: seed, torch device string, work folder.
+
+    ``confirm``: the harness's answer to a long fit's :class:`~sfmbench.longwork.StepEstimate`
+    (True: go on); None: go on without asking (library use).
+    """
 
     seed: int = 0
     device: str = "cpu"
@@ -32,6 +44,7 @@ class FitContext:
     profile: str = "default"
     log: ProgressFn | None = None
     options: Mapping[str, Any] = field(default_factory=dict)
+    confirm: ConfirmFn | None = None
 
 
 class Method(abc.ABC):

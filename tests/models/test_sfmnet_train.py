@@ -111,6 +111,58 @@ def test_checkpoint_is_weights_only_loadable(street, tmp_path):
     assert '"variant": "stereo"' in ckpt["config_json"]
 
 
+#: The `_cfg()` stereo fit on `street`, seed 3, 5 steps, as recorded with the code before its
+#: first steps were timed (commit e34eb8b): every step's loss and the trained weights' L2 norm.
+#: Timing the first steps and asking whether to go on must not change what training computes;
+#: record anew only where training is meant to change (SFMNET_CODE_VERSION).
+KNOWN_LOSSES = [0.14854301512241364, 0.14188021421432495, 0.13711072504520416, 0.13842156529426575,
+                0.1346726417541504]
+KNOWN_NORM = 33.11906892015493
+
+
+def _norm(ckpt) -> float:
+    return float(torch.sqrt(sum((v.double() ** 2).sum() for v in ckpt["model"].values() if v.is_floating_point())))
+
+
+def test_a_confirmed_fit_trains_the_weights_of_one_never_asked(street, tmp_path):
+    from sfmbench.longwork import TIMED_STEPS, estimate_line
+
+    asked, said = [], []
+    yes = lambda est: asked.append(est) or True  # noqa: E731
+    a = read_checkpoint(train(_cfg(), street, tmp_path / "a", seed=3, steps=5, progress=False, confirm=yes,
+                              log=said.append))
+    b = read_checkpoint(train(_cfg(), street, tmp_path / "b", seed=3, steps=5, progress=False, log=lambda m: None))
+    [est] = asked
+    assert (est.label, est.steps, est.done, est.device) == ("sfmnet stereo", 5, TIMED_STEPS, "cpu") and est.s_per_step > 0
+    assert said[0] == estimate_line(est)
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], b["model"][k]), k
+    np.testing.assert_allclose(a["history"]["total"], KNOWN_LOSSES, rtol=1e-5)
+    assert _norm(a) == pytest.approx(KNOWN_NORM, rel=1e-7)
+    # resumed, the estimate counts the steps left
+    train(_cfg(), street, tmp_path / "r", seed=3, steps=2, progress=False, log=lambda m: None)
+    train(_cfg(), street, tmp_path / "r", seed=3, steps=8, resume=True, progress=False, confirm=yes, log=lambda m: None)
+    assert (asked[-1].steps, asked[-1].done) == (8, 2 + TIMED_STEPS)
+
+
+def test_a_fit_not_confirmed_stops_after_the_timed_steps_and_saves_nothing(street, tmp_path):
+    from sfmbench.longwork import TIMED_STEPS, RunDeclined
+
+    asked = []
+    no = lambda est: asked.append(est) and False  # noqa: E731
+    with pytest.raises(RunDeclined, match="not confirmed"):
+        train(_cfg(), street, tmp_path / "no", steps=50, progress=False, confirm=no, log=lambda m: None)
+    assert [e.done for e in asked] == [TIMED_STEPS]
+    assert not (tmp_path / "no" / "checkpoint.pt").exists()
+
+
+def test_progress_without_a_terminal_is_no_bar(street, tmp_path, capfd):
+    train(_cfg(), street, tmp_path / "p", steps=5, progress=True)
+    err = capfd.readouterr().err
+    assert "sfmnet stereo: 5 steps at " in err and "s/step" in err
+    assert "it/s" not in err and "\r" not in err   # the tqdm bar is for terminals
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

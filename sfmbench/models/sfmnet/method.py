@@ -158,7 +158,8 @@ class _SfMNetMethod(Method):
             self._warm.fit(train_sequences, ctx)
             init = self._warm.checkpoint_path
         path = train(self.net_config, train_sequences, out_dir, seed=seed, device=device, steps=self.steps,
-                     resume=True, progress=ctx.log is None, log=ctx.log, init_structure_from=init)
+                     resume=True, progress=ctx.log is None, log=ctx.log, init_structure_from=init,
+                     confirm=ctx.confirm)
         self._load(path, device)
 
     def _load(self, path: Path, device: str) -> None:

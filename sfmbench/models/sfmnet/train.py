@@ -11,12 +11,18 @@
 * Next to it: ``config.json`` and ``loss_curve.png`` (matplotlib, Agg).
 * Under ``torchrun --nproc_per_node N`` (``WORLD_SIZE`` > 1 in the environment) the model is
   wrapped in DistributedDataParallel (gloo on CPU, nccl on CUDA) and each rank reads its shard.
+* Long work is honest (:mod:`sfmbench.longwork`): the first ``TIMED_STEPS`` steps are timed (and
+  kept: the weights are those of an untimed run), the estimate of the steps asked is printed and
+  passed to ``confirm``, which may stop the fit (``RunDeclined``) before it commits to them; then a
+  tqdm bar when stderr is a terminal, else a progress line every ``PROGRESS_EVERY_S`` seconds.
+  Rank 0 measures and asks.
 """
 from __future__ import annotations
 
 import json
 import math
 import os
+import sys
 import time
 from collections.abc import Callable
 from collections.abc import Sequence as SequenceABC
@@ -28,6 +34,7 @@ import torch.distributed as dist
 
 from ...errors import InputError
 from ...io.atomic import atomic_path, write_json
+from ...longwork import ProgressLines, StepEstimate, StepTimer, check_estimate, is_terminal
 from ...types import Sequence
 from .config import STRUCTURE_SHAPE_FIELDS, SfMNetConfig, Variant, config_from_dict, config_to_dict, config_to_json
 from .data import augment_pair, make_dataset, pooled_images
@@ -43,6 +50,35 @@ _AUG_SEED_STRIDE = 1_000_003  # augmentation generator seed = f(seed, step, rank
 def _short(term: str) -> str:
     """Progress-bar label of a loss term (distinct for every LossWeights field)."""
     return term.replace("photometric", "photo").replace("smooth_", "sm_").replace("_sup", "_s")
+
+
+def _to_stderr(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+class _TerminalBar:
+    """A tqdm bar of the steps, with the loss terms (for a stderr that is a terminal)."""
+
+    def __init__(self, label: str, total: int, done: int):
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, initial=done, desc=label, dynamic_ncols=True)
+
+    def update(self, done: int, terms: dict[str, float] | None = None) -> None:
+        self.bar.update(done - self.bar.n)
+        if terms:
+            self.bar.set_postfix({_short(k): f"{v:.4f}" for k, v in terms.items()}, refresh=False)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _progress_display(label: str, total: int, done: int, say: Callable[[str], None]):
+    """A tqdm bar where stderr is a terminal, else progress lines (logs get a line now and then,
+    not a bar redrawn on every step)."""
+    if is_terminal(sys.stderr):
+        return _TerminalBar(label, total, done)
+    return ProgressLines(label, total, done, say)
 
 
 def _dist_env() -> tuple[int, int]:
@@ -194,7 +230,8 @@ def save_loss_curve(path: Path, history: dict[str, list[float]], title: str) -> 
 def train(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], out_dir: str | Path, seed: int = 0,
           device: str = "cpu", steps: int | None = None, resume: bool = False, progress: bool = True,
           checkpoint_every: int = DEFAULT_CHECKPOINT_EVERY, log: Callable[[str], None] | None = None,
-          init_structure_from: str | Path | None = None) -> Path:
+          init_structure_from: str | Path | None = None,
+          confirm: Callable[[StepEstimate], bool] | None = None) -> Path:
     """Train SfM-Net on ``train_sequences`` and return the checkpoint path (``out_dir/checkpoint.pt``).
 
     ``steps`` overrides ``config.steps``. With ``resume`` an existing checkpoint in ``out_dir``
@@ -206,9 +243,13 @@ def train(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], out_dir:
     ``init_structure_from``: a checkpoint (any variant) whose structure network initialises
     this one's (a warm start, e.g. from the stereo variant); its SHA-256 is recorded in the
     checkpoint and config.json, and resuming from another start is refused.
+
+    ``confirm``: asked with the estimate measured on the first steps (printed through ``log``,
+    else to stderr); when it says no the fit stops with ``RunDeclined`` (nothing is saved). None:
+    the estimate is printed and the fit goes on.
     """
     return train_model(config, train_sequences, out_dir, seed, device, steps, resume, progress, checkpoint_every, log,
-                       init_structure_from)[0]
+                       init_structure_from, confirm)[0]
 
 
 def _true_mask_channels(config: SfMNetConfig) -> int:
@@ -223,7 +264,8 @@ def _true_mask_channels(config: SfMNetConfig) -> int:
 def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], out_dir: str | Path, seed: int = 0,
                 device: str = "cpu", steps: int | None = None, resume: bool = False, progress: bool = True,
                 checkpoint_every: int = DEFAULT_CHECKPOINT_EVERY, log: Callable[[str], None] | None = None,
-                init_structure_from: str | Path | None = None) -> tuple[Path, SfMNet]:
+                init_structure_from: str | Path | None = None,
+                confirm: Callable[[StepEstimate], bool] | None = None) -> tuple[Path, SfMNet]:
     """:func:`train`, also returning this rank's trained model (for DDP checks)."""
     out = Path(out_dir)
     ckpt_path = out / CHECKPOINT_NAME
@@ -231,6 +273,7 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
     if total_steps < 0:
         raise ValueError(f"steps must be >= 0, got {total_steps}")
     rank, world, owns_group = _init_distributed(device)
+    display = None
     try:
         torch.manual_seed(seed)
         torch.use_deterministic_algorithms(True, warn_only=True)
@@ -265,14 +308,13 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
 
             net = DistributedDataParallel(model, device_ids=[torch.device(device).index] if device.startswith("cuda") else None)
         model.train()
-        bar = None
-        if progress and rank == 0 and start < total_steps:
-            from tqdm import tqdm
-
-            bar = tqdm(total=total_steps, initial=start, desc=f"sfmnet {config.variant.value}", dynamic_ncols=True)
+        label = f"sfmnet {config.variant.value}"
+        say = log if log is not None else _to_stderr
+        timer = StepTimer() if rank == 0 else None
         t0 = time.perf_counter()
         want_t1_depth = config.weights.fb_consistency > 0
         for step in range(start, total_steps):
+            t_step = time.perf_counter()
             samples = [dataset[i] for i in batches.indices(step)]
             if config.augment:
                 gen = torch.Generator().manual_seed(_AUG_SEED_STRIDE * (seed * _AUG_SEED_STRIDE + step) + rank)
@@ -302,14 +344,19 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
             history["seconds"].append(time.perf_counter() - t0)
             for name, value in terms.items():
                 history.setdefault(name, []).append(value)
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix({_short(k): f"{v:.4f}" for k, v in terms.items()}, refresh=False)
             done = step + 1
+            if display is not None:
+                display.update(done, terms)
+            elif timer is not None and timer.add(time.perf_counter() - t_step) and done < total_steps:
+                # the timed steps are training steps: the estimate comes before the rest is committed
+                check_estimate(StepEstimate(label, total_steps, done, timer.s_per_step(), device=device), say, confirm)
+                if progress:
+                    display = _progress_display(label, total_steps, done, say)
             if rank == 0 and (done % checkpoint_every == 0) and done < total_steps:
                 save_checkpoint(ckpt_path, model, optimizer, config, seed, done, history, init_sha)
-        if bar is not None:
-            bar.close()
+        if display is not None:
+            display.close()
+            display = None
         if rank == 0:
             if start < total_steps or not ckpt_path.is_file():
                 save_checkpoint(ckpt_path, model, optimizer, config, seed, max(start, total_steps), history, init_sha)
@@ -325,5 +372,7 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
             dist.barrier()
         return ckpt_path, model
     finally:
+        if display is not None:  # interrupted
+            display.close()
         if owns_group and dist.is_initialized():
             dist.destroy_process_group()
