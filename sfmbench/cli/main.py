@@ -8,6 +8,7 @@ import sys
 
 from .. import __version__
 from ..errors import SfmbenchError
+from ..longwork import RunDeclined
 
 SUBCOMMANDS = ("run", "evaluate", "train", "report", "list", "data")
 
@@ -39,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return int(args.func(args) or 0)
-    except SfmbenchError as exc:
+    except (SfmbenchError, RunDeclined) as exc:
         print(f"sfmbench: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

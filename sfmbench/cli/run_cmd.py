@@ -16,7 +16,11 @@ def register(subparsers) -> None:
         description="Run a suite (fit, predict, cache, score) and write OUT/<suite>/table.md, table.csv, "
                     "results.csv, figures/, manifest.json, trajectories/ and predictions/. Without a data "
                     "root the built-in scenes are generated once into $SFMBENCH_CACHE (~/.cache/sfmbench). "
-                    "A rerun resumes from the cache in OUT/.cache.")
+                    "A rerun resumes from the cache in OUT/.cache. A learned row measures its first training "
+                    "steps and prints the estimate (steps, s/step, total); where the rest would take over an "
+                    "hour it asks first (a prompt when stdin is a terminal, else it stops with exit 2 unless "
+                    "--yes). Ctrl-C (SIGINT) stops any stage within seconds with exit 130; finished results "
+                    "stay cached and a rerun resumes.")
     p.add_argument("--suite", required=True, help="kitti_depth, tum_pose, moseg_iou, kitti_odometry or all")
     p.add_argument("--data-root", default=None,
                    help="folder holding the datasets (DIR/<format>/ or DIR itself); else the env vars "
@@ -45,7 +49,10 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed for every method (default 0)")
     p.add_argument("--device", default="cpu", help="torch device for learned methods (default cpu)")
     p.add_argument("--retrain", action="store_true", help="train learned methods from scratch (ignore shipped checkpoints)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--yes", action="store_true",
+                   help="go on with fits estimated (from their first steps) at over an hour without asking")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bars (nor, where stderr is not a terminal, the progress lines of long fits)")
     p.add_argument("--no-figures", action="store_true", help="skip figures/*.png")
     p.set_defaults(func=main)
 
@@ -56,6 +63,7 @@ def main(args: argparse.Namespace) -> int:
     from ..suites import get_profile, get_suites
 
     from ..evaluate.results_rows import parse_results_arg, results_spec
+    from ..longwork import Confirmation
     from .options import parse_data_options
 
     suites = get_suites(args.suite)
@@ -80,6 +88,7 @@ def main(args: argparse.Namespace) -> int:
                              f"(test datasets: {', '.join(sorted({r.fmt for s in suites for r in s.test}))})")
         suites = [s for s in suites if any(n in (r.fmt, r.label) for r in s.test for n in datasets)]
     failed_suites = []
+    confirm = Confirmation(assume_yes=args.yes)   # one answer for the whole command
     for suite in suites:
         t0 = time.perf_counter()
         only = [d for d in datasets if any(d in (r.fmt, r.label) for r in suite.test)] if datasets else None
@@ -88,7 +97,7 @@ def main(args: argparse.Namespace) -> int:
             run = run_suite(suite, profile, out=args.out, data_root=args.data_root, seed=args.seed,
                             device=args.device, retrain=args.retrain, models=models, progress=not args.no_progress,
                             data_options=data_options, only_datasets=only, sequences=_names(args.sequences),
-                            results=rows)
+                            results=rows, confirm=confirm)
         except SfmbenchError as exc:
             if len(suites) == 1:
                 raise

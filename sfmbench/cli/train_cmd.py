@@ -3,7 +3,12 @@
 
     sfmbench train --dataset kitti_raw --data-root DIR --variant stereo [--mode self|depth|egomotion]
                    [--split train] [--preset cpu_small|paper] [--steps N] [--out DIR] [--seed S]
-                   [--device cpu|cuda] [--resume]
+                   [--device cpu|cuda] [--resume] [--yes]
+
+It times the first steps and prints the estimate (steps, s/step, total) to stderr; where the
+rest would take over an hour it asks first (a prompt when stdin is a terminal, else exit 2
+unless ``--yes``). Ctrl-C stops it within seconds (exit 130); ``--resume`` continues from the
+last checkpoint (every ``DEFAULT_CHECKPOINT_EVERY`` steps).
 
 Under ``torchrun --nproc_per_node N -m sfmbench train ...`` it trains with
 DistributedDataParallel (gloo on CPU, nccl on CUDA).
@@ -11,6 +16,7 @@ DistributedDataParallel (gloo on CPU, nccl on CUDA).
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 VARIANTS = ("stereo", "seq_masks", "seq_nomasks")
@@ -22,7 +28,11 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser("train", help="train an SfM-Net variant",
                               description="Train SfM-Net (stereo, seq_masks or seq_nomasks) on a dataset; "
-                                          "writes checkpoint.pt, config.json and loss_curve.png to --out.")
+                                          "writes checkpoint.pt, config.json and loss_curve.png to --out. The "
+                                          "first steps are timed and the estimate (steps, s/step, total) printed "
+                                          "to stderr; over an hour it asks first (a prompt when stdin is a "
+                                          "terminal, else exit 2 unless --yes). Ctrl-C stops it within seconds "
+                                          "(exit 130); --resume continues from the last checkpoint.")
     p.add_argument("--dataset", required=True, help="dataset format (see `sfmbench list`), e.g. kitti_raw")
     p.add_argument("--data-root", required=True, metavar="DIR", help="dataset root in its official layout")
     p.add_argument("--variant", required=True, choices=VARIANTS)
@@ -42,8 +52,14 @@ def register(subparsers) -> None:
     p.add_argument("--stereo-loss", type=float, default=None, metavar="W",
                    help="sequence variants: add the right camera's frame to the loss with weight W "
                         "(weights.photometric_stereo; monodepth2's MS training: stereo supervision, say so)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--yes", action="store_true", help="go on without asking where the estimate is over an hour")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (nor progress lines)")
     p.set_defaults(func=run)
+
+
+def _to_stderr(message: str) -> None:
+    """The training's messages (estimate, progress, last losses) go to stderr, the checkpoint to stdout."""
+    print(message, file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -51,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..data import load_dataset
     from ..errors import InputError
+    from ..longwork import Confirmation
     from ..models.sfmnet.config import make_config
     from ..models.sfmnet.train import train
 
@@ -72,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
         options = {"with_next": True, "with_prev": cfg.min_reprojection}
     sequences = load_dataset(args.dataset, root, split=split, **options)
     path = train(cfg, sequences, args.out, seed=args.seed, device=args.device, steps=args.steps,
-                 resume=args.resume, progress=not args.no_progress, log=print, init_structure_from=args.init_structure)
+                 resume=args.resume, progress=not args.no_progress, log=_to_stderr,
+                 init_structure_from=args.init_structure, confirm=Confirmation(assume_yes=args.yes))
     print(f"checkpoint: {path}")
     return 0

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DatasetError, SfmbenchError
-from ..models.base import FitContext, Method
+from ..models.base import ConfirmFn, FitContext, Method
 from ..registry import available_models, create_model, load_factory
 from ..report import records as R
 from ..report.records import Record
@@ -171,8 +171,10 @@ class Runner:
                  device: str, retrain: bool, models: SequenceABC[str] | None, progress: bool,
                  environ: Mapping[str, str] | None, log: Callable[[str], None],
                  data_options: Mapping[str, Mapping[str, Any]] | None = None,
-                 only_datasets: SequenceABC[str] | None = None, sequences: SequenceABC[str] | None = None):
+                 only_datasets: SequenceABC[str] | None = None, sequences: SequenceABC[str] | None = None,
+                 confirm: ConfirmFn | None = None):
         self.suite, self.profile, self.out = suite, profile, Path(out)
+        self.confirm = confirm
         self.data_root, self.seed, self.device, self.retrain = data_root, int(seed), device, bool(retrain)
         self.models, self.progress, self.environ, self.log = models, progress, environ, log
         self.data_options = {fmt: dict(opts) for fmt, opts in (data_options or {}).items()}
@@ -292,7 +294,8 @@ class Runner:
         options = {**dict(self.profile.method_options), "retrain": self.retrain}
         return FitContext(seed=self.seed, device=self.device, work_dir=None if work is None else str(work),
                           # With progress bars on, ctx.log is None: methods may draw their own (tqdm).
-                          profile=self.profile.name, log=None if self.progress else self.log, options=options)
+                          profile=self.profile.name, log=None if self.progress else self.log, options=options,
+                          confirm=self.confirm)
 
     # --- one row ------------------------------------------------------------------------
     def run_row(self, spec: MethodSpec) -> RowResult:
@@ -512,7 +515,7 @@ def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str
               datasets: Mapping[str, SequenceABC[Sequence]] | None = None,
               data_options: Mapping[str, Mapping[str, Any]] | None = None,
               only_datasets: SequenceABC[str] | None = None, sequences: SequenceABC[str] | None = None,
-              results: SequenceABC[MethodSpec] = ()) -> SuiteRun:
+              results: SequenceABC[MethodSpec] = (), confirm: ConfirmFn | None = None) -> SuiteRun:
     """Run one suite into ``out`` (results cached under ``out/.cache``); no tables yet.
 
     ``datasets`` (format -> sequences) replaces data resolution for those formats (tests,
@@ -522,6 +525,8 @@ def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str
     ``sequences`` picks its test sequences (``--sequences``, :func:`~sfmbench.runner.data.sequence_matches`),
     in place of the suite's own; ``results`` are rows read from files (``--results``,
     :func:`sfmbench.evaluate.results_rows.results_spec`), scored after the suite's rows.
+    ``confirm`` answers a long fit's estimate (``FitContext.confirm``; the CLI's
+    :class:`~sfmbench.longwork.Confirmation`); None lets every fit go on.
     """
     from ..report.manifest import git_state
 
@@ -530,7 +535,7 @@ def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str
     t_start = time.perf_counter()
     runner = Runner(suite, profile, out=Path(out), data_root=data_root, seed=seed, device=device, retrain=retrain,
                     models=models, progress=progress, environ=environ, log=log, data_options=data_options,
-                    only_datasets=only_datasets, sequences=sequences)
+                    only_datasets=only_datasets, sequences=sequences, confirm=confirm)
     runner.resolve(datasets)
     rows = []
     for spec in [*select_rows(suite, models), *results]:
