@@ -25,6 +25,13 @@ gives poses None, empty depth and ``info["failed"] = True`` with the reason and 
 COLMAP's glog output goes to ``colmap.log`` in the work folder (file descriptors 1 and 2 are
 redirected around the pycolmap calls), not to the terminal.
 
+Interrupts: pycolmap's feature extraction, sequential matching and incremental mapping check
+for Ctrl-C (SIGINT) while they run and raise KeyboardInterrupt; its exhaustive matching checks
+only between blocks of 50 images, i.e. never within a sequence matched exhaustively, so that
+stage runs in a child process that an interrupt kills (:mod:`sfmbench.baselines.colmap_match`).
+A database left by an interrupted (or killed) run, with its SQLite side files, is removed
+before the sequence is reconstructed again.
+
 Scale protocols: ``none`` (reconstruction units), ``gt_sequence`` (one factor per sequence:
 sum of ground-truth pair translation norms / sum of predicted, applied to poses and depth),
 ``gt_norm`` (each pair's translation to its ground-truth norm; depth with the sequence factor).
@@ -55,6 +62,7 @@ from ..geometry.distortion import distortion_coefficients, has_distortion
 from ..geometry.transforms import se3_inverse
 from ..models.base import FitContext, Method
 from ..types import Capability, Intrinsics, Prediction, Sequence, Supervision
+from .colmap_match import match_exhaustive_in_child
 from .features import DEFAULT_MASK_THRESHOLD, per_frame_masks, static_pixels
 from .opencv_vo import sparse_depth_map
 from .scale import ScaleProtocol, gt_cam1_from_cam0, sequence_scale, with_translation_scale
@@ -82,6 +90,9 @@ DEFAULT_LOG_LEVEL = 0
 #: One thread by default: COLMAP is only deterministic for a seed when single-threaded.
 DEFAULT_NUM_THREADS = 1
 MATCHING_MODES = ("auto", "exhaustive", "sequential")
+#: The files SQLite keeps beside a database while it is open (left behind when a run is killed;
+#: a fresh database beside a stale write-ahead log reads as malformed and aborts COLMAP).
+SQLITE_SIDE_FILES = ("-wal", "-shm", "-journal")
 INIT_PAIRS = ("auto", "first_last")
 
 
@@ -133,6 +144,15 @@ def captured_output(log_path: Path) -> Iterator[None]:
         os.dup2(saved[1], 2)
         for f in (*saved, fd):
             os.close(f)
+
+
+def remove_stale_database(db: Path) -> None:
+    """Remove ``db`` and its SQLite side files (:data:`SQLITE_SIDE_FILES`) where they exist."""
+    for path in (db, *(db.with_name(db.name + suffix) for suffix in SQLITE_SIDE_FILES)):
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
 
 
 @dataclass(frozen=True)
@@ -199,6 +219,23 @@ def colmap_camera(intrinsics: Intrinsics) -> tuple[str, tuple[float, ...]]:
     if k3 == 0.0:
         return OPENCV_MODEL, (*base, k1, k2, p1, p2)
     return FULL_OPENCV_MODEL, (*base, k1, k2, p1, p2, k3, *FULL_OPENCV_RATIONAL_ZEROS)
+
+
+def matching_options(pycolmap, cfg: ColmapConfig):
+    """pycolmap's FeatureMatchingOptions of ``cfg`` (CPU)."""
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = cfg.num_threads
+    matching.use_gpu = False
+    return matching
+
+
+def verification_options(pycolmap, cfg: ColmapConfig, seed: int):
+    """pycolmap's TwoViewGeometryOptions of ``cfg``, RANSAC seeded with ``seed``."""
+    verification = pycolmap.TwoViewGeometryOptions()
+    verification.max_H_inlier_ratio = cfg.max_h_inlier_ratio
+    verification.detect_watermark = cfg.detect_watermark
+    verification.ransac.random_seed = int(seed)
+    return verification
 
 
 def _safe_name(name: str) -> str:
@@ -305,11 +342,8 @@ class Colmap(Method):
         cfg = self.cfg
         names, frame_names, gt_poses = self._write_inputs(sequence, work, masks)
         db = work / "database.db"
-        for stale in (db, work / "sparse"):
-            if stale.is_dir():
-                shutil.rmtree(stale)
-            elif stale.exists():
-                stale.unlink()
+        remove_stale_database(db)
+        shutil.rmtree(work / "sparse", ignore_errors=True)
         (work / "sparse").mkdir()
         log = work / "colmap.log"
         log.write_text("")
@@ -323,13 +357,7 @@ class Colmap(Method):
         extraction.num_threads = cfg.num_threads
         extraction.use_gpu = False
         extraction.sift.max_num_features = cfg.max_num_features
-        matching = pycolmap.FeatureMatchingOptions()
-        matching.num_threads = cfg.num_threads
-        matching.use_gpu = False
-        verification = pycolmap.TwoViewGeometryOptions()
-        verification.max_H_inlier_ratio = cfg.max_h_inlier_ratio
-        verification.detect_watermark = cfg.detect_watermark
-        verification.ransac.random_seed = int(seed)
+        matching, verification = matching_options(pycolmap, cfg), verification_options(pycolmap, cfg, seed)
         mode = cfg.matching
         if mode == "auto":
             mode = "exhaustive" if len(names) <= cfg.exhaustive_max_frames else "sequential"
@@ -341,9 +369,8 @@ class Colmap(Method):
             with captured_output(log):
                 pycolmap.extract_features(db, work / "images", image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
                                           reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
-                if mode == "exhaustive":
-                    pycolmap.match_exhaustive(db, matching_options=matching, verification_options=verification,
-                                              device=pycolmap.Device.cpu)
+                if mode == "exhaustive":   # in a child process, which an interrupt ends (see colmap_match)
+                    match_exhaustive_in_child(db, cfg, seed)
                 else:
                     pairing = pycolmap.SequentialPairingOptions()
                     pairing.overlap = cfg.sequential_overlap
