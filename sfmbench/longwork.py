@@ -185,7 +185,8 @@ class ProgressLines:
 
     def __init__(self, label: str, total: int, start: int, say: Say, every_s: float = PROGRESS_EVERY_S,
                  clock: Callable[[], float] = time.monotonic):
-        self.label, self.total, self.start, self.say, self.every_s, self.clock = label, total, start, say, every_s, clock
+        self.label, self.total, self.start, self.say = label, total, start, say
+        self.every_s, self.clock = every_s, clock
         self.t0 = self.last = clock()
 
     def update(self, done: int, terms: Mapping[str, float] | None = None) -> None:
