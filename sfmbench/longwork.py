@@ -82,9 +82,13 @@ class StepTimer:
         self.n = n
         self.seconds: list[float] = []
 
+    @property
+    def complete(self) -> bool:
+        return len(self.seconds) >= self.n
+
     def add(self, seconds: float) -> bool:
         """Record one step's duration; True exactly when this completes the ``n`` steps."""
-        if len(self.seconds) >= self.n:
+        if self.complete:
             return False
         self.seconds.append(float(seconds))
         return len(self.seconds) == self.n

@@ -11,7 +11,8 @@ unless ``--yes``). Ctrl-C stops it within seconds (exit 130); ``--resume`` conti
 last checkpoint (every ``DEFAULT_CHECKPOINT_EVERY`` steps).
 
 Under ``torchrun --nproc_per_node N -m sfmbench train ...`` it trains with
-DistributedDataParallel (gloo on CPU, nccl on CUDA).
+DistributedDataParallel (gloo on CPU, nccl on CUDA); rank 0 measures the estimate, and as the
+ranks' stdin is no terminal a run of over an hour needs ``--yes`` there.
 """
 from __future__ import annotations
 

@@ -28,7 +28,7 @@ def test_timer_takes_the_median_of_the_first_steps_and_says_when_it_is_complete(
     timer = StepTimer(3)
     assert [timer.add(5.0), timer.add(1.0), timer.add(2.0)] == [False, False, True]
     assert timer.s_per_step() == 2.0          # the slow first step is left out
-    assert timer.add(100.0) is False and timer.s_per_step() == 2.0
+    assert timer.complete and timer.add(100.0) is False and timer.s_per_step() == 2.0
     with pytest.raises(ValueError):
         StepTimer(0)
 

@@ -56,6 +56,14 @@ def _to_stderr(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
+def _step_seconds(t_start: float, device: str) -> float:
+    """Seconds since ``t_start`` once the device has done the work queued (CUDA runs
+    asynchronously: without the wait a timed step would be its launch, not its work)."""
+    if device.startswith("cuda"):
+        torch.cuda.synchronize(device)
+    return time.perf_counter() - t_start
+
+
 class _TerminalBar:
     """A tqdm bar of the steps, with the loss terms (for a stderr that is a terminal)."""
 
@@ -347,7 +355,8 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
             done = step + 1
             if display is not None:
                 display.update(done, terms)
-            elif timer is not None and timer.add(time.perf_counter() - t_step) and done < total_steps:
+            elif timer is not None and not timer.complete and timer.add(_step_seconds(t_step, device)) \
+                    and done < total_steps:
                 # the timed steps are training steps: the estimate comes before the rest is committed
                 check_estimate(StepEstimate(label, total_steps, done, timer.s_per_step(), device=device), say, confirm)
                 if progress:
