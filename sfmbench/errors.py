@@ -16,3 +16,13 @@ class InputError(SfmbenchError):
 
 class PluginError(SfmbenchError):
     """A model plugin failed to load, or returned outputs of the wrong kind or shape."""
+
+
+class OutputError(SfmbenchError):
+    """A file or folder of the output (``--out``, a cache, an export) cannot be written: the disk
+    is full, the folder is read-only, or a part of the path is a file. ``path`` is the file that
+    could not be written, ``errno`` the system's error number (None where there was none)."""
+
+    def __init__(self, message: str, path: str | None = None, errno: int | None = None):
+        super().__init__(message)
+        self.path, self.errno = path, errno

@@ -7,7 +7,7 @@ import importlib
 import sys
 
 from .. import __version__
-from ..errors import SfmbenchError
+from ..errors import OutputError, SfmbenchError
 
 SUBCOMMANDS = ("run", "evaluate", "train", "report", "list", "data")
 
@@ -39,8 +39,17 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return int(args.func(args) or 0)
+    except OutputError as exc:
+        print(f"sfmbench: error: {exc}", file=sys.stderr)
+        print("sfmbench: finished results are kept: free the disk or fix the folder, then rerun the same command "
+              "to resume", file=sys.stderr)
+        return 2
     except SfmbenchError as exc:
         print(f"sfmbench: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a system failure no layer named: say which file, not a traceback
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"sfmbench: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("sfmbench: interrupted; finished results are kept and a rerun resumes", file=sys.stderr)

@@ -1,15 +1,51 @@
-"""Atomic writes: a result file is either complete or absent, never half-written."""
+"""Atomic writes: a result file is either complete or absent, never half-written.
+
+Every failure of the system to write (a full disk, a read-only folder, a path through a file)
+is raised as :class:`~sfmbench.errors.OutputError` naming the file, so no caller has to turn an
+``OSError`` without a file name (``write(2)`` on a full disk names none) into a message.
+A write interrupted before its rename (``kill -9``) leaves a temporary file named
+``.<name>.<8 random characters>.tmp`` beside the target (:func:`is_temporary`), never the
+target itself half-written.
+"""
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ..errors import OutputError
+
+#: The suffix of the temporary file of a write in progress (``.<name>.XXXXXXXX.tmp``).
+TEMP_SUFFIX = ".tmp"
+#: ``tempfile.mkstemp``'s random part: 8 characters of ``[a-z0-9_]``.
+_TEMP_NAME = re.compile(r"^\..+\.[a-z0-9_]{8}" + re.escape(TEMP_SUFFIX) + "$")
+#: Errors of a full disk (no space; the user's quota exhausted).
+DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT})
+_REASONS = {errno.ENOSPC: "no space left on the device", errno.EDQUOT: "the disk quota is exhausted",
+            errno.EROFS: "the file system is read-only", errno.EACCES: "permission denied",
+            errno.EPERM: "operation not permitted", errno.ENOTDIR: "a part of the path is a file, not a folder",
+            errno.EEXIST: "a part of the path is a file, not a folder"}
+
+
+def is_temporary(name: str) -> bool:
+    """Whether a file name is that of an atomic write's temporary file (:func:`atomic_path`)."""
+    return _TEMP_NAME.match(name) is not None
+
+
+def output_error(path: str | Path, exc: OSError) -> OutputError:
+    """An :class:`OutputError` naming ``path`` and why the system refused to write it."""
+    reason = _REASONS.get(exc.errno) or exc.strerror or str(exc)
+    where = f" (at {exc.filename})" if exc.filename and str(exc.filename) != str(path) and \
+        not is_temporary(Path(str(exc.filename)).name) else ""
+    return OutputError(f"{path}: cannot write: {reason}{where}", path=str(path), errno=exc.errno)
 
 
 def _umask() -> int:
@@ -28,8 +64,11 @@ def atomic_path(path: str | Path) -> Iterator[str]:
     ``open`` would give (``mkstemp`` makes it private to its owner).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TEMP_SUFFIX, dir=path.parent)
+    except OSError as exc:  # a path through a file (FileExistsError, NotADirectoryError), read-only, full
+        raise output_error(path, exc) from exc
     os.close(fd)
     try:
         yield tmp
@@ -46,15 +85,22 @@ def atomic_path(path: str | Path) -> Iterator[str]:
                 os.fsync(dfd)
             finally:
                 os.close(dfd)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(exc, OSError):  # the file could not be made: name it
+            raise output_error(path, exc) from exc
         raise
 
 
 def write_text(path: str | Path, text: str) -> None:
     with atomic_path(path) as tmp:
         Path(tmp).write_text(text, encoding="utf-8")
+
+
+def write_bytes(path: str | Path, data: bytes) -> None:
+    with atomic_path(path) as tmp:
+        Path(tmp).write_bytes(data)
 
 
 def write_json(path: str | Path, obj: Any) -> None:
