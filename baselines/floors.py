@@ -73,6 +73,7 @@ class ConstDepth(Method):
     pose_scale = "none"
     depth_scale = "metric"
     learns = True
+    threads_change_results = False   # numpy statistics of the training depth
 
     def __init__(self, value: float | None = None, min_depth: float = DEFAULT_MIN_DEPTH_M,
                  max_depth: float | None = None, max_train_frames: int = DEFAULT_MAX_TRAIN_FRAMES):
@@ -132,6 +133,7 @@ class LayoutPrior(Method):
     pose_scale = "none"
     depth_scale = "metric"
     learns = True
+    threads_change_results = False   # numpy statistics of the training depth
 
     def __init__(self, grid: tuple[int, int] | None = None, min_depth: float = DEFAULT_MIN_DEPTH_M,
                  max_depth: float | None = None, max_train_frames: int = DEFAULT_MAX_TRAIN_FRAMES):

@@ -48,6 +48,9 @@ class Method(abc.ABC):
     #: True when an answer missing for a frame the suite scores is an error, not a gap (rows read
     #: from files: the frame's file is missing); the harness checks it against the ground truth.
     predicts_every_frame: bool = False
+    #: Whether the predictions depend on the CPU thread count (torch's reductions split over
+    #: threads), so that it is part of their cache key: None (default) = as ``learns``.
+    threads_change_results: bool | None = None
 
     def config(self) -> dict[str, Any]:
         """Everything that determines this method's outputs (hashed into the result cache key)."""

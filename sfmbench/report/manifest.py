@@ -78,6 +78,8 @@ def build_manifest(run) -> dict[str, Any]:
             "config": to_plain(row.spec.config), "status": row.status, "error": row.error,
             "config_hash": row.config_hash, "code": row.code, "fit_s": row.fit_s, "checkpoint": row.checkpoint,
             "supervision": sorted(s.value for s in row.spec.supervision), "scale_protocol": row.spec.scale.value,
+            # torch's thread count where it is part of the row's cache key (it changes the predictions)
+            "torch_threads": getattr(row, "threads", None),
             "entries": [{"dataset": e.fmt, "sequence": e.sequence.name, "key": e.key, "cached": e.cached,
                          "predict_s": e.timing_s, "error": e.error} for e in row.entries],
         })

@@ -45,6 +45,7 @@ from ..io.atomic import write_text
 from .exports import (frame_keys, write_depth, write_ground_truth_trajectory, write_kitti_results, write_masks,
                       write_trajectory)
 from .scoring import moving_mask_for, score
+from .threads import thread_count, threads_change_results
 from .validate import validate_predictions
 
 CACHE_DIRNAME = ".cache"
@@ -83,6 +84,8 @@ class RowResult:
     fit_s: float | None = None
     checkpoint: str | None = None
     entries: list[Entry] = field(default_factory=list)
+    #: torch's CPU thread count in the row's cache key (None where its results do not depend on it)
+    threads: int | None = None
 
 
 @dataclass
@@ -252,13 +255,16 @@ class Runner:
 
     # --- keys ---------------------------------------------------------------------------
     def _row_identity(self, spec: MethodSpec, method: Method, granted: frozenset[Supervision]) -> dict[str, Any]:
-        return {
+        ident = {
             "harness": HARNESS_CACHE_VERSION, "suite": self.suite.name, "task": self.suite.task,
             "model": spec.model, "variant": spec.variant, "spec_config": self._config(spec),
             "method_config": method.config(), "code": code_version(method), "granted": granted,
             "profile": self.profile.name, "method_options": dict(self.profile.method_options),
             "seed": self.seed, "device": self.device,
         }
+        if threads_change_results(method):   # torch CPU results differ with the thread count
+            ident["torch_threads"] = thread_count()
+        return ident
 
     def _fit_identity(self, method: Method, scope: FitScope) -> dict[str, Any] | None:
         if not method.learns:
@@ -327,6 +333,7 @@ class Runner:
         row.config_hash = stable_hash(ident)
         row.fit_hash = stable_hash({k: v for k, v in ident.items() if k not in ("suite", "task", "variant")})
         row.code = ident["code"]
+        row.threads = ident.get("torch_threads")
         scope = self.suite.fit_scope
         fit_ident = self._fit_identity(method, scope)
         for ref in self.test_refs:

@@ -88,6 +88,7 @@ def _file_sha256(path: Path) -> str:
 class _SfMNetMethod(Method):
     variant: Variant = Variant.SEQ_NOMASKS
     learns = True
+    threads_change_results = True   # torch CPU training and inference
 
     def __init__(self, profile: str = "default", steps: int | None = None, mode: str = "self",
                  checkpoint: str | None = None, device: str | None = None, seed: int | None = None,
