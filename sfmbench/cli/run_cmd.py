@@ -5,7 +5,7 @@ import argparse
 import sys
 import time
 
-from ..errors import InputError, SfmbenchError
+from ..errors import InputError, OutputError, SfmbenchError
 
 DEFAULT_OUT = "./out"
 
@@ -16,7 +16,8 @@ def register(subparsers) -> None:
         description="Run a suite (fit, predict, cache, score) and write OUT/<suite>/table.md, table.csv, "
                     "results.csv, figures/, manifest.json, trajectories/ and predictions/. Without a data "
                     "root the built-in scenes are generated once into $SFMBENCH_CACHE (~/.cache/sfmbench). "
-                    "A rerun resumes from the cache in OUT/.cache.")
+                    "A rerun resumes from the cache in OUT/.cache. OUT is checked (written and removed a probe "
+                    "file) before anything is computed.")
     p.add_argument("--suite", required=True, help="kitti_depth, tum_pose, moseg_iou, kitti_odometry or all")
     p.add_argument("--data-root", default=None,
                    help="folder holding the datasets (DIR/<format>/ or DIR itself); else the env vars "
@@ -51,11 +52,9 @@ def register(subparsers) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..report import write_suite_outputs
-    from ..runner import run_suite
+    from ..evaluate.results_rows import parse_results_arg
+    from ..runner.output import output_session
     from ..suites import get_profile, get_suites
-
-    from ..evaluate.results_rows import parse_results_arg, results_spec
     from .options import parse_data_options
 
     suites = get_suites(args.suite)
@@ -79,6 +78,15 @@ def main(args: argparse.Namespace) -> int:
             raise InputError(f"--datasets {', '.join(unknown)}: no suite of {args.suite} tests it "
                              f"(test datasets: {', '.join(sorted({r.fmt for s in suites for r in s.test}))})")
         suites = [s for s in suites if any(n in (r.fmt, r.label) for r in s.test for n in datasets)]
+    with output_session(args.out, [s.name for s in suites], lambda msg: print(msg, file=sys.stderr)):
+        return _run_suites(args, suites, profile, models, datasets, data_options, results)
+
+
+def _run_suites(args, suites, profile, models, datasets, data_options, results) -> int:
+    from ..report import write_suite_outputs
+    from ..runner import run_suite
+    from ..evaluate.results_rows import results_spec
+
     failed_suites = []
     for suite in suites:
         t0 = time.perf_counter()
@@ -89,6 +97,8 @@ def main(args: argparse.Namespace) -> int:
                             device=args.device, retrain=args.retrain, models=models, progress=not args.no_progress,
                             data_options=data_options, only_datasets=only, sequences=_names(args.sequences),
                             results=rows)
+        except OutputError:   # the output cannot be written: no other suite could be either
+            raise
         except SfmbenchError as exc:
             if len(suites) == 1:
                 raise

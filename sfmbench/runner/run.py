@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import DatasetError, SfmbenchError
+from ..errors import DatasetError, OutputError, SfmbenchError
 from ..models.base import FitContext, Method
 from ..registry import available_models, create_model, load_factory
 from ..report import records as R
@@ -41,14 +41,13 @@ from ..types import Capability, LazyFrames, Sequence, Supervision
 from . import data as D
 from .cache import HARNESS_CACHE_VERSION, ResultStore, code_version, stable_hash
 from ..evaluate.results_rows import ROW_FILE, row_file_text
-from ..io.atomic import write_text
+from ..io.atomic import DISK_FULL_ERRNOS, output_error, write_text
 from .exports import (frame_keys, write_depth, write_ground_truth_trajectory, write_kitti_results, write_masks,
                       write_trajectory)
+from .output import CACHE_DIRNAME, output_session
 from .scoring import moving_mask_for, score
 from .threads import thread_count, threads_change_results
 from .validate import validate_predictions
-
-CACHE_DIRNAME = ".cache"
 #: trajectories/<this>/<sequence>.tum holds the ground truth beside the methods' estimates.
 GROUND_TRUTH_DIR = "groundtruth"
 #: OUT/<suite>/<this>/<row>/<NN>.txt: KITTI odometry trajectories in the server's format.
@@ -165,6 +164,16 @@ def _checkpoint_origin(path: Any) -> str | None:
 def _error_text(exc: BaseException) -> str:
     text = f"{type(exc).__name__}: {exc}"
     return " ".join(text.split())[:500]
+
+
+def _stop_on_output_failure(exc: BaseException, where: Path) -> None:
+    """Raise an OutputError when ``exc`` is one (a cache or checkpoint write failed) or a full disk
+    raised inside a method: the other entries could not be stored either, so the run stops; the
+    entries already stored are kept and a rerun resumes from them."""
+    if isinstance(exc, OutputError):
+        raise exc
+    if isinstance(exc, OSError) and exc.errno in DISK_FULL_ERRNOS:
+        raise output_error(exc.filename or where, exc) from exc
 
 
 class Runner:
@@ -305,6 +314,8 @@ class Runner:
         row = RowResult(spec)
         try:
             return self._run_row(row)
+        except OutputError:   # the output cannot be written: the run stops (finished entries are kept)
+            raise
         except Exception as exc:  # noqa: BLE001 - a plugin's constructor, config() or capabilities must not take the run down
             row.status, row.error = "failed", _error_text(exc)
             if not isinstance(exc, SfmbenchError):
@@ -378,6 +389,7 @@ class Runner:
                 self.log(f"[{self.suite.name}] fitting {spec.label} on {len(train)} sequences")
                 method.fit(train, self._ctx(work))
             except Exception as exc:  # noqa: BLE001 - a plugin must not take the run down
+                _stop_on_output_failure(exc, work)
                 msg = f"fit failed: {_error_text(exc)}"
                 self.log(f"[{self.suite.name}] {spec.label}: {msg}\n{traceback.format_exc()}")
                 row.error = msg
@@ -400,6 +412,7 @@ class Runner:
                 preds = validate_predictions(spec.model, entry.sequence, preds, frozenset({self.suite.task.capability}),
                                              every_frame=getattr(m, "predicts_every_frame", False))
             except Exception as exc:  # noqa: BLE001
+                _stop_on_output_failure(exc, self.out / CACHE_DIRNAME)
                 entry.error = _error_text(exc)
                 self.log(f"[{self.suite.name}] {spec.label} on {entry.sequence.name}: {entry.error}")
                 continue
@@ -410,7 +423,9 @@ class Runner:
                     "checkpoint": checkpoint, "row_config_hash": row.config_hash}
             try:
                 self.store.save(entry.key, preds, meta)
-            except Exception as exc:  # noqa: BLE001 - e.g. a full disk: this entry fails, the others stand
+            except OutputError:   # a full disk, a read-only cache: no other entry could be stored either
+                raise
+            except Exception as exc:  # noqa: BLE001 - what the method returned cannot be stored (its info)
                 entry.error = f"could not cache the predictions: {_error_text(exc)}"
                 self.log(f"[{self.suite.name}] {spec.label} on {entry.sequence.name}: {entry.error}")
                 continue
@@ -529,10 +544,24 @@ def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str
     ``sequences`` picks its test sequences (``--sequences``, :func:`~sfmbench.runner.data.sequence_matches`),
     in place of the suite's own; ``results`` are rows read from files (``--results``,
     :func:`sfmbench.evaluate.results_rows.results_spec`), scored after the suite's rows.
+
+    The output is checked first (:func:`sfmbench.runner.output.output_session`: an ``out`` that
+    cannot be written raises :class:`~sfmbench.errors.OutputError` before anything is computed)
+    and cleared of the temporary files an interrupted run left. A write that fails later (a full
+    disk) raises OutputError naming the file; the entries stored until then are kept.
     """
+    log = log or (lambda msg: print(msg, file=sys.stderr))
+    with output_session(out, [suite.name], log):   # before any data or model: the output can be written
+        return _run_suite(suite, profile, out=out, data_root=data_root, seed=seed, device=device, retrain=retrain,
+                          models=models, progress=progress, environ=environ, log=log, datasets=datasets,
+                          data_options=data_options, only_datasets=only_datasets, sequences=sequences,
+                          results=results)
+
+
+def _run_suite(suite: Suite, profile: Profile, *, out, data_root, seed, device, retrain, models, progress, environ,
+               log, datasets, data_options, only_datasets, sequences, results) -> SuiteRun:
     from ..report.manifest import git_state
 
-    log = log or (lambda msg: print(msg, file=sys.stderr))
     git_at_start = git_state()
     t_start = time.perf_counter()
     runner = Runner(suite, profile, out=Path(out), data_root=data_root, seed=seed, device=device, retrain=retrain,
