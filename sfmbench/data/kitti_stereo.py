@@ -203,6 +203,7 @@ class StereoFormat:
                         disp = _checked(disp_path, read_disparity_png(disp_path), shape)
                         extra["depth"] = disparity_to_depth(disp, K.fx, baseline)
                         meta["disparity"] = disp
+                        meta["depth_path"] = str(disp_path)
                     if flow_path.is_file():
                         f, _valid = read_flow_png(flow_path)
                         extra["flow"] = _checked(flow_path, f, shape)

@@ -80,8 +80,11 @@ def build_manifest(run) -> dict[str, Any]:
             "supervision": sorted(s.value for s in row.spec.supervision), "scale_protocol": row.spec.scale.value,
             # torch's thread count where it is part of the row's cache key (it changes the predictions)
             "torch_threads": getattr(row, "threads", None),
+            "frames_expected": getattr(row, "frames_expected", None),
+            "frames_failed": getattr(row, "frames_failed", None),
             "entries": [{"dataset": e.fmt, "sequence": e.sequence.name, "key": e.key, "cached": e.cached,
-                         "predict_s": e.timing_s, "error": e.error} for e in row.entries],
+                         "predict_s": e.timing_s, "error": e.error,
+                         "error_kind": e.kind.value if getattr(e, "kind", None) else None} for e in row.entries],
         })
     return {
         "suite": run.suite.name,

@@ -28,7 +28,11 @@ META_PREFIX = "@"
 
 # Row facts (metric names of text records).
 STATUS = "@status"              # ok | failed | skipped | partial
-ERROR = "@error"                # the error message of a failed/skipped row or sequence
+ERROR = "@error"                # the error message of a failed/skipped row, or of a method's failed sequence
+INPUT_ERROR = "@input_error"    # a sequence or frame not scored: its test data cannot be read / has no valid GT
+SCORING_ERROR = "@scoring_error"  # a sequence the harness could not score (a bug to report)
+FRAMES_EXPECTED = "@frames_expected"  # per row: the frames it is scored on
+FRAMES_FAILED = "@frames_failed"      # per row: those not scored because of a failure
 SCALE = "@scale_protocol"
 SUPERVISION = "@supervision"
 NOTE = "@note"

@@ -28,6 +28,13 @@ from .records import Record
 
 MISSING = "–"
 DECIMALS = 3
+#: The footer's sections of what was not scored, by the record metric of the failure's kind.
+FAILURE_SECTIONS = {
+    R.ERROR: "Failed sequences (the method's result):",
+    R.INPUT_ERROR: "Input errors (test data that could not be read or has no valid ground truth; not the method's "
+                   "result: fix the data and rerun, finished results are kept):",
+    R.SCORING_ERROR: "Scoring errors (the harness could not score these; please report them):",
+}
 
 
 @dataclass(frozen=True)
@@ -94,13 +101,15 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
     recs = [r for r in records if r.suite == suite_name]
     facts: dict[tuple[str, str, str], str] = {}
     values: dict[tuple[str, str, str, str], list[float]] = defaultdict(list)   # (row, dataset, seq, metric)
-    seq_errors: dict[tuple[str, str], list[str]] = defaultdict(list)
+    # (error metric) -> (row, dataset) -> "sequence[/frame]: message"
+    seq_errors: dict[str, dict[tuple[str, str], list[str]]] = {m: defaultdict(list) for m in FAILURE_SECTIONS}
     seq_notes: list[str] = []
     for r in recs:
         row = _label(r.method, r.variant)
         if r.is_meta:
-            if r.metric == R.ERROR and r.sequence:
-                seq_errors[(row, r.dataset)].append(f"{r.sequence}: {r.value}")
+            if r.metric in FAILURE_SECTIONS and r.sequence:
+                where = f"{r.sequence}/{r.frame}" if r.frame else r.sequence
+                seq_errors[r.metric][(row, r.dataset)].append(f"{where}: {r.value}")
             elif r.metric == R.NOTE and r.sequence:
                 seq_notes.append(f"- `{row}` on {r.dataset} {r.sequence}: {r.value}")
             elif not r.sequence:
@@ -206,16 +215,21 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
             line.append(_num(float(np.mean(vals))) if vals else MISSING)
         status = facts.get((label, "", R.STATUS), "?")
         err = facts.get((label, "", R.ERROR))
+        failed, expected = facts.get((label, "", R.FRAMES_FAILED)), facts.get((label, "", R.FRAMES_EXPECTED))
         if status in ("failed", "skipped") and err:
             status = err if err.startswith("skipped") else f"failed: {err}"
-        elif status == "partial":
-            n_err = sum(len(v) for (rw, _), v in seq_errors.items() if rw == label)
+        elif status == "partial" and failed is not None and expected is not None:
+            status = f"partial: {failed} of {expected} frames failed" + (f" (first: {err})" if err else "")
+        elif status == "partial":   # a results.csv of an older sfmbench
+            n_err = sum(len(v) for errs in seq_errors.values() for (rw, _), v in errs.items() if rw == label)
             status = f"partial: {n_err} sequence(s) failed"
         line.append(status)
         rows.append(line)
-        for (rw, ds), errs in sorted(seq_errors.items()):
-            if rw == label:
-                footer += [f"- `{label}` on {ds}: {e}" for e in errs]
+    for metric, heading in FAILURE_SECTIONS.items():
+        section = [f"- `{label}` on {ds}: {e}" for label in (_label(m, v) for m, v in row_keys)
+                   for (rw, ds), errs in sorted(seq_errors[metric].items()) if rw == label for e in errs]
+        if section:
+            footer += ([""] if footer else []) + [heading, *section]
     for key, what in suite.paper_rows.items():   # the paper's rows that nothing here produced
         shown = [c for c in cells if c[0] == "paper" and (key, c[4], c[3]) in suite.paper]
         if key not in used_paper_keys and shown:
@@ -223,8 +237,6 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
             for kind, _fmt, _seq, metric, heading in cells:
                 line.append(_paper_num(suite.paper.get((key, heading, metric))) if kind == "paper" else MISSING)
             rows.append([*line, "in the paper only"])
-    if footer:
-        footer.insert(0, "Failed sequences:")
     legend = ("Scale protocols: `metric` = as predicted; `median-scaled` = per image median(gt)/median(pred) "
               "before the Eigen set (SI log RMSE ignores a global scale either way); `gt-scaled per pair` = "
               "translation rescaled to the ground-truth norm per pair; `sim3-aligned` = Umeyama Sim(3). "

@@ -21,6 +21,7 @@ that ``sfmbench run --results NAME=DIR`` reads a row's exports back as a row of 
 """
 from __future__ import annotations
 
+from collections.abc import Collection
 from collections.abc import Sequence as SequenceABC
 from pathlib import Path
 
@@ -123,14 +124,15 @@ def frame_keys(seqs: SequenceABC[Sequence]) -> dict[tuple[str, int], str]:
 
 
 def write_depth(directory: Path, gt_seq: Sequence, preds: SequenceABC[Prediction],
-                keys: dict[tuple[str, int], str]) -> int:
+                keys: dict[tuple[str, int], str], skip: Collection[int] = ()) -> int:
     """Write ``<directory>/<key>.npy`` for every frame with a depth estimate and ground-truth
     depth (the frames the tables score), so ``sfmbench evaluate depth --gt ROOT --pred DIR``
     scores exactly them again (with ``--subset`` where the method gave no depth for some of
-    them). Returns how many files were written."""
+    them); the frames of ``skip`` (indices the tables could not score: unreadable data) are
+    not read again. Returns how many files were written."""
     count = 0
     for i, p in enumerate(preds):
-        if p.depth is None or gt_seq.frames[i].depth is None:
+        if p.depth is None or i in skip or gt_seq.frames[i].depth is None:
             continue
         write_npy(directory / f"{keys[(gt_seq.name, i)]}.npy", np.asarray(p.depth, dtype=np.float32))
         count += 1

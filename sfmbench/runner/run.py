@@ -44,6 +44,8 @@ from ..evaluate.results_rows import ROW_FILE, row_file_text
 from ..io.atomic import DISK_FULL_ERRNOS, output_error, write_text
 from .exports import (frame_keys, write_depth, write_ground_truth_trajectory, write_kitti_results, write_masks,
                       write_trajectory)
+from .outcome import (KIND_OF_RECORD, RECORD_OF_KIND, STATUS_FAILED, STATUS_SKIPPED, Failure, FailureKind,
+                      expected_frames, kind_of, row_outcome)
 from .output import CACHE_DIRNAME, output_session
 from .scoring import moving_mask_for, score
 from .threads import thread_count, threads_change_results
@@ -66,6 +68,8 @@ class Entry:
     inputs: frozenset[str]      # test-time inputs: the dataset's and the row's grant
     key: str = ""
     error: str | None = None
+    #: why ``error`` happened: the test data (INPUT) or the method (METHOD); see runner.outcome
+    kind: FailureKind | None = None
     timing_s: float | None = None
     cached: bool = False
     #: the cached (predictions, meta), read once when the row checks its cache
@@ -85,6 +89,9 @@ class RowResult:
     entries: list[Entry] = field(default_factory=list)
     #: torch's CPU thread count in the row's cache key (None where its results do not depend on it)
     threads: int | None = None
+    #: frames the row is scored on, and those not scored because of a failure (set by collect)
+    frames_expected: int = 0
+    frames_failed: int = 0
 
 
 @dataclass
@@ -317,7 +324,7 @@ class Runner:
         except OutputError:   # the output cannot be written: the run stops (finished entries are kept)
             raise
         except Exception as exc:  # noqa: BLE001 - a plugin's constructor, config() or capabilities must not take the run down
-            row.status, row.error = "failed", _error_text(exc)
+            row.status, row.error = STATUS_FAILED, _error_text(exc)
             if not isinstance(exc, SfmbenchError):
                 self.log(f"[{self.suite.name}] {spec.label}: {row.error}\n{traceback.format_exc()}")
             return row
@@ -329,7 +336,7 @@ class Runner:
         cap = self.suite.task.capability
         if cap not in method.capabilities:
             have = ", ".join(sorted(c.value for c in method.capabilities)) or "nothing"
-            row.status = "skipped"
+            row.status = STATUS_SKIPPED
             row.error = f"skipped because {spec.model} does not predict {cap.value} (it predicts {have})"
             return row
         if not spec.supervision:  # a model outside the preset: grant what it declares, name it in the row
@@ -365,13 +372,7 @@ class Runner:
         missing = [e for e in row.entries if not e.cached]
         if missing:
             self._compute(row, method, granted, fit_ident, missing)
-        failed = [e for e in row.entries if e.error]
-        if failed and len(failed) == len(row.entries):
-            row.status = "failed"
-            row.error = row.error or failed[0].error
-        elif failed:
-            row.status = "partial"
-        return row
+        return row   # its status once scored (collect): ok only when every frame was scored
 
     def _compute(self, row: RowResult, method: Method, granted, fit_ident, missing: list[Entry]) -> None:
         spec, scope = row.spec, self.suite.fit_scope
@@ -391,10 +392,13 @@ class Runner:
             except Exception as exc:  # noqa: BLE001 - a plugin must not take the run down
                 _stop_on_output_failure(exc, work)
                 msg = f"fit failed: {_error_text(exc)}"
-                self.log(f"[{self.suite.name}] {spec.label}: {msg}\n{traceback.format_exc()}")
+                if kind_of(exc) is FailureKind.METHOD:
+                    self.log(f"[{self.suite.name}] {spec.label}: {msg}\n{traceback.format_exc()}")
+                else:
+                    self.log(f"[{self.suite.name}] {spec.label}: {msg}")
                 row.error = msg
                 for e in missing:
-                    e.error = msg
+                    e.error, e.kind = msg, kind_of(exc)
                 return
             row.fit_s = time.perf_counter() - t0
         bar = self._bar(missing, spec.label)
@@ -413,7 +417,7 @@ class Runner:
                                              every_frame=getattr(m, "predicts_every_frame", False))
             except Exception as exc:  # noqa: BLE001
                 _stop_on_output_failure(exc, self.out / CACHE_DIRNAME)
-                entry.error = _error_text(exc)
+                entry.error, entry.kind = _error_text(exc), kind_of(exc)
                 self.log(f"[{self.suite.name}] {spec.label} on {entry.sequence.name}: {entry.error}")
                 continue
             entry.timing_s = time.perf_counter() - t0
@@ -427,6 +431,7 @@ class Runner:
                 raise
             except Exception as exc:  # noqa: BLE001 - what the method returned cannot be stored (its info)
                 entry.error = f"could not cache the predictions: {_error_text(exc)}"
+                entry.kind = FailureKind.METHOD
                 self.log(f"[{self.suite.name}] {spec.label} on {entry.sequence.name}: {entry.error}")
                 continue
 
@@ -466,7 +471,6 @@ class Runner:
             def meta(metric: str, value: str, base=base) -> None:
                 records.append(replace(base, metric=metric, value=value))
 
-            meta(R.STATUS, row.status)
             meta(R.SCALE, spec.scale.value)
             if spec.paper_key:
                 meta(R.PAPER_KEY, spec.paper_key)
@@ -475,22 +479,28 @@ class Runner:
                 meta(R.TEST_INPUTS, "+".join(sorted(spec.inputs)))
             if spec.note:
                 meta(R.NOTE, spec.note)
-            if row.error:
-                meta(R.ERROR, row.error)
             checkpoints = {row.checkpoint} if row.checkpoint else set()
             label_dir = spec.label.replace(":", "-")
             for sub in EXPORT_DIRS:  # this run's exports only: none left from an earlier run
                 if label_dir != GROUND_TRUTH_DIR:
                     shutil.rmtree(suite_dir / sub / label_dir, ignore_errors=True)
+            failures: list[Failure] = []
             for e in row.entries:
+                expected = expected_frames(self.suite.task, e.sequence)
+                row.frames_expected += len(expected)
+
+                def fail(kind: FailureKind, message: str, e=e, expected=expected) -> None:
+                    failures.append(Failure(kind, e.fmt, e.sequence.name, "", message, len(expected)))
+                    records.append(Record(s, e.fmt, spec.model, spec.variant, e.sequence.name, "",
+                                          RECORD_OF_KIND[kind], message))
+
                 if e.error:
-                    records.append(Record(s, e.fmt, spec.model, spec.variant, e.sequence.name, "", R.ERROR, e.error))
+                    fail(e.kind or FailureKind.METHOD, e.error)
                     continue
                 try:  # scored as read back from the cache, whether just computed or not (same dtypes)
                     preds, m = e.loaded if e.loaded is not None else self.store.load(e.key)
                 except Exception as exc:  # noqa: BLE001 - an unreadable entry fails alone
-                    msg = f"cached predictions unreadable: {_error_text(exc)}"
-                    records.append(Record(s, e.fmt, spec.model, spec.variant, e.sequence.name, "", R.ERROR, msg))
+                    fail(FailureKind.METHOD, f"cached predictions unreadable: {_error_text(exc)}")
                     continue
                 if m.get("checkpoint"):
                     checkpoints.add(m["checkpoint"])
@@ -499,25 +509,35 @@ class Runner:
                 try:
                     src = self.sources[e.fmt]
                     moving = moving_mask_for(src.root if src.kind == D.SOURCE_BUILTIN else None)
-                    records += score(self.suite, spec, e.fmt, e.sequence, preds, moving)
+                    scored = score(self.suite, spec, e.fmt, e.sequence, preds, moving)
                 except Exception as exc:  # noqa: BLE001 - a scoring error names the entry
-                    msg = f"scoring failed: {_error_text(exc)}"
-                    records.append(Record(s, e.fmt, spec.model, spec.variant, e.sequence.name, "", R.ERROR, msg))
-                    self.log(f"[{s}] {spec.label} on {e.sequence.name}: {msg}")
+                    kind = kind_of(exc)
+                    fail(FailureKind.SCORING if kind is FailureKind.METHOD else kind,
+                         f"scoring failed: {_error_text(exc)}")
+                    self.log(f"[{s}] {spec.label} on {e.sequence.name}: {failures[-1].message}")
                     continue
-                write_trajectory(suite_dir / "trajectories" / label_dir, e.sequence, e.sequence, preds)
-                if self.suite.task is Task.POSE and e.fmt == "kitti_odometry":
-                    if write_kitti_results(suite_dir / KITTI_RESULTS_DIR / label_dir, e.sequence, preds) is None:
-                        records.append(Record(s, e.fmt, spec.model, spec.variant, e.sequence.name, "", R.NOTE,
-                                              f"no {KITTI_RESULTS_DIR}/ file: a pair has no estimate, and the "
-                                              "KITTI server needs every frame"))
-                if self.suite.task in (Task.DEPTH, Task.MASKS):
-                    if e.fmt not in keys:
-                        keys[e.fmt] = frame_keys(self.test_sets[e.fmt])
-                    if self.suite.task is Task.DEPTH:
-                        write_depth(suite_dir / "predictions" / label_dir / e.fmt, e.sequence, preds, keys[e.fmt])
-                    else:
-                        write_masks(suite_dir / "masks" / label_dir / e.fmt, preds, e.sequence.name, keys[e.fmt])
+                records += scored
+                failed_frames = {r.frame for r in scored if r.frame and r.metric in KIND_OF_RECORD}
+                for r in scored:   # frames not scored (data unreadable, no valid ground truth): named, counted
+                    if r.frame and r.metric in KIND_OF_RECORD:
+                        self.log(f"[{s}] {spec.label} on {e.sequence.name}/{r.frame}: {r.value}")
+                        if r.frame in expected:   # (a frame the row is not scored on is only named)
+                            failures.append(Failure(KIND_OF_RECORD[r.metric], e.fmt, e.sequence.name, r.frame,
+                                                    str(r.value), 1))
+                try:
+                    self._export(row, e, preds, suite_dir, label_dir, keys, failed_frames, records)
+                except DatasetError as exc:   # a frame decoded again for the exports is unreadable
+                    records.append(Record(s, e.fmt, spec.model, spec.variant, e.sequence.name, "", R.NOTE,
+                                          f"exports incomplete: {_error_text(exc)}"))
+            if row.entries:
+                row.frames_failed = sum(f.n_frames for f in failures)
+                row.status, first = row_outcome(row.frames_expected, failures)
+                row.error = row.error or first   # a fit's failure (every entry's) stays the row's error
+                meta(R.FRAMES_EXPECTED, str(row.frames_expected))
+                meta(R.FRAMES_FAILED, str(row.frames_failed))
+            meta(R.STATUS, row.status)
+            if row.error:
+                meta(R.ERROR, row.error)
             if checkpoints:
                 row.checkpoint = ",".join(sorted(checkpoints))
                 meta(R.CHECKPOINT, row.checkpoint)
@@ -525,6 +545,26 @@ class Runner:
                 if (suite_dir / sub / label_dir).is_dir() and label_dir != GROUND_TRUTH_DIR:
                     write_text(suite_dir / sub / label_dir / ROW_FILE, row_file_text(spec, s))
         return records, preds_by_entry
+
+    def _export(self, row: RowResult, e: Entry, preds: list, suite_dir: Path, label_dir: str, keys: dict,
+                failed_frames: set[str], records: list[Record]) -> None:
+        """Trajectories, KITTI results, depth or masks of one scored entry (not of its failed frames)."""
+        spec, s = row.spec, self.suite.name
+        write_trajectory(suite_dir / "trajectories" / label_dir, e.sequence, e.sequence, preds)
+        if self.suite.task is Task.POSE and e.fmt == "kitti_odometry":
+            if write_kitti_results(suite_dir / KITTI_RESULTS_DIR / label_dir, e.sequence, preds) is None:
+                records.append(Record(s, e.fmt, spec.model, spec.variant, e.sequence.name, "", R.NOTE,
+                                      f"no {KITTI_RESULTS_DIR}/ file: a pair has no estimate, and the "
+                                      "KITTI server needs every frame"))
+        if self.suite.task in (Task.DEPTH, Task.MASKS):
+            if e.fmt not in keys:
+                keys[e.fmt] = frame_keys(self.test_sets[e.fmt])
+            names = getattr(e.sequence.frames, "names", None) or [f.name for f in e.sequence.frames]
+            skip = frozenset(i for i, n in enumerate(names) if n in failed_frames)
+            if self.suite.task is Task.DEPTH:
+                write_depth(suite_dir / "predictions" / label_dir / e.fmt, e.sequence, preds, keys[e.fmt], skip)
+            else:
+                write_masks(suite_dir / "masks" / label_dir / e.fmt, preds, e.sequence.name, keys[e.fmt])
 
 
 def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str | Path | None = None,

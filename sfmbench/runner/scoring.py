@@ -11,6 +11,8 @@ from collections.abc import Sequence as SequenceABC
 
 import numpy as np
 
+from ..errors import DatasetError
+from ..report import records as R
 from ..report.records import Record
 from ..suites.spec import Association, MethodSpec, ScaleProtocol, Suite, Task
 from ..types import Prediction, Sequence
@@ -91,7 +93,11 @@ def score_depth(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence, pre
     depth; over every pixel with ground-truth disparity (no depth caps, no crop: the devkit's
     region). Records ``d1_all`` (percent), ``d1_bad_px`` and ``d1_gt_px`` (the counts the table
     pools) and ``d1_density``. A frame without a depth prediction is scored as an empty map.
-    Median-scaled rows get none: they have no metric disparity."""
+    Median-scaled rows get none: they have no metric disparity.
+
+    A frame whose data cannot be read (the loader's DatasetError) or whose ground truth has no
+    valid pixel (an all-zero disparity map) is not scored and gets an ``@input_error`` record
+    naming it (its file where the loader says which), never dropped silently."""
     from ..metrics import depth as mdepth
     from ..metrics import disparity as mdisp
 
@@ -102,11 +108,24 @@ def score_depth(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence, pre
     def rec(frame: str, metric: str, value: float) -> None:
         out.append(Record(suite.name, dataset, spec.model, spec.variant, seq.name, frame, metric, float(value)))
 
+    def input_error(frame: str, message: str) -> None:
+        out.append(Record(suite.name, dataset, spec.model, spec.variant, seq.name, frame, R.INPUT_ERROR, message))
+
+    names = getattr(seq.frames, "names", None)
     for i, pred in enumerate(preds):
-        frame = seq.frames[i]
+        try:
+            frame = seq.frames[i]
+        except DatasetError as exc:
+            input_error(names[i] if names else str(i), " ".join(str(exc).split()))
+            continue
         if frame.depth is None:
             continue
         gt = np.asarray(frame.depth, dtype=np.float64)
+        if not mdepth.valid_gt_mask(gt, protocol).any():
+            input_error(frame.name, f"{_ground_truth_file(frame, seq)}: no valid ground-truth depth (no pixel "
+                                    f"finite and within {protocol.min_depth:g}..{protocol.max_depth:g} m inside the "
+                                    f"{protocol.crop.value} crop; an all-zero disparity map?): not scored")
+            continue
         gt_disparity = frame.meta.get(DISPARITY_META_KEY) if d1_rows else None
         if gt_disparity is not None:
             depth = np.zeros(gt.shape) if pred.depth is None else pred.depth
@@ -141,6 +160,12 @@ def score_depth(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence, pre
                     rec(frame.name, "si_log_rmse" + suffix, r.metrics["si_log"])
                     rec(frame.name, "abs_rel" + suffix, r.metrics["abs_rel"])
     return out
+
+
+def _ground_truth_file(frame, seq: Sequence) -> str:
+    """The file of a frame's ground truth where the loader says (``meta["depth_path"]``), else
+    its image (``meta["path"]``), else ``<sequence>/<frame>``."""
+    return str(frame.meta.get("depth_path") or frame.meta.get("path") or f"{seq.name}/{frame.name}")
 
 
 def score(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence, preds: SequenceABC[Prediction],
