@@ -8,6 +8,7 @@ import sys
 
 from .. import __version__
 from ..errors import OutputError, SfmbenchError
+from .exit_codes import EPILOG, EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK
 
 SUBCOMMANDS = ("run", "evaluate", "train", "report", "list", "data")
 
@@ -16,6 +17,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sfmbench",
         description="Benchmark learned structure-and-motion (SfM-Net) against classical baselines.",
+        epilog=EPILOG,
     )
     parser.add_argument("--version", action="version", version=f"sfmbench {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -36,24 +38,24 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
-        return 0
+        return EXIT_OK
     try:
-        return int(args.func(args) or 0)
+        return int(args.func(args) or EXIT_OK)
     except OutputError as exc:
         print(f"sfmbench: error: {exc}", file=sys.stderr)
         print("sfmbench: finished results are kept: free the disk or fix the folder, then rerun the same command "
               "to resume", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except SfmbenchError as exc:
         print(f"sfmbench: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except OSError as exc:  # a system failure no layer named: say which file, not a traceback
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"sfmbench: error: {where}{exc.strerror or exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("sfmbench: interrupted; finished results are kept and a rerun resumes", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ import sys
 import time
 
 from ..errors import InputError, OutputError, SfmbenchError
+from .exit_codes import EPILOG, EXIT_BAD_INPUT, EXIT_OK, EXIT_ROWS_NOT_OK
 
 DEFAULT_OUT = "./out"
 
@@ -17,7 +18,8 @@ def register(subparsers) -> None:
                     "results.csv, figures/, manifest.json, trajectories/ and predictions/. Without a data "
                     "root the built-in scenes are generated once into $SFMBENCH_CACHE (~/.cache/sfmbench). "
                     "A rerun resumes from the cache in OUT/.cache. OUT is checked (written and removed a probe "
-                    "file) before anything is computed.")
+                    "file) before anything is computed.",
+        epilog=EPILOG)
     p.add_argument("--suite", required=True, help="kitti_depth, tum_pose, moseg_iou, kitti_odometry or all")
     p.add_argument("--data-root", default=None,
                    help="folder holding the datasets (DIR/<format>/ or DIR itself); else the env vars "
@@ -85,9 +87,10 @@ def main(args: argparse.Namespace) -> int:
 def _run_suites(args, suites, profile, models, datasets, data_options, results) -> int:
     from ..report import write_suite_outputs
     from ..runner import run_suite
+    from ..runner.outcome import NOT_OK
     from ..evaluate.results_rows import results_spec
 
-    failed_suites = []
+    failed_suites, rows_not_ok = [], []
     for suite in suites:
         t0 = time.perf_counter()
         only = [d for d in datasets if any(d in (r.fmt, r.label) for r in suite.test)] if datasets else None
@@ -109,12 +112,21 @@ def _run_suites(args, suites, profile, models, datasets, data_options, results) 
         suite_dir = write_suite_outputs(run, figures=not args.no_figures)
         for row in run.rows:
             if row.status != "ok":
-                print(f"  {row.spec.label}: {row.status}" + (f" ({row.error})" if row.error else ""), file=sys.stderr)
+                frames = (f" {row.frames_failed} of {row.frames_expected} frames failed"
+                          if row.status in NOT_OK and row.frames_expected else "")
+                print(f"  {row.spec.label}: {row.status}{frames}" + (f" ({row.error})" if row.error else ""),
+                      file=sys.stderr)
+            if row.status in NOT_OK:
+                rows_not_ok.append(f"{suite.name}:{row.spec.label}")
         print(f"{suite.name}: {suite_dir / 'table.md'} ({time.perf_counter() - t0:.1f} s)")
     if failed_suites:
         print(f"sfmbench: error: suites without results: {', '.join(failed_suites)}", file=sys.stderr)
-        return 2
-    return 0
+        return EXIT_BAD_INPUT
+    if rows_not_ok:
+        print(f"sfmbench: {len(rows_not_ok)} row(s) failed or partial ({', '.join(rows_not_ok)}); the tables say "
+              f"why (exit status {EXIT_ROWS_NOT_OK})", file=sys.stderr)
+        return EXIT_ROWS_NOT_OK
+    return EXIT_OK
 
 
 def _names(text: str | None) -> list[str] | None:

@@ -89,7 +89,7 @@ def test_a_pose_only_user_runs_kitti_odometry_without_kitti_raw(tmp_path, capsys
     out = tmp_path / "out"
     rc, _, err = _run(["--suite", "kitti_odometry", "--data-root", str(tmp_path / "data"), "--profile", "smoke",
                        "--models", "opencv_vo,identity_pose,sfmnet_seq_nomasks:seq_nomasks", "--out", str(out)], capsys)
-    assert rc == 0, err
+    assert rc == 3, err   # the tables are written, a row failed
     suite_dir = out / "kitti_odometry"
     table = (suite_dir / "table.md").read_text()
     assert "camera 0 (image_0; no image_2 frames)" in table

@@ -121,7 +121,7 @@ def test_a_results_row_from_the_real_rgbdslam_estimate(tmp_path, capsys, tum_rgb
     (rgbdslam_dir / "trajectories" / "freiburg1_xyz.tum").write_text("\n".join(kept) + "\n")
     rc, err = _run(["--suite", "tum_pose", "--data-root", str(tum_rgbd_sample), "--sequences", "freiburg1_xyz",
                     "--models", "identity_pose", "--results", f"rgbdslam={rgbdslam_dir}", "--out", str(out)], capsys)
-    assert rc == 0
+    assert rc == 3   # the tables are written, the results row failed
     table = (out / "tum_pose" / "table.md").read_text()
     assert "freiburg1_xyz.tum: no pose within 0.02 s of frame 1305031102.275326" in table
     rc, err = _run(["--suite", "tum_pose", "--data-root", str(tum_rgbd_sample), "--sequences", "freiburg1_360",
