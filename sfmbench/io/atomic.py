@@ -40,12 +40,20 @@ def is_temporary(name: str) -> bool:
     return _TEMP_NAME.match(name) is not None
 
 
+#: numpy's message for a write(2) that wrote less than asked (a full disk), an OSError without errno.
+_SHORT_WRITE = re.compile(r"\d+ requested and \d+ written")
+
+
 def output_error(path: str | Path, exc: OSError) -> OutputError:
     """An :class:`OutputError` naming ``path`` and why the system refused to write it."""
-    reason = _REASONS.get(exc.errno) or exc.strerror or str(exc)
+    number = exc.errno
+    reason = _REASONS.get(number) or exc.strerror or str(exc)
+    if number is None and _SHORT_WRITE.search(str(exc)):   # np.save on a full disk
+        number = errno.ENOSPC
+        reason = f"{_REASONS[number]} (a short write: {exc})"
     where = f" (at {exc.filename})" if exc.filename and str(exc.filename) != str(path) and \
         not is_temporary(Path(str(exc.filename)).name) else ""
-    return OutputError(f"{path}: cannot write: {reason}{where}", path=str(path), errno=exc.errno)
+    return OutputError(f"{path}: cannot write: {reason}{where}", path=str(path), errno=number)
 
 
 def _umask() -> int:
