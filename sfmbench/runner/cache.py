@@ -14,7 +14,7 @@ import inspect
 import json
 import math
 import sys
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from collections.abc import Sequence as SequenceABC
 from pathlib import Path
 from typing import Any
@@ -26,6 +26,8 @@ from ..types import Prediction
 
 #: Bump when the harness changes what a cached prediction means.
 HARNESS_CACHE_VERSION = 1
+#: The suffix of a damaged entry's files, moved aside (kept for inspection, never read).
+DAMAGED_SUFFIX = ".damaged"
 
 
 def stable_hash(obj: Any, length: int = 16) -> str:
@@ -117,10 +119,12 @@ def _code_version(cls: type) -> dict[str, str]:
 
 
 class ResultStore:
-    """Predictions per entry key, in ``root`` (created on first write)."""
+    """Predictions per entry key, in ``root`` (created on first write); ``log`` hears of damaged
+    entries moved aside."""
 
-    def __init__(self, root: str | Path):
+    def __init__(self, root: str | Path, log: Callable[[str], None] | None = None):
         self.root = Path(root)
+        self.log = log
 
     def _paths(self, key: str) -> tuple[Path, Path]:
         return self.root / f"{key}.npz", self.root / f"{key}.json"
@@ -166,8 +170,12 @@ class ResultStore:
             if len(preds) != n_frames:
                 raise ValueError(f"{len(preds)} predictions for {n_frames} frames")
             return preds, meta
-        except Exception:  # noqa: BLE001 - any damage means: compute it again
+        except Exception as exc:  # noqa: BLE001 - any damage means: compute it again
             for path in self._paths(key):
                 if path.exists():
-                    path.replace(path.with_name(path.name + ".damaged"))
+                    path.replace(path.with_name(path.name + DAMAGED_SUFFIX))
+            if self.log is not None:
+                reason = " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
+                self.log(f"{self._paths(key)[0]}: damaged cache entry ({reason}); moved aside "
+                         f"({DAMAGED_SUFFIX}) and computed again")
             return None

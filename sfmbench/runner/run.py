@@ -197,7 +197,7 @@ class Runner:
         self.data_options = {fmt: dict(opts) for fmt, opts in (data_options or {}).items()}
         self.sequences = list(sequences) if sequences else None
         self.test_refs, self.skipped_datasets = D.select_test_datasets(suite, only_datasets)
-        self.store = ResultStore(self.out / CACHE_DIRNAME / "predictions")
+        self.store = ResultStore(self.out / CACHE_DIRNAME / "predictions", log=log)
         self.timings: dict[str, float] = {}
         self._train_cache: list[Sequence] | None = None
         self._given: dict[str, SequenceABC[Sequence]] = {}
