@@ -43,8 +43,8 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or EXIT_OK)
     except OutputError as exc:
         print(f"sfmbench: error: {exc}", file=sys.stderr)
-        print("sfmbench: finished results are kept: free the disk or fix the folder, then rerun the same command "
-              "to resume", file=sys.stderr)
+        print("sfmbench: fix the output folder or free the disk, then rerun the same command: finished results "
+              "are kept and the run resumes from them", file=sys.stderr)
         return EXIT_BAD_INPUT
     except SfmbenchError as exc:
         print(f"sfmbench: error: {exc}", file=sys.stderr)

@@ -57,7 +57,7 @@ def check_writable(folder: str | Path) -> None:
     folder = Path(folder)
     for part in (folder, *folder.parents):
         if part.exists() and not part.is_dir():
-            raise OutputError(f"{folder}: cannot write the results there: {part} is a file, expected a folder "
+            raise OutputError(f"{part} is a file, expected a folder: cannot write the results into {folder} "
                               "(give --out a folder)", path=str(part))
         if part.exists():
             break

@@ -122,9 +122,10 @@ def score_depth(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence, pre
             continue
         gt = np.asarray(frame.depth, dtype=np.float64)
         if not mdepth.valid_gt_mask(gt, protocol).any():
+            crop = "" if protocol.crop.value == "none" else f" inside the {protocol.crop.value} crop"
             input_error(frame.name, f"{_ground_truth_file(frame, seq)}: no valid ground-truth depth (no pixel "
-                                    f"finite and within {protocol.min_depth:g}..{protocol.max_depth:g} m inside the "
-                                    f"{protocol.crop.value} crop; an all-zero disparity map?): not scored")
+                                    f"finite and within {protocol.min_depth:g}..{protocol.max_depth:g} m{crop}; "
+                                    "an all-zero disparity map?): not scored")
             continue
         gt_disparity = frame.meta.get(DISPARITY_META_KEY) if d1_rows else None
         if gt_disparity is not None:
