@@ -32,7 +32,9 @@ class Case:
     ``corrupt(data)`` mutates ``data`` (a data root with one folder per format: the ``copy``
     formats are real copies, the others links to the shared scenes, never to be written);
     ``argv(data, out, tmp)`` is the command line after ``sfmbench``; ``names`` must all appear
-    in the output; ``row`` (with exit 3) is the table row whose status must not be ``ok``.
+    in the output; ``row`` (with exit 3) is the table row whose status must not be ``ok``;
+    ``or_exit`` are other statuses the case accepts (an input a pre-flight check may refuse, exit 2,
+    before a run would score it as a failed row, exit 3: never 0).
     """
 
     id: str
@@ -44,6 +46,7 @@ class Case:
     row: str | None = None
     suite: str | None = None
     extra: dict = field(default_factory=dict)
+    or_exit: tuple[int, ...] = ()
 
 
 def data_root(tiny: Path, tmp: Path, copy: tuple[str, ...]) -> Path:
@@ -72,10 +75,10 @@ def check_case(case: Case, tiny: Path, tmp: Path, capsys) -> str:
     tables = sorted(out.glob("*/table.md")) if out.is_dir() else []
     text += "".join(t.read_text(encoding="utf-8") for t in tables)
     assert "Traceback" not in text, text
-    assert rc == case.exit_code, f"exit {rc}, expected {case.exit_code}:\n{text}"
+    assert rc == case.exit_code or rc in case.or_exit, f"exit {rc}, expected {case.exit_code}:\n{text}"
     for name in case.names:
         assert name in text, f"{name!r} not in the output:\n{text}"
-    if case.exit_code == EXIT_ROW_FAILED and case.row:
+    if rc == EXIT_ROW_FAILED and case.row:
         line = next((ln for t in tables for ln in t.read_text().splitlines() if ln.startswith(f"| {case.row} |")), None)
         assert line is not None and not line.rstrip().endswith("| ok |"), f"row {case.row} says ok:\n{text}"
     return text
