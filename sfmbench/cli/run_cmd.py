@@ -5,7 +5,8 @@ import argparse
 import sys
 import time
 
-from ..errors import InputError, SfmbenchError
+from ..errors import InputError, OutputError, SfmbenchError
+from .exit_codes import EPILOG, EXIT_BAD_INPUT, EXIT_OK, EXIT_ROWS_NOT_OK
 
 DEFAULT_OUT = "./out"
 
@@ -16,11 +17,13 @@ def register(subparsers) -> None:
         description="Run a suite (fit, predict, cache, score) and write OUT/<suite>/table.md, table.csv, "
                     "results.csv, figures/, manifest.json, trajectories/ and predictions/. Without a data "
                     "root the built-in scenes are generated once into $SFMBENCH_CACHE (~/.cache/sfmbench). "
-                    "A rerun resumes from the cache in OUT/.cache. A learned row measures its first training "
+                    "A rerun resumes from the cache in OUT/.cache. OUT is checked (written and removed a probe "
+                    "file) before anything is computed. A learned row measures its first training "
                     "steps and prints the estimate (steps, s/step, total); where the rest would take over an "
                     "hour it asks first (a prompt when stdin is a terminal, else it stops with exit 2 unless "
                     "--yes). Ctrl-C (SIGINT) stops any stage within seconds with exit 130; finished results "
-                    "stay cached and a rerun resumes.")
+                    "stay cached and a rerun resumes.",
+        epilog=EPILOG)
     p.add_argument("--suite", required=True, help="kitti_depth, tum_pose, moseg_iou, kitti_odometry or all")
     p.add_argument("--data-root", default=None,
                    help="folder holding the datasets (DIR/<format>/ or DIR itself); else the env vars "
@@ -58,11 +61,9 @@ def register(subparsers) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..report import write_suite_outputs
-    from ..runner import run_suite
+    from ..evaluate.results_rows import parse_results_arg
+    from ..runner.output import output_session
     from ..suites import get_profile, get_suites
-
-    from ..evaluate.results_rows import parse_results_arg, results_spec
     from ..longwork import Confirmation
     from .options import parse_data_options
 
@@ -87,8 +88,18 @@ def main(args: argparse.Namespace) -> int:
             raise InputError(f"--datasets {', '.join(unknown)}: no suite of {args.suite} tests it "
                              f"(test datasets: {', '.join(sorted({r.fmt for s in suites for r in s.test}))})")
         suites = [s for s in suites if any(n in (r.fmt, r.label) for r in s.test for n in datasets)]
-    failed_suites = []
     confirm = Confirmation(assume_yes=args.yes)   # one answer for the whole command
+    with output_session(args.out, [s.name for s in suites], lambda msg: print(msg, file=sys.stderr)):
+        return _run_suites(args, suites, profile, models, datasets, data_options, results, confirm)
+
+
+def _run_suites(args, suites, profile, models, datasets, data_options, results, confirm) -> int:
+    from ..evaluate.results_rows import results_spec
+    from ..report import write_suite_outputs
+    from ..runner import run_suite
+    from ..runner.outcome import NOT_OK
+
+    failed_suites, rows_not_ok = [], []
     for suite in suites:
         t0 = time.perf_counter()
         only = [d for d in datasets if any(d in (r.fmt, r.label) for r in suite.test)] if datasets else None
@@ -98,6 +109,8 @@ def main(args: argparse.Namespace) -> int:
                             device=args.device, retrain=args.retrain, models=models, progress=not args.no_progress,
                             data_options=data_options, only_datasets=only, sequences=_names(args.sequences),
                             results=rows, confirm=confirm)
+        except OutputError:   # the output cannot be written: no other suite could be either
+            raise
         except SfmbenchError as exc:
             if len(suites) == 1:
                 raise
@@ -108,12 +121,21 @@ def main(args: argparse.Namespace) -> int:
         suite_dir = write_suite_outputs(run, figures=not args.no_figures)
         for row in run.rows:
             if row.status != "ok":
-                print(f"  {row.spec.label}: {row.status}" + (f" ({row.error})" if row.error else ""), file=sys.stderr)
+                frames = (f" {row.frames_failed} of {row.frames_expected} frames failed"
+                          if row.status in NOT_OK and row.frames_expected else "")
+                print(f"  {row.spec.label}: {row.status}{frames}" + (f" ({row.error})" if row.error else ""),
+                      file=sys.stderr)
+            if row.status in NOT_OK:
+                rows_not_ok.append(f"{suite.name}:{row.spec.label}")
         print(f"{suite.name}: {suite_dir / 'table.md'} ({time.perf_counter() - t0:.1f} s)")
     if failed_suites:
         print(f"sfmbench: error: suites without results: {', '.join(failed_suites)}", file=sys.stderr)
-        return 2
-    return 0
+        return EXIT_BAD_INPUT
+    if rows_not_ok:
+        print(f"sfmbench: {len(rows_not_ok)} row(s) failed or partial ({', '.join(rows_not_ok)}); the tables say "
+              f"why (exit status {EXIT_ROWS_NOT_OK})", file=sys.stderr)
+        return EXIT_ROWS_NOT_OK
+    return EXIT_OK
 
 
 def _names(text: str | None) -> list[str] | None:
