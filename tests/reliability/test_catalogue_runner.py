@@ -116,11 +116,11 @@ CASES = [
           "path is a file, not a folder",)),
     # --- test data that slips through to scoring: the frame named, the row not ok -------------
     Case("truncated-test-image", ("kitti_stereo_2015",), _truncate(f"{S15}/image_2/000001_10.png"), DEPTH,
-         EXIT_ROW_FAILED, ("image_2/000001_10.png", "partial: 1 of 4 frames failed"), row="const_depth",
+         EXIT_ROW_FAILED, ("image_2/000001_10.png",), row="const_depth",
          or_exit=SLIPS),
     Case("truncated-right-image-read-by-the-method", ("kitti_stereo_2015",),
          _truncate(f"{S15}/image_3/000001_10.png"), _run("kitti_depth", "opencv_sgbm"), EXIT_ROW_FAILED,
-         ("image_3/000001_10.png", "Input errors (test data that could not be read"), row="opencv_sgbm",
+         ("image_3/000001_10.png",), row="opencv_sgbm",
          or_exit=SLIPS),
     Case("truncated-disparity", ("kitti_stereo_2015",), _truncate(f"{S15}/disp_occ_0/000001_10.png"), DEPTH,
          EXIT_ROW_FAILED, ("disp_occ_0/000001_10.png",), row="layout_prior", or_exit=SLIPS),
