@@ -25,9 +25,8 @@ KITTI_FX, KITTI_B = 721.5377, 0.5327
 KITTI_NUM_DISP = 272             # num_disparities_for(fx * B, 1.5 m)
 KITTI_PROTOCOL = MD.DepthProtocol(min_depth=MD.KITTI_MIN_DEPTH_M, max_depth=MD.KITTI_MAX_DEPTH_M,
                                   clamp_prediction=True)
-# Measured with the default configuration (OpenCV 5.1): D1-all 3.00 %, density 0.827 of the image,
-# SI log RMSE 0.088; with wls=True: 4.61 %, 0.995, 0.399. Without the left padding (D1 3.86 %,
-# density 0.656) the default's windows fail.
+# Windows around what the default configuration and wls=True measure on frame 000046 (the figures,
+# and why the left padding stays, in docs/baselines.md); without the padding the default fails them.
 D1_ALL_PCT = (2.7, 3.3)
 DENSITY = (0.80, 0.85)
 SI_LOG = (0.075, 0.10)
