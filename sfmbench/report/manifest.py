@@ -28,8 +28,10 @@ def package_versions(extra: tuple[str, ...] = ()) -> dict[str, str | None]:
     return out
 
 
-def git_state(path: Path | None = None) -> dict[str, Any]:
-    """Commit of the source tree sfmbench runs from, and whether it has uncommitted changes."""
+def git_state(path: Path | None = None, output: str | Path | None = None) -> dict[str, Any]:
+    """Commit of the source tree sfmbench runs from, and whether it has uncommitted changes; the
+    run's own ``output`` folder does not count where it lies inside the tree (``--out reports``
+    rewrites tracked tables while it runs)."""
     here = path or Path(__file__).resolve().parents[2]
 
     def git(*args: str) -> str | None:
@@ -42,7 +44,16 @@ def git_state(path: Path | None = None) -> dict[str, Any]:
     commit = git("rev-parse", "HEAD")
     if commit is None:
         return {"commit": None, "dirty": None}
-    status = git("status", "--porcelain", "--untracked-files=no")
+    exclude = []
+    if output is not None:
+        top = git("rev-parse", "--show-toplevel")
+        try:
+            rel = Path(output).resolve().relative_to(Path(top).resolve()) if top else None
+        except ValueError:
+            rel = None
+        if rel is not None and rel.parts:
+            exclude = ["--", ".", f":(exclude){rel.as_posix()}"]
+    status = git("status", "--porcelain", "--untracked-files=no", *exclude)
     return {"commit": commit, "dirty": bool(status)}
 
 
@@ -59,7 +70,7 @@ def _threads() -> dict[str, Any]:
 def _git(run) -> dict[str, Any]:
     """The tree's state when the run started and when its files were written; if they differ,
     the rows' ``code`` hashes (taken when each model was imported) say which code ran."""
-    now = git_state()
+    now = git_state(output=getattr(run, "out_dir", None))
     start = getattr(run, "git_at_start", None) or now
     out = {"commit": start.get("commit"), "dirty": start.get("dirty"),
            "commit_at_write": now.get("commit"), "dirty_at_write": now.get("dirty")}

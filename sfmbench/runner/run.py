@@ -608,7 +608,7 @@ def _run_suite(suite: Suite, profile: Profile, *, out, data_root, seed, device, 
                log, datasets, data_options, only_datasets, sequences, results, confirm) -> SuiteRun:
     from ..report.manifest import git_state
 
-    git_at_start = git_state()
+    git_at_start = git_state(output=out)
     t_start = time.perf_counter()
     runner = Runner(suite, profile, out=Path(out), data_root=data_root, seed=seed, device=device, retrain=retrain,
                     models=models, progress=progress, environ=environ, log=log, data_options=data_options,
