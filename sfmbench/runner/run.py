@@ -38,10 +38,10 @@ from ..report import records as R
 from ..report.records import Record
 from ..suites.spec import FitScope, MethodSpec, Profile, ScaleProtocol, Suite, Task
 from ..types import Capability, LazyFrames, Sequence, Supervision
-from . import data as D
-from .cache import HARNESS_CACHE_VERSION, ResultStore, code_version, stable_hash
 from ..evaluate.results_rows import ROW_FILE, row_file_text
 from ..io.atomic import DISK_FULL_ERRNOS, output_error, write_text
+from . import data as D
+from .cache import HARNESS_CACHE_VERSION, ResultStore, code_version, stable_hash
 from .exports import (frame_keys, write_depth, write_ground_truth_trajectory, write_kitti_results, write_masks,
                       write_trajectory)
 from .outcome import (KIND_OF_RECORD, RECORD_OF_KIND, STATUS_FAILED, STATUS_SKIPPED, Failure, FailureKind,
@@ -50,6 +50,7 @@ from .output import CACHE_DIRNAME, output_session
 from .scoring import moving_mask_for, score
 from .threads import thread_count, threads_change_results
 from .validate import validate_predictions
+
 #: trajectories/<this>/<sequence>.tum holds the ground truth beside the methods' estimates.
 GROUND_TRUTH_DIR = "groundtruth"
 #: OUT/<suite>/<this>/<row>/<NN>.txt: KITTI odometry trajectories in the server's format.
@@ -454,9 +455,11 @@ class Runner:
         for fmt, src in self.sources.items():
             records.append(Record(s, fmt, "", "", "", "", R.DATA_SOURCE, src.origin))
             records.append(Record(s, fmt, "", "", "", "", R.DATA_KIND, src.kind))
-            loaded = self.test_sets.get(fmt) or (self._train_cache if any(r.fmt == fmt for r in self.suite.train)
-                                                 else None)
-            notes = D.data_notes(self.options.get(fmt, {}), loaded or [])
+            # a resolved training dataset is loaded for its notes (metadata only) whether or not a fit
+            # ran: a resumed run, its fits cached, must write the table of an uninterrupted one
+            loaded = self.test_sets[fmt] if fmt in self.test_sets else \
+                [q for q in self.train_sequences() if q.dataset == fmt or fmt in self._given]
+            notes = D.data_notes(self.options.get(fmt, {}), loaded)
             if notes:
                 records.append(Record(s, fmt, "", "", "", "", R.DATA_NOTE, "; ".join(notes)))
         for ref, reason in self.skipped_datasets:

@@ -67,6 +67,11 @@ def test_kitti_depth_on_the_real_2015_frame_alone(tmp_path, capsys, kitti_raw_ti
     if partial_raw:
         assert "KITTI raw (kitti_raw): no camera poses (oxts/data or its calibration files absent)" in table
         assert "no frame timestamps (image_02/timestamps.txt absent)" in table
+    # a rerun, every fit and prediction cached (no training data loaded for a fit), writes the same
+    # table: the training data's notes included
+    rc, _, err = _run([*base, "--data-option", "kitti_stereo_2015.calibration=monodepth"], capsys)
+    assert rc == 0, err
+    assert (out / "kitti_depth" / "table.md").read_text() == table
     manifest = json.loads((out / "kitti_depth" / "manifest.json").read_text())
     assert manifest["data"]["kitti_stereo_2015"]["options"] == {"calibration": "monodepth"}
     assert manifest["datasets_not_run"] == {"kitti_stereo_2012": "not run: --datasets kitti_stereo_2015"}
