@@ -88,11 +88,18 @@ def _frame_names(sequence: Sequence) -> list[str]:
 
 def _check_every_frame(where: str, sequence: Sequence, preds: list[Prediction], required: frozenset[Capability],
                        names: list[str]) -> None:
+    """PluginError at the first frame the suite scores without an answer. Frames are decoded only
+    where the ground truth must be looked at: the labels of a masks suite, the depth of frames
+    whose loader does not list the frames with depth (``Sequence.meta["frames_with_depth"]``)."""
     n = len(preds)
-    for i, frame in enumerate(sequence.frames):   # one frame at a time (ground truth is decoded)
+    with_depth = sequence.meta.get("frames_with_depth")
+    decode = Capability.MASKS in required or (Capability.DEPTH in required and with_depth is None)
+    frames = iter(sequence.frames) if decode else iter([None] * len(names))   # one frame at a time
+    for i, frame in enumerate(frames):
         p = preds[i]
         gaps = []
-        if Capability.DEPTH in required and frame.depth is not None and p.depth is None:
+        if Capability.DEPTH in required and p.depth is None and (
+                names[i] in with_depth if with_depth is not None else frame.depth is not None):
             gaps.append("depth (the frame has ground-truth depth)")
         if Capability.MASKS in required and frame.instance_mask is not None and p.masks is None and i < n - 1:
             gaps.append("masks (the frame is labelled)")

@@ -161,11 +161,13 @@ def test_a_kitti_depth_runs_exports_reproduce_its_rows(tmp_path, capsys, synth_c
     victim = sorted((pred / "layout_prior" / "kitti_stereo_2015").glob("*.npy"))[0]
     victim.unlink()
     rc, err = _run([*args[:8], "--results", f"lp={pred / 'layout_prior'}"], capsys)
+    assert rc == 3   # the tables are written, the results row is not ok
     table = (second / "kitti_depth" / "table.md").read_text()
     assert f"frame 0 ({victim.stem}): no depth (the frame has ground-truth depth); looked for" in table
     assert f"{victim.stem}.npy (or .npz, .png" in table
     # the suite folder instead of a row's: the error names the row folders to choose from
     rc, err = _run([*args[:8], "--results", f"all={first / 'kitti_depth'}"], capsys)
+    assert rc == 3
     assert "this looks like a run's suite folder: give one row's" in (second / "kitti_depth" / "table.md").read_text()
 
 
@@ -241,3 +243,32 @@ def test_a_kitti_trajectory_of_the_wrong_length_or_two_files_for_a_sequence(tmp_
         method.predict(seq5, FitContext())
     with pytest.raises(PluginError, match=r"no trajectory file for sequence 06 \(expected 06\.kitti or 06\.txt or 06\.tum\)"):
         method.predict(Sequence("06", seq.intrinsics, seq.frames, dataset="kitti_odometry"), FitContext())
+
+
+def test_every_frame_check_reads_no_frame_where_the_loader_lists_the_frames_with_depth():
+    """A results row's depth check (``predicts_every_frame``) needs only which frames have ground
+    truth: with the loader's ``frames_with_depth`` it decodes none; without it, each one once."""
+    from sfmbench.errors import PluginError
+    from sfmbench.runner.validate import validate_predictions
+    from sfmbench.types import Capability, Frame, Intrinsics, LazyFrames, Prediction, Sequence
+
+    img = np.zeros((2, 2, 3), np.uint8)
+    loads = []
+
+    def loader(i):
+        def load():
+            loads.append(i)
+            return Frame(img, f"f{i}", depth=np.ones((2, 2), np.float32) if i == 0 else None)
+        return load
+
+    frames = LazyFrames([loader(0), loader(1)], ["f0", "f1"])
+    depth = frozenset({Capability.DEPTH})
+    listed = Sequence("s", Intrinsics(1, 1, 0.5, 0.5, 2, 2), frames, meta={"frames_with_depth": ("f0",)})
+    ok = [Prediction(depth=np.ones((2, 2), np.float32)), Prediction()]
+    validate_predictions("results", listed, ok, depth, every_frame=True)
+    assert loads == []
+    with pytest.raises(PluginError, match=r"frame 0 \(f0\): no depth \(the frame has ground-truth depth\)"):
+        validate_predictions("results", listed, [Prediction(), Prediction(depth=ok[0].depth)], depth, every_frame=True)
+    unlisted = Sequence("s", listed.intrinsics, frames)
+    validate_predictions("results", unlisted, ok, depth, every_frame=True)
+    assert loads == [0, 1]
