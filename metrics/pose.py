@@ -446,13 +446,13 @@ def find_closest_index(values: Sequence[float], t: float) -> int:
     return best
 
 
-def _unique_sorted(stamps: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sort by stamp; a repeated stamp keeps its last pose in file order (a dict keyed by stamp)."""
+def sort_unique_keep_last(stamps: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) stamps and (N, ...) poses sorted by stamp, a repeated stamp keeping its last pose in
+    file order: evaluate_rpe.py's reading (a dict keyed by stamp)."""
     last: dict[float, int] = {}
-    for k, s in enumerate(stamps.tolist()):
+    for k, s in enumerate(np.asarray(stamps).tolist()):
         last[s] = k
-    keys = sorted(last)
-    idx = np.array([last[s] for s in keys], dtype=int)
+    idx = np.array([last[s] for s in sorted(last)], dtype=int)
     return stamps[idx], poses[idx]
 
 
@@ -475,8 +475,8 @@ def _max_gt_gap(gt_stamps: np.ndarray) -> float:
 
 
 def _rpe_tum(gt_stamps, gt_poses, est_stamps, est_poses, delta, delta_unit, scale, max_pairs, error_form):
-    gt_stamps, gt_poses = _unique_sorted(gt_stamps, gt_poses)
-    est_stamps, est_poses = _unique_sorted(est_stamps, est_poses)
+    gt_stamps, gt_poses = sort_unique_keep_last(gt_stamps, gt_poses)
+    est_stamps, est_poses = sort_unique_keep_last(est_stamps, est_poses)
     if gt_stamps.size < 2:
         raise InputError(f"ground truth has {gt_stamps.size} distinct timestamps; need at least 2")
     gt_list, est_list = gt_stamps.tolist(), est_stamps.tolist()

@@ -120,15 +120,21 @@ def preflight_sequences(sequences: list[Sequence]) -> list[str]:
     return problems
 
 
+def _layout_problems(module, fmt: str, root: Path, options: dict[str, Any]) -> list[str]:
+    """The format's ``check`` of the layout and index files, with the loader options it takes
+    (the options checked against the loader first)."""
+    check_options(fmt, options)
+    check_params = inspect.signature(module.check).parameters
+    return list(module.check(root, **{k: v for k, v in options.items() if k in check_params}))
+
+
 def preflight(fmt: str, root: str | Path, *, split: str | Path | None = None, **options: Any) -> list[str]:
     """Every problem a run on ``root`` would meet before it computes, without decoding a frame:
     the layout and index files (the format's ``check``), then every frame's files from their
     headers (:func:`preflight_sequences`). Empty = fine."""
     module = format_module(fmt)
     root = Path(root)
-    check_options(fmt, options)
-    check_params = inspect.signature(module.check).parameters
-    problems = list(module.check(root, **{k: v for k, v in options.items() if k in check_params}))
+    problems = _layout_problems(module, fmt, root, options)
     if problems:
         return problems
     try:
@@ -144,9 +150,7 @@ def check_dataset(fmt: str, root: str | Path, *, files: bool = True, **options: 
     each sequence; ``files=False`` checks the layout and index files only (to recognise a layout)."""
     module = format_module(fmt)
     root = Path(root)
-    check_options(fmt, options)
-    check_params = inspect.signature(module.check).parameters
-    problems = list(module.check(root, **{k: v for k, v in options.items() if k in check_params}))
+    problems = _layout_problems(module, fmt, root, options)
     if problems:
         return CheckReport(False, problems, module.EXPECTED_LAYOUT, "")
     try:

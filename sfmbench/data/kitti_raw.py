@@ -168,9 +168,10 @@ def parse_split_file(path: Path) -> list[tuple[str, int, str | None, int]]:
             continue
         first = tokens[0]
         for token in tokens[:1] + [t for t in tokens[1:] if t.lower().endswith((".png", ".jpg"))]:
-            if Path(token).is_absolute() or ".." in Path(token).parts:
-                raise DatasetError(f"{path}:{no}: {token!r} is outside the dataset (an absolute path or '..'); "
-                                   "expected a path relative to the dataset root, like <date>/<drive_folder>")
+            outside = layouts.outside_problem(path, no, token, "the dataset",
+                                              "a path relative to the dataset root, like <date>/<drive_folder>")
+            if outside:
+                raise DatasetError(outside)
         if first.lower().endswith((".png", ".jpg")):
             parts = Path(first).parts
             if len(parts) < 4 or not parts[-1].split(".")[0].isdigit():

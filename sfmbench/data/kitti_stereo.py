@@ -49,6 +49,8 @@ from .preflight import Role
 IMAGE_RE = re.compile(r"^(\d{6})_(10|11)\.png$")
 FRAME_SUFFIXES = ("10", "11")
 DEFAULT_SUBSET = "training"
+#: ``Frame.meta`` key of a frame's raw ground-truth disparity (HxW float32 pixels, 0 = none).
+DISPARITY_META_KEY = "disparity"
 CALIBRATION_FILES = "files"
 CALIBRATION_MONODEPTH = "monodepth"
 
@@ -203,7 +205,7 @@ class StereoFormat:
                     if disp_path.is_file():
                         disp = _checked(disp_path, read_disparity_png(disp_path), shape)
                         extra["depth"] = disparity_to_depth(disp, K.fx, baseline)
-                        meta["disparity"] = disp
+                        meta[DISPARITY_META_KEY] = disp
                         meta["depth_path"] = str(disp_path)
                     if flow_path.is_file():
                         f, _valid = read_flow_png(flow_path)

@@ -83,6 +83,16 @@ def layout_problem_message(fmt: str, root: Path, problems: Iterable[str], layout
     return "\n".join(lines)
 
 
+def outside_problem(index: Path, line: int, name: str, where: str, expected: str) -> str | None:
+    """The problem with a path that an index file (``index``, at ``line``) names: an absolute path
+    or one with ``..`` points outside the dataset (``where``: outside what; ``expected``: what it
+    should be, e.g. "a path relative to it, like rgb/<timestamp>.png"). None = fine."""
+    p = Path(name)
+    if not (p.is_absolute() or ".." in p.parts):
+        return None
+    return f"{index}:{line}: {name!r} is outside {where} (an absolute path or '..'); expected {expected}"
+
+
 def raise_if_problems(fmt: str, root: Path, problems: list[str], layout: str) -> None:
     """Raise one DatasetError listing ``problems`` with ``layout`` when there are any."""
     if problems:

@@ -167,7 +167,7 @@ def parse_definition(path: str | Path) -> Definition:
             raise DatasetError(f"{path}: frame number {number} outside 0..{total - 1}")
         lines.label("File name")
         name_line, file_name = lines.next("a marked-frame file name")
-        outside_problem(path, name_line, file_name, raise_as=DatasetError)
+        _refuse_outside(path, name_line, file_name)
         input_name = None
         if (lines.peek() or "").lower().startswith("input file name"):
             lines.label("Input file name")
@@ -200,18 +200,13 @@ def read_marked_frame(path: str | Path) -> np.ndarray:
     return read_marked_values(path)[0]
 
 
-def outside_problem(index: Path, line: int, name: str, raise_as: type[DatasetError] | None = None) -> str | None:
-    """The problem with a file name an index file (``index``, at ``line``) gives relative to its
-    folder: an absolute path or one with ``..`` points outside the dataset. Raised as
-    ``raise_as`` when given, else returned (None = fine)."""
-    p = Path(name)
-    if not (p.is_absolute() or ".." in p.parts):
-        return None
-    problem = (f"{index}:{line}: {name!r} is outside the dataset folder (an absolute path or '..'); "
-               "expected a file name relative to the folder of this file")
-    if raise_as is not None:
-        raise raise_as(problem)
-    return problem
+def _refuse_outside(index: Path, line: int, name: str) -> None:
+    """A DatasetError when a file name the .dat or .bmf gives points outside the dataset
+    (:func:`sfmbench.data.layouts.outside_problem`)."""
+    problem = layouts.outside_problem(index, line, name, "the dataset folder",
+                                      "a file name relative to the folder of this file")
+    if problem:
+        raise DatasetError(problem)
 
 
 def values_to_regions(values: np.ndarray, region_values: tuple[int, ...]) -> np.ndarray:
@@ -267,7 +262,7 @@ def frame_paths(folder: Path) -> list[Path]:
         if len(names) != int(tokens[0][1]):
             raise DatasetError(f"{bmf}: header says {tokens[0][1]} frames, lists {len(names)}")
         for no, name in names:
-            outside_problem(bmf, no, name, raise_as=DatasetError)
+            _refuse_outside(bmf, no, name)
         return [folder / n for _, n in names]
     return sorted((p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in FRAME_SUFFIXES), key=_natural_key)
 

@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import InputError, SfmbenchError
 from ..geometry.transforms import make_se3, quat_to_rotmat, rotmat_to_quat
 from ..io.atomic import write_text
-from ..metrics.pose import StampPolicy, stamp_order_problem
+from ..metrics.pose import StampPolicy, sort_unique_keep_last, stamp_order_problem
 
 FIELDS = 8                     # t, tx, ty, tz, qx, qy, qz, qw
 MIN_QUAT_NORM = 1e-9
@@ -99,11 +99,8 @@ def parse_tum_text(text: str, source: str, error: type[SfmbenchError] = InputErr
             raise error(f"{source}:{linenos[k]}: timestamp {t[k]:.6f} {what} (expected strictly increasing "
                         f"timestamps{'; ' + hint if hint else ''})")
         return TumTrajectory(t, poses, source, policy)
-    last: dict[float, int] = {}
-    for k, stamp in enumerate(t.tolist()):   # evaluate_rpe.py's dict: a repeated stamp keeps its last line
-        last[stamp] = k
-    idx = np.array([last[stamp] for stamp in sorted(last)], dtype=int)
-    return TumTrajectory(t[idx], poses[idx], source, policy, repeated=int(t.size - idx.size),
+    sorted_stamps, sorted_poses = sort_unique_keep_last(t, poses)
+    return TumTrajectory(sorted_stamps, sorted_poses, source, policy, repeated=int(t.size - sorted_stamps.size),
                          out_of_order=int(np.sum(np.diff(t) < 0)))
 
 

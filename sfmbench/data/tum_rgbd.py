@@ -108,9 +108,10 @@ def listed_file_problems(folder: Path, listing: str) -> list[str]:
     problems, missing = [], []
     for fields, no in read_file_list_lines(path).values():
         name = Path(fields[0])
-        if name.is_absolute() or ".." in name.parts:
-            problems.append(f"{path}:{no}: {fields[0]!r} is outside the sequence folder {folder} (an absolute path "
-                            "or '..'); expected a path relative to it, like rgb/<timestamp>.png")
+        outside = layouts.outside_problem(path, no, fields[0], f"the sequence folder {folder}",
+                                          "a path relative to it, like rgb/<timestamp>.png")
+        if outside:
+            problems.append(outside)
         elif not (folder / name).is_file():
             missing.append((no, name))
     if missing:
@@ -222,7 +223,10 @@ def find_sequences(root: Path) -> list[Path]:
     return sorted(p for p in root.iterdir() if p.is_dir() and (p / RGB_LIST).is_file())
 
 
-def _sequence_problems(folder: Path, max_difference: float, groundtruth: str = StampPolicy.STRICT.value) -> list[str]:
+def _sequence_problems(folder: Path, max_difference: float, groundtruth: str = StampPolicy.STRICT.value,
+                       read_gt: bool = True) -> list[str]:
+    """Problems of one sequence folder: its lists, the files they name and (``read_gt``) its
+    ``groundtruth.txt``."""
     problems = []
     for name in (RGB_LIST, DEPTH_LIST):
         if not (folder / name).is_file():
@@ -243,7 +247,7 @@ def _sequence_problems(folder: Path, max_difference: float, groundtruth: str = S
                 f"within {max_difference} s (expected rgb and depth lists of the same recording)"]
     for listing in (RGB_LIST, DEPTH_LIST):
         problems += listed_file_problems(folder, listing)
-    if (folder / GT_LIST).is_file():
+    if read_gt and (folder / GT_LIST).is_file():
         try:
             read_groundtruth(folder / GT_LIST, _policy(groundtruth))
         except DatasetError as exc:
@@ -319,6 +323,7 @@ def load(root: str | Path, split: str | Path | None = None, *, max_difference: f
     folders = layouts.select_sequences(folders, split, root=root)
     problems = layouts.root_problems(root) or ([] if folders else [f"no sequence folder with {RGB_LIST} under {root}"])
     for folder in folders:
-        problems += _sequence_problems(folder, max_difference, groundtruth)
+        # groundtruth.txt is read (and refused, at its line) once, by _load_sequence
+        problems += _sequence_problems(folder, max_difference, groundtruth, read_gt=False)
     layouts.raise_if_problems(NAME, root, problems, EXPECTED_LAYOUT)
     return [_load_sequence(f, max_difference, policy) for f in folders]

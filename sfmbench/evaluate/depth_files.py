@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from ..data.kitti_stereo import DISPARITY_META_KEY
 from ..errors import InputError
 from ..metrics import depth as dm
 from .prediction_io import index_folder, match_names, read_depth_file
@@ -43,7 +44,6 @@ from .prediction_io import index_folder, match_names, read_depth_file
 DEPTH_DATASET_FORMATS = ("kitti_raw", "kitti_stereo_2015", "kitti_stereo_2012", "tum_rgbd")
 #: Roots whose loader keeps the raw ground-truth disparity (Frame.meta["disparity"]) and a baseline.
 DISPARITY_FORMATS = ("kitti_stereo_2015", "kitti_stereo_2012")
-DISPARITY_META_KEY = "disparity"
 FOLDER = "folder"
 
 

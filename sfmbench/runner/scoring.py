@@ -11,6 +11,7 @@ from collections.abc import Sequence as SequenceABC
 
 import numpy as np
 
+from ..data.kitti_stereo import DISPARITY_META_KEY
 from ..errors import DatasetError
 from ..report import records as R
 from ..report.records import Record
@@ -27,8 +28,6 @@ D1_ALL = "d1_all"
 D1_BAD_PX = "d1_bad_px"
 D1_GT_PX = "d1_gt_px"
 D1_DENSITY = "d1_density"
-#: The loaders' key of a frame's raw ground-truth disparity (pixels, 0 = none) in Frame.meta.
-DISPARITY_META_KEY = "disparity"
 
 #: A function giving the moving-object pixel mask (HxW bool) of frame i, or None where the
 #: data does not mark moving objects.
