@@ -32,7 +32,8 @@ BOX_DEPTH_MEDREL = 0.05            # median relative depth error after median sc
 # this factor on the mean rotation error, and on the depth_pnp translation error).
 DISTORTED_ROT_DEG = 0.1
 DISTORTED_PNP_TRANS_M = 0.003
-DISTORTED_PNP_DEPTH_MEDREL = 0.025  # metric sparse depth at the stored pixels vs the true depth
+#: the median relative error of the metric sparse depth at the stored pixels against the true depth
+DISTORTED_PNP_DEPTH_MEDREL = 0.025
 IGNORED_WORSE_FACTOR = 3.0
 
 

@@ -93,7 +93,7 @@ def test_iteration_cap_gives_nan_not_a_wrong_point():
 
 
 def test_beyond_a_fold_is_nan_and_inside_it_the_inner_preimage():
-    # x' = x (1 - 0.5 r^2) along a ray: it rises to 0.544 at r = 0.816, then falls (a fold).
+    # x' = x (1 - 0.5 r^2) along a ray: it rises to its maximum at r = sqrt(2/3), then falls (a fold).
     dist = (-0.5, 0.0, 0.0, 0.0, 0.0)
     r_max = np.sqrt(2 / 3) * (1 - 0.5 * 2 / 3)
     assert np.all(np.isnan(undistort_normalized([[r_max * 1.01, 0.0], [0.0, 0.7]], dist)))

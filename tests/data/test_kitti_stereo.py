@@ -188,7 +188,8 @@ def test_real_2015_frame_with_monodepths_width_table(kitti_stereo_2015_sample):
     frame = seq.frames[0]
     disp = read_disparity_png(kitti_stereo_2015_sample / "training" / "disp_occ_0" / f"{REAL_ID}_10.png")
     valid = disp > 0
-    assert valid.mean() == pytest.approx(0.118, abs=1e-3)  # the sample's README: 11.8 % valid
+    # the sample's README gives the fraction of pixels with a disparity
+    assert valid.mean() == pytest.approx(0.118, abs=1e-3)
     np.testing.assert_allclose(frame.depth[valid], FX_1242 * 0.54 / disp[valid], rtol=1e-6)
     assert np.all(frame.depth[~valid] == 0)
     # one known pixel: the first valid one in row-major order, disparity 14660 / 256 px
