@@ -225,8 +225,9 @@ def effective_options(ref, cli: Mapping[str, Any] | None, environ: Mapping[str, 
 
 
 def data_notes(options: Mapping[str, Any], sequences: SequenceABC[Sequence]) -> list[str]:
-    """What the tables say about a dataset as loaded: the options given beyond the defaults
-    and the loaders' notes (a calibration fallback, the camera picked, missing poses)."""
+    """What the tables say about a dataset as loaded: the loader options in effect (the suite's,
+    the environment's, ``--data-option``) and the loaders' notes (a calibration fallback, the
+    camera picked, missing poses)."""
     from sfmbench.data import dataset_notes
 
     notes = [f"loaded with {k}={v}" for k, v in sorted(options.items())]
