@@ -47,9 +47,6 @@ def register(subparsers) -> None:
     p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1 ...")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
-    p.add_argument("--init-structure", default=None, metavar="CKPT",
-                   help="start the structure (depth) network from this checkpoint's, e.g. a stereo run's "
-                        "(a warm start: say so wherever the result is reported)")
     p.add_argument("--stereo-loss", type=float, default=None, metavar="W",
                    help="sequence variants: add the right camera's frame to the loss with weight W "
                         "(weights.photometric_stereo; monodepth2's MS training: stereo supervision, say so)")
@@ -91,6 +88,6 @@ def run(args: argparse.Namespace) -> int:
     sequences = load_dataset(args.dataset, root, split=split, **options)
     path = train(cfg, sequences, args.out, seed=args.seed, device=args.device, steps=args.steps,
                  resume=args.resume, progress=not args.no_progress, log=_to_stderr,
-                 init_structure_from=args.init_structure, confirm=Confirmation(assume_yes=args.yes))
+                 confirm=Confirmation(assume_yes=args.yes))
     print(f"checkpoint: {path}")
     return 0

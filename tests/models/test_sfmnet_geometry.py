@@ -23,10 +23,10 @@ def _plane(depth, b=1, dtype=torch.float64):
     return torch.full((b, 1, H, W), float(depth), dtype=dtype)
 
 
-def _camera_flow(points, rot, trans, intr, pivot=None, mode=G.PivotMode.ABOUT_PIVOT):
+def _camera_flow(points, rot, trans, intr, pivot=None):
     b = points.shape[0]
     pivot = torch.zeros(b, 3, dtype=points.dtype) if pivot is None else pivot
-    moved = G.rigid_transform(points, rot, trans, pivot, mode)
+    moved = G.rigid_transform(points, rot, trans, pivot)
     return G.flow_from_points(moved, points, intr)
 
 
@@ -120,57 +120,21 @@ def test_zero_object_mask_leaves_camera_only_flow():
     np.testing.assert_allclose(moved.numpy(), direct.numpy(), atol=1e-12)
 
 
-def test_object_motions_blend_away_from_a_given_base():
+def test_object_motions_blend_by_their_masks():
     b, k = 2, 2
     points, rot_k, t_k, p_k = _objects(b, k)
-    base = points + torch.randn_like(points)
     masks = torch.rand(b, k, H, W, dtype=torch.float64)
-    # no mask: each pixel stays at its base point
-    assert torch.equal(G.apply_object_motions(points, torch.zeros_like(masks), rot_k, t_k, p_k, base=base), base)
-    # a full mask of object 0 gives that motion of the points, whatever the base
-    full = torch.zeros_like(masks)
-    full[:, 0] = 1.0
-    torch.testing.assert_close(G.apply_object_motions(points, full, rot_k, t_k, p_k, base=base),
-                               G.rigid_transform(points, rot_k[:, 0], t_k[:, 0], p_k[:, 0]), rtol=0, atol=1e-12)
-    # fractional masks: B + sum_k m_k (M_k(X) - B), by hand
-    by_hand = base.clone()
+    # fractional masks: X + sum_k m_k (M_k(X) - X), by hand
+    by_hand = points.clone()
     for i in range(k):
-        by_hand = by_hand + masks[:, i : i + 1] * (G.rigid_transform(points, rot_k[:, i], t_k[:, i], p_k[:, i]) - base)
-    torch.testing.assert_close(G.apply_object_motions(points, masks, rot_k, t_k, p_k, base=base), by_hand,
-                               rtol=0, atol=1e-12)
-    # the base defaults to the points themselves
-    torch.testing.assert_close(G.apply_object_motions(points, masks, rot_k, t_k, p_k, base=points),
-                               G.apply_object_motions(points, masks, rot_k, t_k, p_k), rtol=0, atol=0)
-    with pytest.raises(ValueError, match="base"):
-        G.apply_object_motions(points, masks, rot_k, t_k, p_k, base=base[..., :-1])
-
-
-def test_per_pixel_object_translation_moves_each_point_by_its_own_vector():
-    b, k = 2, 2
-    points, rot_k, t_k, p_k = _objects(b, k)
-    masks = torch.rand(b, k, H, W, dtype=torch.float64)
-    # a field constant over the image is the global translation
-    const = t_k[..., None, None].expand(b, k, 3, H, W)
-    torch.testing.assert_close(G.apply_object_motions(points, masks, rot_k, const, p_k),
-                               G.apply_object_motions(points, masks, rot_k, t_k, p_k))
-    # identity rotation, full mask of object 0, a field that is zero but on a block: only the
-    # block moves, each point by exactly its vector
-    eye = torch.eye(3, dtype=torch.float64).expand(b, k, 3, 3)
-    field = torch.zeros(b, k, 3, H, W, dtype=torch.float64)
-    field[:, 0, :, 2:5, 3:9] = torch.randn(b, 3, 3, 6, dtype=torch.float64)
-    field[:, 1] = 7.0  # object 1's mask is zero: its field changes nothing
-    full = torch.zeros(b, k, H, W, dtype=torch.float64)
-    full[:, 0] = 1.0
-    moved = G.apply_object_motions(points, full, eye, field, p_k)
-    torch.testing.assert_close(moved - points, field[:, 0], rtol=0, atol=1e-12)
-    # with a rotation about the pivot: the rotated point plus the pixel's vector
-    moved = G.apply_object_motions(points, full, rot_k, field, p_k)
-    rotated = G.rigid_transform(points, rot_k[:, 0], torch.zeros(b, 3, dtype=torch.float64), p_k[:, 0])
-    torch.testing.assert_close(moved, rotated + field[:, 0], rtol=0, atol=1e-12)
+        by_hand = by_hand + masks[:, i : i + 1] * (G.rigid_transform(points, rot_k[:, i], t_k[:, i], p_k[:, i]) - points)
+    torch.testing.assert_close(G.apply_object_motions(points, masks, rot_k, t_k, p_k), by_hand, rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="trans"):
-        G.apply_object_motions(points, full, rot_k, field[..., :-1], p_k)
-    assert torch.autograd.gradcheck(lambda f, m: G.apply_object_motions(points, m, rot_k, f, p_k),
-                                    (field.clone().requires_grad_(), masks.clone().requires_grad_()))
+        G.apply_object_motions(points, masks, rot_k, t_k[..., :-1], p_k)
+    with pytest.raises(ValueError, match="masks"):
+        G.apply_object_motions(points, masks[..., :-1], rot_k, t_k, p_k)
+    assert torch.autograd.gradcheck(lambda t, m: G.apply_object_motions(points, m, rot_k, t, p_k),
+                                    (t_k.clone().requires_grad_(), masks.clone().requires_grad_()))
 
 
 def test_rotation_about_pivot_leaves_pivot_fixed():
@@ -178,17 +142,17 @@ def test_rotation_about_pivot_leaves_pivot_fixed():
     rot = G.euler_sines_to_rotmat(torch.tensor([[0.3, -0.4, 0.5]], dtype=torch.float64))
     pts = pivot.view(1, 3, 1, 1).expand(1, 3, 1, 1).clone()
     zero = torch.zeros(1, 3, dtype=torch.float64)
-    fixed = G.rigid_transform(pts, rot, zero, pivot, G.PivotMode.ABOUT_PIVOT)
+    fixed = G.rigid_transform(pts, rot, zero, pivot)
     np.testing.assert_allclose(fixed[0, :, 0, 0].numpy(), pivot[0].numpy(), atol=1e-12)
-    # The printed reading sends the pivot to t (= 0 here): it is not a fixed point.
-    printed = G.rigid_transform(pts, rot, zero, pivot, G.PivotMode.PAPER_PRINTED)
-    np.testing.assert_allclose(printed[0, :, 0, 0].numpy(), 0.0, atol=1e-12)
-    # motion_matrix agrees with rigid_transform in both readings.
-    x = torch.randn(1, 3, 2, 2, dtype=torch.float64)
+    # a translation moves the pivot by exactly t
     t = torch.tensor([[0.1, 0.2, -0.3]], dtype=torch.float64)
-    for mode in G.PivotMode:
-        mat = G.motion_matrix(rot, t, pivot, mode)
-        np.testing.assert_allclose(G.transform_points(mat, x).numpy(), G.rigid_transform(x, rot, t, pivot, mode).numpy(), atol=1e-12)
+    np.testing.assert_allclose(G.rigid_transform(pts, rot, t, pivot)[0, :, 0, 0].numpy(), (pivot + t)[0].numpy(),
+                               atol=1e-12)
+    # motion_matrix agrees with rigid_transform, and by hand: R (X - p) + p + t
+    x = torch.randn(1, 3, 2, 2, dtype=torch.float64)
+    mat = G.motion_matrix(rot, t, pivot)
+    np.testing.assert_allclose(G.transform_points(mat, x).numpy(), G.rigid_transform(x, rot, t, pivot).numpy(), atol=1e-12)
+    np.testing.assert_allclose(mat[0, :3, 3].numpy(), (t[0] - rot[0] @ pivot[0] + pivot[0]).numpy(), atol=1e-12)
 
 
 @pytest.mark.parametrize("value", [-1.0, 0.0, 1.0, 1.7, -3.0])

@@ -99,10 +99,7 @@ def test_train_cli_on_tiny_builtin_scenes(tmp_path):
     stereo = tmp_path / "stereo"
     assert main(["train", "--dataset", "kitti_raw", "--data-root", str(root), "--variant", "stereo", "--steps", "1",
                  "--out", str(stereo), "--no-progress"]) == 0
-    warm = ["train", "--dataset", "kitti_raw", "--data-root", str(root), "--variant", "seq_nomasks", "--steps", "1",
-            "--out", str(tmp_path / "warm"), "--no-progress", "--init-structure", str(stereo / "checkpoint.pt")]
-    assert main(warm) == 0
-    assert len(json.loads((tmp_path / "warm" / "config.json").read_text())["init_structure_sha256"]) == 64
+    assert (stereo / "checkpoint.pt").is_file()
     ms = ["train", "--dataset", "kitti_raw", "--data-root", str(root), "--variant", "seq_masks", "--steps", "1",
           "--out", str(tmp_path / "ms"), "--no-progress", "--stereo-loss", "0.5"]
     assert main(ms) == 0
@@ -113,31 +110,16 @@ def test_train_cli_on_tiny_builtin_scenes(tmp_path):
                  "--out", str(out)]) == 2
 
 
-def test_stereo_warm_start_is_named_and_reuses_the_stereo_fit(street, tmp_path):
-    from sfmbench.errors import PluginError
+def test_the_supervision_names_the_stereo_pairs_in_the_loss():
     from sfmbench.types import Supervision
 
-    model = create_model("sfmnet_seq_masks", profile="smoke", steps=2, warm_start="stereo", warm_start_steps=2,
-                         overrides=SMALL)
-    assert Supervision.STEREO in model.supervision and Supervision.NONE not in model.supervision
-    cfg = model.config()
-    assert cfg["warm_start"]["kind"] == "stereo" and cfg["warm_start"]["model"]["name"] == "sfmnet_stereo"
     plain = create_model("sfmnet_seq_masks", profile="smoke", steps=2, overrides=SMALL)
-    assert "warm_start" not in plain.config() and plain.supervision == frozenset({Supervision.NONE})
+    assert plain.supervision == frozenset({Supervision.NONE})
     ms = create_model("sfmnet_seq_nomasks", profile="smoke", overrides={**SMALL, "weights": {"photometric_stereo": 1.0}})
     assert ms.supervision == frozenset({Supervision.STEREO})  # right frames in the loss are named
-    ctx = FitContext(seed=0, work_dir=str(tmp_path))
-    # the stereo fit it starts from is the one sfmnet_stereo makes with the same settings
-    stereo = create_model("sfmnet_stereo", profile="smoke", steps=2, overrides=SMALL)
-    stereo.fit(street, ctx)
-    model.fit(street, ctx)
-    assert model._warm.checkpoint_path == stereo.checkpoint_path
-    assert len(list(tmp_path.glob("sfmnet_stereo_*"))) == 1
-    assert model.predict(street[0], ctx)[0].masks.shape[0] == 3
-    with pytest.raises(PluginError, match="warm_start"):
-        create_model("sfmnet_stereo", warm_start="stereo")
-    with pytest.raises(PluginError, match="warm_start"):
-        create_model("sfmnet_seq_nomasks", warm_start="imagenet")
+    depth = create_model("sfmnet_seq_nomasks", profile="smoke", mode="depth", overrides=SMALL)
+    assert depth.supervision == frozenset({Supervision.DEPTH})
+    assert create_model("sfmnet_stereo", profile="smoke").supervision == frozenset({Supervision.STEREO})
 
 
 def test_depth_rows_say_flip_averaged_exactly_when_their_model_averages():

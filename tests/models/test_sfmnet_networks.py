@@ -59,7 +59,7 @@ def test_motion_net_outputs_and_initial_motion():
     coords, in_front = G.project(out.obj_pivot.detach().reshape(2 * cfg.num_masks, 3, 1, 1), intr.repeat_interleave(cfg.num_masks, 0))
     assert bool(in_front.all())
     assert float(coords[:, 0].min()) >= 0 and float(coords[:, 0].max()) <= W - 1
-    assert tuple(out.cam1_from_cam0(cfg.pivot_mode).shape) == (2, 4, 4)
+    assert tuple(out.cam1_from_cam0().shape) == (2, 4, 4)
 
 
 def test_mask_logit_factor_grows_with_step_and_saturates():
@@ -98,6 +98,12 @@ def test_config_round_trip_and_validation():
         make_config(mode="magic")
     with pytest.raises(ValueError, match="preset"):
         make_config("huge")
+    # a configuration of an older sfmbench (an option that is no longer a field) names it and the tag
+    old = config_to_dict(make_config("cpu_small", "seq_masks"))
+    with pytest.raises(ValueError, match=r"frame_stride.*research-record-2026-12"):
+        config_from_dict({**old, "frame_stride": 1})
+    with pytest.raises(ValueError, match=r"weights\.contact_prior"):
+        config_from_dict({**old, "weights": {**old["weights"], "contact_prior": 0.0}})
 
 
 def test_street_translation_prior_has_the_sign_of_forward_driving():
@@ -126,29 +132,25 @@ def test_motion_features_depend_on_the_input_at_initialisation():
     assert float(feats.std(0).mean()) > 1e-4
 
 
-@pytest.mark.parametrize("pose_net", ["conv_encoder", "corr_encoder"])
-def test_own_pose_encoders_depend_on_the_pair_and_start_at_the_prior(pose_net):
+def test_the_corr_pose_encoder_depends_on_the_pair_and_starts_at_the_prior():
     torch.manual_seed(0)
-    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, pose_net=pose_net)
+    cfg = make_config("cpu_small", "seq_masks", height=H, width=W, pose_net="corr_encoder")
     net = MotionNet(cfg)
     assert net.fc is None and net.pose_encoder is not None
     pair = torch.rand(4, 6, H, W)
     with torch.no_grad():
         feats = net.pose_encoder(pair - 0.5)
         out = net(pair, G.normalized_intrinsics_tensor(None, 4), step=0)
-    # conv: six stride-2 layers, 32x96 -> 1x2; corr: two to 8x24 before the volume, four after:
-    # 1x2 (padding keeps at least one cell)
-    width = cfg.pose_widths[-1] if pose_net == "conv_encoder" else cfg.corr_pose_widths[-1]
-    assert feats.shape == (4, width, 1, 2)
+    # two stride-2 layers to 8x24 before the volume, four after: 1x2 (padding keeps at least one cell)
+    assert feats.shape == (4, cfg.corr_pose_widths[-1], 1, 2)
     assert float(feats.std(0).mean()) > 1e-4  # the features depend on the pair
     torch.testing.assert_close(out.cam_rot, torch.eye(3).expand(4, 3, 3))
     torch.testing.assert_close(out.cam_trans, torch.tensor(cfg.translation_prior_m).expand(4, 3))
     assert out.obj_rot.shape == (4, cfg.num_masks, 3, 3)
     with pytest.raises(ValueError, match=r"\(B, 6, H, W\)"):
         net(torch.rand(1, 3, H, W), G.normalized_intrinsics_tensor(None, 1))
-    if pose_net == "corr_encoder":  # the encoder checks its own input too
-        with pytest.raises(ValueError, match=r"\(B, 6, H, W\)"):
-            net.pose_encoder(torch.rand(1, 3, H, W))
+    with pytest.raises(ValueError, match=r"\(B, 6, H, W\)"):  # the encoder checks its own input too
+        net.pose_encoder(torch.rand(1, 3, H, W))
 
 
 def test_pose_net_of_the_presets_and_its_errors():
@@ -163,49 +165,9 @@ def test_pose_net_of_the_presets_and_its_errors():
     assert config_from_dict(config_to_dict(cfg)) == cfg  # tuples survive the JSON-ready dict
 
 
-def test_corr_coords_feed_the_camera_coordinates_to_every_conv_over_the_volume():
-    torch.manual_seed(0)
-    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, corr_coords=True)
-    net = MotionNet(cfg)
-    enc = net.pose_encoder
-    convs = [m for m in enc.net if isinstance(m, torch.nn.Conv2d)]
-    seen = []
-    for conv in convs:
-        conv.register_forward_pre_hook(lambda mod, args: seen.append(args[0]))
-    intr = torch.tensor([[0.5, 0.25, 0.8, 2.0], [0.4, 0.5, 1.0, 1.0]])
-    pair = torch.rand(2, 6, H, W)
-    with torch.no_grad():
-        out = enc(pair - 0.5, intr)
-    assert out.shape == (2, cfg.corr_pose_widths[-1], 1, 2)
-    assert len(seen) == len(cfg.corr_pose_widths)
-    # the volume at 1/4 (8x24): channel -2 = (x / 24 - cx_n) / fx_n, channel -1 = (y / 8 - cy_n) / fy_n
-    first = seen[0]
-    assert first.shape[1] == (2 * cfg.corr_max_disp + 1) ** 2 + cfg.corr_feature_width + 2
-    assert first.shape[-2:] == (8, 24)
-    torch.testing.assert_close(first[0, -2, 3, 0], torch.tensor(-0.5 / 0.8))
-    torch.testing.assert_close(first[0, -2, 0, 12], torch.tensor(0.0))
-    torch.testing.assert_close(first[0, -1, 0, 5], torch.tensor(-0.25 / 2.0))
-    torch.testing.assert_close(first[1, -1, 6, 7], torch.tensor(6 / 8 - 0.5))
-    # the next conv gets the coordinates of its own (4x12) grid
-    torch.testing.assert_close(seen[1][0, -2, 0, 3], torch.tensor((3 / 12 - 0.5) / 0.8))
-    # position reaches the output: the same pair with another principal point gives other features
-    with torch.no_grad():
-        other = enc(pair - 0.5, intr + torch.tensor([0.1, -0.1, 0.0, 0.0]))
-    assert float((other - out).abs().max()) > 1e-4
-    with pytest.raises(ValueError, match="intr_n of shape"):
-        enc(pair - 0.5)
-    # checkpoints keep their keys: the same parameter names with or without the option
-    plain = MotionNet(make_config("cpu_small", "seq_nomasks", height=H, width=W))
-    assert plain.state_dict().keys() == net.state_dict().keys()
-    with pytest.raises(ValueError, match="corr_coords applies"):
-        make_config("cpu_small", "seq_nomasks", pose_net="conv_encoder", corr_coords=True)
-    assert not make_config("cpu_small", "seq_nomasks").corr_coords
-
-
-@pytest.mark.parametrize("pose_net", ["conv_encoder", "corr_encoder"])
-def test_seq_nomasks_with_an_own_pose_encoder_builds_no_unused_trunk(pose_net):
+def test_seq_nomasks_with_an_own_pose_encoder_builds_no_unused_trunk():
     """Nothing reads the motion U-Net without masks, camera pivot or FC pose head: not built."""
-    nomasks = MotionNet(make_config("cpu_small", "seq_nomasks", height=H, width=W, pose_net=pose_net))
+    nomasks = MotionNet(make_config("cpu_small", "seq_nomasks", height=H, width=W, pose_net="corr_encoder"))
     assert nomasks.trunk is None and nomasks.pivot_heat is None and nomasks.mask_head is None
     with torch.no_grad():
         out = nomasks(torch.rand(2, 6, H, W), G.normalized_intrinsics_tensor(None, 2), step=0)
@@ -230,98 +192,24 @@ def test_normalized_disparity_fixes_the_mean_disparity_at_every_scale():
         torch.testing.assert_close((1.0 / d).mean(dim=(1, 2, 3)), torch.full((3,), 1.0 / cfg.init_depth_m))
 
 
-@pytest.mark.parametrize("statistic, depth, expected", [
+def test_normalized_depth_by_hand():
     # mean disparity (1 + 1/4) / 2 = 0.625 -> x 0.625 x 10
-    ("mean_disparity", [1.0, 4.0], [6.25, 25.0]),
-    # geometric mean 2 -> x 10 / 2
-    ("mean_log_depth", [1.0, 4.0], [5.0, 20.0]),
-    # median 2 of (1, 2, 8) -> x 10 / 2; the 8 m pixel does not move the scale
-    ("median_log_depth", [1.0, 2.0, 8.0], [5.0, 10.0, 40.0]),
-])
-def test_normalized_depth_by_hand(statistic, depth, expected):
-    d = torch.tensor(depth).view(1, 1, 1, -1)
-    out = normalized_depth(d, statistic, 10.0)
-    torch.testing.assert_close(out, torch.tensor(expected).view(1, 1, 1, -1))
+    d = torch.tensor([1.0, 4.0]).view(1, 1, 1, -1)
+    out = normalized_depth(d, 10.0)
+    torch.testing.assert_close(out, torch.tensor([6.25, 25.0]).view(1, 1, 1, -1))
     # a map and any multiple of it normalise to the same depth (depth is up to scale)
-    torch.testing.assert_close(normalized_depth(3.7 * d, statistic, 10.0), out)
+    torch.testing.assert_close(normalized_depth(3.7 * d, 10.0), out)
 
 
-def test_normalized_depth_is_per_map_and_checks_its_input():
+def test_normalized_depth_is_per_map_checks_its_input_and_has_a_gradient():
     d = torch.stack([torch.tensor([[1.0, 4.0]]), torch.tensor([[30.0, 30.0]])])[:, None]  # (2, 1, 1, 2)
-    out = normalized_depth(d, "mean_log_depth", 10.0)
+    out = normalized_depth(d, 10.0)
     torch.testing.assert_close(out[1], torch.full((1, 1, 2), 10.0))  # the second map alone sets its scale
-    torch.testing.assert_close(torch.log(out).mean(dim=(1, 2, 3)), torch.full((2,), torch.log(torch.tensor(10.0)).item()))
-    with pytest.raises(ValueError, match="normalize_statistic"):
-        normalized_depth(d, "mean_depth", 10.0)
+    torch.testing.assert_close((1.0 / out).mean(dim=(1, 2, 3)), torch.full((2,), 0.1))
     with pytest.raises(ValueError, match=r"\(B, 1, h, w\)"):
-        normalized_depth(d[:, 0], "mean_log_depth", 10.0)
-    with pytest.raises(ValueError, match="normalize_statistic must be one of"):
-        make_config("cpu_small", "seq_nomasks", normalize_statistic="mean_depth")
-
-
-def test_normalized_log_depth_gradient():
-    d = (torch.rand(2, 1, 3, 4, dtype=torch.float64) * 20 + 0.5).requires_grad_()
-    assert torch.autograd.gradcheck(lambda x: normalized_depth(x, "mean_log_depth", 10.0), (d,))
-    assert torch.autograd.gradcheck(lambda x: normalized_depth(x, "mean_disparity", 10.0), (d,))
-
-
-def test_structure_net_uses_the_configured_statistic():
-    torch.manual_seed(0)
-    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, normalize_statistic="mean_log_depth")
-    assert cfg.normalize_disparity  # the preset's switch; the statistic is what it holds fixed
-    net = StructureNet(cfg)
-    with torch.no_grad():
-        for p in net.heads.parameters():
-            p.normal_(0.0, 0.5)
-        depths = net(torch.rand(3, 3, H, W))
-    for d in depths:
-        torch.testing.assert_close(torch.log(d).mean(dim=(1, 2, 3)), torch.full((3,), float(torch.log(torch.tensor(10.0)))))
-
-
-def test_structure_coords_feed_the_row_as_a_fourth_channel():
-    cfg = make_config("cpu_small", "seq_nomasks", height=H, width=W, structure_coords=True)
-    net = StructureNet(cfg).eval()
-    seen = {}
-    net.trunk.register_forward_pre_hook(lambda mod, args: seen.update(x=args[0]))
-    image = torch.rand(2, 3, H, W)
-    with torch.no_grad():
-        depths = net(image)
-    x = seen["x"]
-    assert tuple(x.shape) == (2, 4, H, W)
-    torch.testing.assert_close(x[:, :3], image - 0.5)
-    torch.testing.assert_close(x[:, 3], torch.linspace(-1.0, 1.0, H).view(1, H, 1).expand(2, H, W))
-    assert [tuple(d.shape) for d in depths] == [(2, 1, H // 2**s, W // 2**s) for s in range(cfg.scales)]
-    assert net.trunk.enc_same[0][0].in_channels == 4
-    assert StructureNet(make_config("cpu_small", "seq_nomasks", height=H, width=W)).trunk.enc_same[0][0].in_channels == 3
-
-
-@pytest.mark.parametrize("padding", ["reflect", "replicate"])
-def test_structure_padding_pads_every_3x3_conv_of_the_structure_net_only(padding):
-    plain = SfMNet(make_config("cpu_small", "seq_nomasks", height=H, width=W))
-    padded = SfMNet(make_config("cpu_small", "seq_nomasks", height=H, width=W, structure_padding=padding))
-    convs = [m for m in padded.structure.trunk.modules() if isinstance(m, torch.nn.Conv2d)]
-    assert convs and all(m.padding_mode == padding for m in convs)
-    assert all(m.padding_mode == "zeros" for m in plain.structure.trunk.modules() if isinstance(m, torch.nn.Conv2d))
-    assert all(m.padding_mode == "zeros" for m in padded.motion.modules() if isinstance(m, torch.nn.Conv2d))
-    # the same weights: the same output inside, a different one at the border
-    padded.structure.load_state_dict(plain.structure.state_dict())
-    conv = plain.structure.trunk.enc_same[0][0]
-    x = torch.rand(1, 3, H, W)
-    with torch.no_grad():
-        a, b = conv(x - 0.5), padded.structure.trunk.enc_same[0][0](x - 0.5)
-    torch.testing.assert_close(a[..., 1:-1, 1:-1], b[..., 1:-1, 1:-1])
-    assert float((a[..., 0, :] - b[..., 0, :]).abs().max()) > 1e-4
-    # one padding mode's checkpoint does not warm-start the other's structure net
-    from sfmbench.models.sfmnet.config import STRUCTURE_SHAPE_FIELDS
-
-    assert "structure_padding" in STRUCTURE_SHAPE_FIELDS
-
-
-def test_structure_padding_refuses_an_unknown_mode():
-    with pytest.raises(ValueError, match="unknown structure_padding 'circular'"):
-        make_config("cpu_small", "seq_nomasks", structure_padding="circular")
-    assert config_from_dict(config_to_dict(make_config("cpu_small", "stereo", structure_padding="reflect"))
-                            ).structure_padding == "reflect"
+        normalized_depth(d[:, 0], 10.0)
+    x = (torch.rand(2, 1, 3, 4, dtype=torch.float64) * 20 + 0.5).requires_grad_()
+    assert torch.autograd.gradcheck(lambda y: normalized_depth(y, 10.0), (x,))
 
 
 def test_test_flip_average_is_the_mean_disparity_of_the_image_and_its_mirror():
@@ -371,7 +259,7 @@ def test_the_cpu_preset_normalises_disparity_exactly_when_nothing_fixes_the_scal
     with one of those."""
     for variant in ("seq_masks", "seq_nomasks"):
         assert make_config("cpu_small", variant).normalize_disparity
-        assert make_config("cpu_small", variant, weights={"flow_sup": 1.0}).normalize_disparity  # pixels, no scale
+        assert make_config("cpu_small", variant, weights={"smooth_flow": 1.0}).normalize_disparity  # pixels, no scale
         assert not make_config("cpu_small", variant, normalize_disparity=False).normalize_disparity
         assert not make_config("paper", variant).normalize_disparity
         for mode, weights, term in (("depth", None, "depth_sup"), ("egomotion", None, "egomotion_sup"),
@@ -440,100 +328,3 @@ def test_correlation_gradcheck():
     f0 = torch.randn(1, 2, 3, 4, dtype=torch.float64, requires_grad=True)
     f1 = torch.randn(1, 2, 3, 4, dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(lambda a, b: correlation(a, b, 1), (f0, f1))
-
-
-def test_mask_pooled_takes_the_mask_weighted_mean():
-    from sfmbench.models.sfmnet.networks import mask_pooled
-
-    # one object, two channels over a 2x2 image: values (1, 2, 3, 4) and (10, 20, 30, 40)
-    f = torch.tensor([[1.0, 2.0], [3.0, 4.0]], dtype=torch.float64)
-    per_pixel = torch.stack([f, 10 * f]).view(1, 1, 2, 2, 2)
-    uniform = torch.full((1, 1, 2, 2), 0.3, dtype=torch.float64)
-    torch.testing.assert_close(mask_pooled(per_pixel, uniform)[0, 0], torch.tensor([2.5, 25.0], dtype=torch.float64))
-    # the top row only: (1 + 2) / 2; weights 1 and 3 on the first column: (1 + 9) / 4
-    top = torch.tensor([[[[1.0, 1.0], [0.0, 0.0]]]], dtype=torch.float64)
-    torch.testing.assert_close(mask_pooled(per_pixel, top)[0, 0], torch.tensor([1.5, 15.0], dtype=torch.float64))
-    column = torch.tensor([[[[1.0, 0.0], [3.0, 0.0]]]], dtype=torch.float64) / 3
-    torch.testing.assert_close(mask_pooled(per_pixel, column)[0, 0], torch.tensor([2.5, 25.0], dtype=torch.float64))
-    # an all-zero mask gives 0, not NaN
-    assert torch.equal(mask_pooled(per_pixel, torch.zeros_like(top)), torch.zeros(1, 1, 2, dtype=torch.float64))
-    with pytest.raises(ValueError, match="per_pixel"):
-        mask_pooled(per_pixel, torch.zeros(1, 2, 2, 2, dtype=torch.float64))
-    m = (torch.rand(1, 2, 3, 4, dtype=torch.float64) * 0.8 + 0.1).requires_grad_()
-    p = torch.randn(1, 2, 3, 3, 4, dtype=torch.float64, requires_grad=True)
-    assert torch.autograd.gradcheck(mask_pooled, (p, m))
-
-
-def test_mask_pooled_object_motions_follow_the_masked_region():
-    cfg = make_config("cpu_small", "seq_masks", height=32, width=96, object_motion_head="mask_pooled")
-    torch.manual_seed(0)
-    net = MotionNet(cfg)
-    pair, intr = torch.rand(1, 6, 32, 96), torch.tensor([[0.5, 0.5, 1.0, 3.0]])
-    start = net(pair, intr)
-    # zero at the start, like the global head's objects: identity rotation, no translation
-    assert torch.allclose(start.obj_trans, torch.zeros(1, 3, 3)) and torch.allclose(start.obj_sines, torch.zeros(1, 3, 3))
-    # a per-pixel head that predicts object 0's x translation = the column index: its pooled
-    # value is the mask-weighted mean column
-    out = net(pair, intr)
-    masks = out.masks
-    cols = torch.arange(96, dtype=torch.float32).expand(1, 32, 96)
-    per_pixel = torch.zeros(1, 3, 7, 32, 96)
-    per_pixel[:, 0, 3] = cols
-    from sfmbench.models.sfmnet.networks import mask_pooled
-
-    expected = cfg.object_translation_scale * mask_pooled(per_pixel, masks)[0, 0, 3]
-    net.object_motion_map.register_forward_hook(lambda mod, inp, o: per_pixel.view(1, 21, 32, 96))
-    moved = net(pair, intr)
-    torch.testing.assert_close(moved.obj_trans[0, 0, 0], expected)
-    assert moved.obj_trans[0, 1].abs().max() == 0 and torch.equal(moved.cam_trans, out.cam_trans)
-    # the configuration: seq_masks only, known names only
-    with pytest.raises(ValueError, match="seq_masks"):
-        make_config("cpu_small", "seq_nomasks", object_motion_head="mask_pooled")
-    with pytest.raises(ValueError, match="object_motion_head"):
-        make_config("cpu_small", "seq_masks", object_motion_head="dense")
-    assert make_config("cpu_small", "seq_masks").object_motion_head == "global"
-
-
-def test_dense_translation_head_adds_a_per_pixel_residual_to_the_global_translation():
-    dense = make_config("cpu_small", "seq_masks", height=32, width=96, object_motion_head="dense_translation")
-    torch.manual_seed(0)
-    net = MotionNet(dense)
-    torch.manual_seed(0)
-    plain = MotionNet(make_config("cpu_small", "seq_masks", height=32, width=96))
-    # built last: every other layer starts as without it
-    shared = plain.state_dict()
-    assert all(torch.equal(v, shared[n]) for n, v in net.state_dict().items() if not n.startswith("object_motion_map"))
-    pair, intr = torch.rand(2, 6, 32, 96), torch.tensor([[0.5, 0.5, 1.0, 3.0]] * 2)
-    out, ref = net(pair, intr), plain(pair, intr)
-    assert out.obj_trans.shape == (2, 3, 3, 32, 96)
-    # zero residual at the start: the global head's translation at every pixel
-    torch.testing.assert_close(out.obj_trans, ref.obj_trans[..., None, None].expand(2, 3, 3, 32, 96))
-    residual = torch.zeros(2, 3, 3, 32, 96)
-    residual[:, 1, 0, 10:20, 40:60] = 4.0
-    net.object_motion_map.register_forward_hook(lambda mod, inp, o: residual.view(2, 9, 32, 96))
-    moved = net(pair, intr)
-    torch.testing.assert_close(moved.obj_trans - out.obj_trans, dense.object_translation_scale * residual)
-    assert torch.equal(moved.cam_trans, out.cam_trans) and torch.equal(moved.masks, out.masks)
-    with pytest.raises(ValueError, match="seq_masks"):
-        make_config("cpu_small", "stereo", object_motion_head="dense_translation")
-
-
-def test_dense_translation_training_step_reaches_every_weight():
-    """DistributedDataParallel needs a gradient for every parameter: the residual map and the
-    global object translations both feed the per-pixel translation."""
-    from sfmbench.models.sfmnet import losses as L
-
-    cfg = make_config("cpu_small", "seq_masks", height=32, width=96, min_reprojection=False, multi_scale=False,
-                      object_motion_head="dense_translation",
-                      weights={"object_motion_sparsity": 1e-2, "object_motion_smooth": 1e-3})
-    torch.manual_seed(0)
-    net = SfMNet(cfg)
-    batch = {"image_t": torch.rand(2, 3, 32, 96), "image_t1": torch.rand(2, 3, 32, 96),
-             "intr_n": torch.tensor([[0.5, 0.5, 1.0, 3.0]] * 2)}
-    depths, motion, _, _ = net(batch["image_t"], batch["image_t1"], batch["intr_n"])
-    total, terms, _ = L.sfmnet_losses(cfg, batch, depths, motion)
-    assert {"object_motion_sparsity", "object_motion_smooth"} <= set(terms)
-    total.backward()
-    missing = [n for n, p in net.named_parameters() if p.grad is None]
-    assert not missing, missing
-    assert float(net.motion.object_motion_map.weight.grad.abs().sum()) > 0

@@ -226,40 +226,6 @@ def test_auto_mask_schedule():
             _cfg("seq_nomasks", auto_mask_from_step=bad)
 
 
-def test_warm_start_copies_the_structure_net_and_freezing_keeps_it(street, tmp_path):
-    from sfmbench.errors import InputError
-
-    stereo = train(_cfg("stereo"), street, tmp_path / "stereo", seed=0, steps=2, progress=False)
-    src = read_checkpoint(stereo)["model"]
-    frozen = _cfg("seq_nomasks", structure_frozen_steps=3)
-    path, model = train_model(frozen, street, tmp_path / "seq", seed=1, steps=3, progress=False,
-                              init_structure_from=stereo)
-    for name, p in model.structure.named_parameters():  # weights untouched (BN statistics may move)
-        assert torch.equal(p.detach(), src[f"structure.{name}"]), name
-    init = _motion_init(frozen, seed=1)
-    assert any(not torch.equal(p.detach(), init[n]) for n, p in model.motion.named_parameters())
-    ckpt = read_checkpoint(path)
-    assert len(ckpt["init_structure_sha256"]) == 64
-    # unfrozen, the structure net trains on from the stereo weights
-    _, free = train_model(_cfg("seq_nomasks"), street, tmp_path / "free", seed=1, steps=2, progress=False,
-                          init_structure_from=stereo)
-    assert any(not torch.equal(p.detach(), src[f"structure.{n}"]) for n, p in free.structure.named_parameters())
-    # resuming with another (or no) warm start is refused; a structure net of another shape too
-    with pytest.raises(InputError, match="warm-started"):
-        train(frozen, street, tmp_path / "seq", seed=1, steps=4, resume=True, progress=False)
-    wide = train(_cfg("stereo", structure_widths=(16, 16, 32, 64, 128)), street, tmp_path / "wide", steps=1, progress=False)
-    with pytest.raises(InputError, match="structure_widths"):
-        train(frozen, street, tmp_path / "bad", steps=1, progress=False, init_structure_from=wide)
-
-
-def _motion_init(cfg, seed):
-    """The motion net's weights at initialisation for ``seed`` (as train() builds them)."""
-    from sfmbench.models.sfmnet.networks import SfMNet
-
-    torch.manual_seed(seed)
-    return {n: p.detach().clone() for n, p in SfMNet(cfg).motion.named_parameters()}
-
-
 def test_progress_labels_are_distinct_for_every_loss_term():
     import dataclasses
 

@@ -9,22 +9,15 @@ Every sample is a dict of tensors (fixed keys, so the default collate works):
 * ``cam1_from_cam0``: (4, 4) known camera motion (stereo: right_from_left; sequences: from the
   ground-truth poses when both frames have them), ``cam_valid``: () 1.0 when known;
 * ``depth_t``: (1, H, W) ground-truth depth of frame t resized by nearest neighbour, 0 = none;
-* ``flow``: (2, H, W) ground-truth flow resized (vectors scaled), NaN = none;
 * only in sequence pairs built ``with_right=True`` (a stereo term in the loss):
   ``image_r`` (3, H, W) the right camera's frame t, ``right_from_left`` (4, 4) the known rig
   transform (metres), ``stereo_valid`` () 1.0 where frame t has a right partner (else
   ``image_r`` repeats ``image_t`` and the transform is the identity);
 * only in sequence pairs built ``with_prev=True`` (the ``min_reprojection`` option):
   ``image_tm1`` (3, H, W) frame t-1, ``prev_valid`` () 1.0 where frame t has a recorded
-  predecessor (else ``image_tm1`` repeats ``image_t1`` and does not count), ``tm1_from_t``
-  (4, 4) the ground-truth camera motion from frame t to frame t-1 (cam_tm1_from_cam_t, metres;
-  the identity where unknown), ``prev_cam_valid`` () 1.0 where it is known;
+  predecessor (else ``image_tm1`` repeats ``image_t1`` and does not count).
 
-Frames are decoded once at construction and kept as uint8 at the training resolution; with
-``upscale`` > 1 (the ``photometric_upscale`` option) the images (``image_t``, ``image_t1``,
-``image_r``, ``image_tm1``) are kept at ``upscale`` x that resolution instead, for the finest
-photometric term, and the training loop average-pools them for the networks; depth, flow and the
-normalised intrinsics stay at the training resolution.
+Frames are decoded once at construction and kept as uint8 at the training resolution.
 """
 from __future__ import annotations
 
@@ -66,54 +59,22 @@ def resize_depth(depth: np.ndarray | None, width: int, height: int) -> np.ndarra
     return _resize(d, width, height, nearest=True)
 
 
-def instance_channels(instance_mask: np.ndarray, k: int, width: int, height: int) -> np.ndarray:
-    """HxW instance ids (0 static, > 0 moving object, -1 unlabelled; :class:`~sfmbench.types.
-    Frame`) -> (k, height, width) float32 masks in {0, 1}: channel c holds the c-th moving
-    instance in ascending id order, the instances beyond k merged into the last channel;
-    resized by nearest neighbour. Unlabelled pixels count as static."""
-    if k < 1:
-        raise ValueError(f"need k >= 1 channels, got {k}")
-    ids = np.asarray(instance_mask)
-    if ids.ndim != 2:
-        raise ValueError(f"instance_mask must be HxW, got shape {ids.shape}")
-    small = _resize(ids.astype(np.float32), width, height, nearest=True)
-    found = [int(i) for i in np.unique(small) if i > 0]
-    out = np.zeros((k, height, width), np.float32)
-    for c, i in enumerate(found):
-        out[min(c, k - 1)][small == i] = 1.0
-    return out
-
-
-def resize_flow(flow: np.ndarray | None, width: int, height: int) -> np.ndarray:
-    """HxWx2 pixels (NaN invalid) -> height x width x 2, vectors scaled with the image."""
-    if flow is None:
-        return np.full((height, width, 2), np.nan, np.float32)
-    f = np.asarray(flow, np.float32)
-    sx, sy = width / f.shape[1], height / f.shape[0]
-    out = _resize(f, width, height, nearest=True).copy()
-    out[..., 0] *= sx
-    out[..., 1] *= sy
-    return out
-
-
 def normalized_intrinsics(intr: Intrinsics, width: int, height: int) -> np.ndarray:
     return np.asarray(intr.scaled(width, height).to_normalized(), np.float32)
 
 
-def consecutive_pairs(seq: Sequence, stride: int = 1) -> list[tuple[int, int]]:
-    """Index pairs (i, j) of frames recorded ``stride`` frames apart (j after i), in order of i.
+def consecutive_pairs(seq: Sequence) -> list[tuple[int, int]]:
+    """Index pairs (i, j) of frames recorded one after the other (j the next frame), in order of i.
 
     Loaders that select frames by a split record the original indices in
-    ``meta["frame_indices"]``; a pair is kept only where those differ by ``stride`` (without
-    them the list positions count as the recording's indices).
+    ``meta["frame_indices"]``; a pair is kept only where those differ by one (without them the
+    list positions count as the recording's indices).
     """
-    if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
-        raise ValueError(f"stride must be an integer >= 1, got {stride!r}")
     n = len(seq.frames)
     idx = seq.meta.get("frame_indices") if isinstance(seq.meta, dict) or hasattr(seq.meta, "get") else None
     recorded = [int(v) for v in idx] if idx is not None and len(idx) == n else list(range(n))
     position = {r: i for i, r in enumerate(recorded)}
-    return [(i, position[r + stride]) for i, r in enumerate(recorded) if r + stride in position]
+    return [(i, position[r + 1]) for i, r in enumerate(recorded) if r + 1 in position]
 
 
 def relative_pose(f0: Frame, f1: Frame) -> np.ndarray | None:
@@ -124,45 +85,34 @@ def relative_pose(f0: Frame, f1: Frame) -> np.ndarray | None:
 
 
 class _PairDataset(Dataset):
-    def __init__(self, height: int, width: int, upscale: int = 1):
-        if isinstance(upscale, bool) or not isinstance(upscale, int) or upscale < 1:
-            raise ValueError(f"upscale must be an integer >= 1, got {upscale!r}")
-        self.height, self.width, self.upscale = height, width, upscale
+    def __init__(self, height: int, width: int):
+        self.height, self.width = height, width
         self.samples: list[dict[str, np.ndarray]] = []
 
     def _add(self, img0: np.ndarray, img1: np.ndarray, intr_n: np.ndarray, motion: np.ndarray | None,
-             depth: np.ndarray | None, flow: np.ndarray | None,
-             right: tuple[np.ndarray | None, np.ndarray | None] | None = None,
-             prev: tuple[np.ndarray | None, np.ndarray | None] | None = None,
-             masks: np.ndarray | None = None) -> None:
+             depth: np.ndarray | None, right: tuple[np.ndarray | None, np.ndarray | None] | None = None,
+             prev: np.ndarray | None = None, with_prev: bool = False) -> None:
         """``right``: (right image of frame t or None, right_from_left or None) for pairs that
-        carry a stereo partner; ``prev``: (image of frame t-1 or None, tm1_from_t or None) for
-        pairs that carry the previous frame; ``masks``: (K, height, width) moving-object masks of
-        frame t (:func:`instance_channels`) for pairs that carry them (every sample of a
-        dataset has the same keys)."""
+        carry a stereo partner; ``prev``: the image of frame t-1 or None, for pairs built
+        ``with_prev`` (every sample of a dataset has the same keys)."""
         h, w = self.height, self.width
-        ih, iw = h * self.upscale, w * self.upscale  # the images' resolution
-        extra = {} if masks is None else {"masks_t": masks}
-        if prev is not None:
-            img_p, motion_p = prev
-            extra |= {"image_tm1": resize_image(img_p if img_p is not None else img1, iw, ih),
-                      "prev_valid": np.float32(img_p is not None),
-                      "tm1_from_t": (motion_p if motion_p is not None else np.eye(4)).astype(np.float32),
-                      "prev_cam_valid": np.float32(motion_p is not None)}
+        extra = {}
+        if with_prev:
+            extra |= {"image_tm1": resize_image(prev if prev is not None else img1, w, h),
+                      "prev_valid": np.float32(prev is not None)}
         if right is not None:
             img_r, rig = right
             ok = img_r is not None and rig is not None
-            extra |= {"image_r": resize_image(img_r if ok else img0, iw, ih),
+            extra |= {"image_r": resize_image(img_r if ok else img0, w, h),
                       "right_from_left": (np.asarray(rig) if ok else np.eye(4)).astype(np.float32),
                       "stereo_valid": np.float32(ok)}
         self.samples.append({
-            "image_t": resize_image(img0, iw, ih),
-            "image_t1": resize_image(img1, iw, ih),
+            "image_t": resize_image(img0, w, h),
+            "image_t1": resize_image(img1, w, h),
             "intr_n": intr_n,
             "cam1_from_cam0": (motion if motion is not None else np.eye(4)).astype(np.float32),
             "cam_valid": np.float32(motion is not None),
             "depth_t": resize_depth(depth, w, h),
-            "flow": resize_flow(flow, w, h),
             **extra,
         })
 
@@ -176,13 +126,9 @@ class _PairDataset(Dataset):
             extra = {"image_r": torch.from_numpy(s["image_r"]).permute(2, 0, 1).float() / 255.0,
                      "right_from_left": torch.from_numpy(s["right_from_left"]),
                      "stereo_valid": torch.tensor(float(s["stereo_valid"]))}
-        if "masks_t" in s:
-            extra["masks_t"] = torch.from_numpy(s["masks_t"])
         if "image_tm1" in s:
             extra |= {"image_tm1": torch.from_numpy(s["image_tm1"]).permute(2, 0, 1).float() / 255.0,
-                      "prev_valid": torch.tensor(float(s["prev_valid"])),
-                      "tm1_from_t": torch.from_numpy(s["tm1_from_t"]),
-                      "prev_cam_valid": torch.tensor(float(s["prev_cam_valid"]))}
+                      "prev_valid": torch.tensor(float(s["prev_valid"]))}
         return {
             "image_t": torch.from_numpy(s["image_t"]).permute(2, 0, 1).float() / 255.0,
             "image_t1": torch.from_numpy(s["image_t1"]).permute(2, 0, 1).float() / 255.0,
@@ -190,31 +136,27 @@ class _PairDataset(Dataset):
             "cam1_from_cam0": torch.from_numpy(s["cam1_from_cam0"]),
             "cam_valid": torch.tensor(float(s["cam_valid"])),
             "depth_t": torch.from_numpy(s["depth_t"]).unsqueeze(0),
-            "flow": torch.from_numpy(s["flow"]).permute(2, 0, 1),
             **extra,
         }
 
 
 class SequencePairs(_PairDataset):
-    """Frame pairs (t, t+1) of every sequence, resized to ``height`` x ``width``; with
-    ``stride`` s > 1 the pairs (t, t+s) and the previous frame t-s instead (frames recorded s
-    apart, :func:`consecutive_pairs`), so every motion spans s frame intervals.
+    """Frame pairs (t, t+1) of every sequence (frames recorded one after the other,
+    :func:`consecutive_pairs`), resized to ``height`` x ``width``.
 
     ``with_right``: each pair also carries the right camera's frame t and the rig transform
     (``image_r``, ``right_from_left``, ``stereo_valid``; see the module docstring).
     ``with_prev``: each pair also carries frame t-1 where the recording has it (``image_tm1``,
-    ``prev_valid``, ``tm1_from_t``, ``prev_cam_valid``). ``masks_k`` > 0: each pair also carries
-    frame t's moving-object masks ``masks_t`` (K, height, width) from its ``instance_mask``
-    (:func:`instance_channels`), which every frame t must have.
+    ``prev_valid``).
     """
 
     def __init__(self, sequences: SequenceABC[Sequence], height: int, width: int, with_right: bool = False,
-                 with_prev: bool = False, upscale: int = 1, masks_k: int = 0, stride: int = 1):
-        super().__init__(height, width, upscale)
+                 with_prev: bool = False):
+        super().__init__(height, width)
         for seq in sequences:
             intr_n = normalized_intrinsics(seq.intrinsics, width, height)
-            pairs = consecutive_pairs(seq, stride)
-            predecessor = {j: i for i, j in pairs}  # frame -> the frame recorded stride frames before it
+            pairs = consecutive_pairs(seq)
+            predecessor = {j: i for i, j in pairs}  # frame -> the frame recorded before it
             rights = seq.right_frames if with_right and seq.baseline_m is not None else None
             if rights is not None and len(rights) != len(seq.frames):
                 raise ValueError(f"{seq.name}: {len(rights)} right frames for {len(seq.frames)} left frames")
@@ -226,34 +168,21 @@ class SequencePairs(_PairDataset):
                 right = None
                 if with_right:
                     right = (rights[i].image, seq.right_from_left) if rights is not None else (None, None)
-                prev = None
-                if with_prev:
-                    f_p = seq.frames[predecessor[i]] if i in predecessor else None
-                    prev = (None, None) if f_p is None else (f_p.image, relative_pose(f0, f_p))
-                masks = None
-                if masks_k:
-                    if f0.instance_mask is None:
-                        from ...errors import DatasetError
-
-                        raise DatasetError(f"{seq.name}: frame {f0.name} has no instance mask, which object_masks_gt "
-                                           "and moving_pixels_gt_dropped need for every frame t of a training pair "
-                                           "(the built-in data keep them in <root>/sfmbench_gt/<sequence>/<frame>.npz, "
-                                           "key instance_mask)")
-                    masks = instance_channels(f0.instance_mask, masks_k, width, height)
-                self._add(f0.image, f1.image, intr_n, relative_pose(f0, f1), f0.depth, f0.flow, right, prev, masks)
+                prev = seq.frames[predecessor[i]].image if with_prev and i in predecessor else None
+                self._add(f0.image, f1.image, intr_n, relative_pose(f0, f1), f0.depth, right, prev, with_prev)
 
 
 class StereoPairs(_PairDataset):
     """Left/right pairs of every sequence with a stereo partner; motion = right_from_left."""
 
-    def __init__(self, sequences: SequenceABC[Sequence], height: int, width: int, upscale: int = 1):
-        super().__init__(height, width, upscale)
+    def __init__(self, sequences: SequenceABC[Sequence], height: int, width: int):
+        super().__init__(height, width)
         for seq in sequences:
             if seq.right_frames is None or seq.baseline_m is None:
                 continue
             intr_n = normalized_intrinsics(seq.intrinsics, width, height)
             for left, right in zip(seq.frames, seq.right_frames):
-                self._add(left.image, right.image, intr_n, seq.right_from_left, left.depth, None)
+                self._add(left.image, right.image, intr_n, seq.right_from_left, left.depth)
 
 
 #: Colour jitter ranges of the training augmentation (multiplicative factors, one per pair).
@@ -277,10 +206,9 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
     not modified). Geometry stays consistent:
 
     * sequences: both frames mirrored; camera motion ``S M S`` with ``S = diag(-1, 1, 1, 1)``;
-      principal point ``cx -> w - 1 - cx``; ground-truth depth mirrored, flow mirrored with u negated;
+      principal point ``cx -> w - 1 - cx``; ground-truth depth mirrored;
       a right image (``image_r``) mirrored too, its rig transform ``S M S`` (the mirrored
-      partner sits at -baseline along x); a previous frame (``image_tm1``) mirrored too, its
-      camera motion (``tm1_from_t``) ``S M S``; moving-object masks (``masks_t``) mirrored;
+      partner sits at -baseline along x); a previous frame (``image_tm1``) mirrored too;
     * stereo: the mirrored right image becomes the target and the mirrored left the source, so
       the source still sits at +baseline along x (``right_from_left`` unchanged); the target has
       no ground-truth depth then (zeros).
@@ -307,12 +235,6 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
                 out["right_from_left"] = _MIRROR_X @ sample["right_from_left"] @ _MIRROR_X
             if "image_tm1" in sample:
                 out["image_tm1"] = flip(sample["image_tm1"])
-                out["tm1_from_t"] = _MIRROR_X @ sample["tm1_from_t"] @ _MIRROR_X
-            if "masks_t" in sample:
-                out["masks_t"] = flip(sample["masks_t"])
-            flow = flip(sample["flow"]).clone()
-            flow[0] = -flow[0]
-            out["flow"] = flow
     lo = torch.tensor([JITTER_BRIGHTNESS[0], JITTER_CONTRAST[0], JITTER_SATURATION[0]])
     hi = torch.tensor([JITTER_BRIGHTNESS[1], JITTER_CONTRAST[1], JITTER_SATURATION[1]])
     b, c, s = (lo + (hi - lo) * u[1:]).tolist()
@@ -324,61 +246,28 @@ def augment_pair(sample: dict[str, torch.Tensor], stereo: bool, generator: torch
     return out
 
 
-#: the keys of a sample or batch that hold images (upscaled with the ``upscale`` option)
-IMAGE_KEYS = ("image_t", "image_t1", "image_r", "image_tm1")
-
-
-def pooled_images(batch: dict[str, torch.Tensor], factor: int) -> dict[str, torch.Tensor]:
-    """The batch's images (:data:`IMAGE_KEYS`, (B, 3, factor H, factor W)) average-pooled by
-    ``factor`` to (B, 3, H, W), the other entries as they are (a new dict); ``factor`` 1 returns
-    the batch itself. What the networks see of a dataset built with ``upscale=factor``."""
-    if factor == 1:
-        return batch
-    out = dict(batch)
-    for key in IMAGE_KEYS:
-        if key in batch:
-            img = batch[key]
-            if img.dim() != 4 or img.shape[-2] % factor or img.shape[-1] % factor:
-                raise ValueError(f"{key}: need (B, C, H, W) divisible by {factor}, got {tuple(img.shape)}")
-            out[key] = torch.nn.functional.avg_pool2d(img, factor)
-    return out
-
-
 def make_dataset(variant: str, sequences: SequenceABC[Sequence], height: int, width: int,
-                 with_right: bool = False, with_prev: bool = False, upscale: int = 1,
-                 need_poses: bool = False, masks_k: int = 0, stride: int = 1) -> _PairDataset:
-    """Training pairs of ``variant``; ``with_right`` (sequence variants): pairs carry the right
-    frame for a stereo loss term, and at least one sequence must have one; ``with_prev``
-    (sequence variants): pairs carry frame t-1, and at least one pair must have it; ``upscale``:
-    the images at that multiple of ``height`` x ``width`` (module docstring); ``need_poses``
-    (the ``camera_motion_gt`` option): every pair, and its frame t-1 where it has one, must have
-    ground-truth poses; ``masks_k`` (the ``object_masks_gt`` option, sequence variants): pairs
-    carry frame t's moving-object masks; ``stride`` (the ``frame_stride`` option, sequence
-    variants): pairs of frames recorded that many apart (:class:`SequencePairs`)."""
+                 with_right: bool = False, with_prev: bool = False) -> _PairDataset:
+    """Training pairs of ``variant`` at ``height`` x ``width``; ``with_right`` (sequence
+    variants): pairs carry the right frame for a stereo loss term, and at least one sequence
+    must have one; ``with_prev`` (sequence variants): pairs carry frame t-1, and at least one
+    pair must have it."""
     from ...errors import DatasetError
 
     if variant == "stereo":
-        ds = StereoPairs(sequences, height, width, upscale=upscale)
+        ds = StereoPairs(sequences, height, width)
     else:
-        ds = SequencePairs(sequences, height, width, with_right=with_right, with_prev=with_prev, upscale=upscale,
-                           masks_k=masks_k, stride=stride)
+        ds = SequencePairs(sequences, height, width, with_right=with_right, with_prev=with_prev)
     if len(ds) == 0:
-        what = ("stereo pairs (sequences with right_frames and baseline_m)" if variant == "stereo" else
-                "consecutive frame pairs" if stride == 1 else f"frame pairs recorded {stride} frames apart")
+        what = "stereo pairs (sequences with right_frames and baseline_m)" if variant == "stereo" else \
+            "consecutive frame pairs"
         raise DatasetError(f"no {what} in the {len(sequences)} training sequences given to SfM-Net ({variant})")
     if with_right and variant != "stereo" and not any(float(s["stereo_valid"]) for s in ds.samples):
         raise DatasetError(f"a stereo loss term needs right frames, but none of the {len(sequences)} training "
                            "sequences has right_frames and baseline_m (KITTI raw: image_03/data)")
     if with_prev and variant != "stereo" and not any(float(s["prev_valid"]) for s in ds.samples):
-        prev = "t-1" if stride == 1 else f"t-{stride}"
-        raise DatasetError(f"min_reprojection needs frame {prev} of some training pair, but none of the {len(ds)} pairs "
-                           f"in the {len(sequences)} training sequences has a recorded predecessor (frames {prev}, t "
-                           f"and t+{stride}); load frame {prev} too (kitti_raw: with_prev=True adds t-1) or set "
+        raise DatasetError(f"min_reprojection needs frame t-1 of some training pair, but none of the {len(ds)} pairs "
+                           f"in the {len(sequences)} training sequences has a recorded predecessor (frames t-1, t "
+                           "and t+1); load frame t-1 too (kitti_raw: with_prev=True adds t-1) or set "
                            "min_reprojection=False")
-    if need_poses:
-        unposed = sum(float(s["cam_valid"]) <= 0 or (float(s.get("prev_valid", 0)) > 0 and float(s["prev_cam_valid"]) <= 0)
-                      for s in ds.samples)
-        if unposed:
-            raise DatasetError(f"camera_motion_gt needs ground-truth poses (world_from_cam) of every training frame, but "
-                               f"{unposed} of the {len(ds)} pairs in the {len(sequences)} training sequences lack them")
     return ds

@@ -17,18 +17,15 @@ Motion (eq. 2-3 of the paper)::
     X'' = M_c(X')                             camera motion
 
 The paper prints ``M(X) = R (X - p) + t``: the pivot is subtracted and never added back, so it
-only re-parameterises the translation (``t - R p``). SE3-Nets rotate *about* the pivot,
-``M(X) = R (X - p) + p + t``, which makes the pivot the fixed point of the rotation. Both
-readings are implemented and named by :class:`PivotMode`; the default is
-:attr:`PivotMode.ABOUT_PIVOT` (SE3-Nets), because it gives the pivot a meaning (an object's
-rotation centre) and a zero translation then means "no displacement of the pivot".
+would only re-parameterise the translation (``t - R p``). We read it as SE3-Nets do, rotating
+*about* the pivot, ``M(X) = R (X - p) + p + t``: the pivot is then the fixed point of the
+rotation (an object's rotation centre) and a zero translation means "no displacement of the
+pivot".
 
 Rotations come from three sines of Euler angles, clamped to [-1, 1] (angles in
 [-pi/2, pi/2], cosines >= 0), ``R = Rx(alpha) @ Ry(beta) @ Rz(gamma)`` as printed in the paper.
 """
 from __future__ import annotations
-
-import enum
 
 import torch
 import torch.nn.functional as F
@@ -40,15 +37,6 @@ MIN_PROJECTION_DEPTH = 1e-3
 COS_SQ_FLOOR = 1e-12
 #: Tolerance (pixels) on the image border for the warp's validity mask (round-off of a zero flow).
 VALID_BORDER_TOLERANCE_PX = 1e-4
-
-
-class PivotMode(str, enum.Enum):
-    """How a pivot point enters a rigid motion (see the module docstring)."""
-
-    #: ``R (X - p) + t`` exactly as printed in the SfM-Net paper (pivot absorbed into t).
-    PAPER_PRINTED = "paper_printed"
-    #: ``R (X - p) + p + t`` as in SE3-Nets: rotation about the pivot, p fixed when t = 0.
-    ABOUT_PIVOT = "about_pivot"
 
 
 def _check(name: str, t: torch.Tensor, ndim: int, dims: dict[int, int]) -> None:
@@ -148,68 +136,45 @@ def euler_sines_to_rotmat(sines: torch.Tensor) -> torch.Tensor:
     return rx @ ry @ rz
 
 
-def rigid_transform(points: torch.Tensor, rot: torch.Tensor, trans: torch.Tensor, pivot: torch.Tensor,
-                    mode: PivotMode = PivotMode.ABOUT_PIVOT) -> torch.Tensor:
-    """Apply one rigid motion per batch element: points (B, 3, H, W), rot (B, 3, 3), trans (B, 3),
-    pivot (B, 3) -> (B, 3, H, W); ``R (X - p) + t`` or ``R (X - p) + p + t`` per ``mode``."""
+def rigid_transform(points: torch.Tensor, rot: torch.Tensor, trans: torch.Tensor, pivot: torch.Tensor) -> torch.Tensor:
+    """Apply one rigid motion per batch element: points (B, 3, H, W) metres, rot (B, 3, 3), trans
+    (B, 3) metres, pivot (B, 3) metres -> (B, 3, H, W) metres, ``R (X - p) + p + t``."""
     _check("points", points, 4, {1: 3})
     b = points.shape[0]
     _check("rot", rot, 3, {0: b, 1: 3, 2: 3})
     _check("trans", trans, 2, {0: b, 1: 3})
     _check("pivot", pivot, 2, {0: b, 1: 3})
-    mode = PivotMode(mode)
     p = pivot.view(b, 3, 1, 1)
     moved = torch.einsum("bij,bjhw->bihw", rot, points - p) + trans.view(b, 3, 1, 1)
-    if mode is PivotMode.ABOUT_PIVOT:
-        moved = moved + p
-    return moved
+    return moved + p
 
 
 def apply_object_motions(points: torch.Tensor, masks: torch.Tensor, rot: torch.Tensor, trans: torch.Tensor,
-                         pivot: torch.Tensor, mode: PivotMode = PivotMode.ABOUT_PIVOT,
-                         base: torch.Tensor | None = None) -> torch.Tensor:
-    """X' = B + sum_k m_k (M_k(X) - B), with B = X unless ``base`` is given.
+                         pivot: torch.Tensor) -> torch.Tensor:
+    """X' = X + sum_k m_k (M_k(X) - X) (the paper's eq. 2).
 
-    points (B, 3, H, W); masks (B, K, H, W) in [0, 1]; rot (B, K, 3, 3); trans (B, K, 3), or
-    (B, K, 3, H, W) for a translation per pixel (``object_motion_head="dense_translation"``:
-    M_k(X) = R_k (X - p_k) [+ p_k] + t_k(x)); pivot (B, K, 3). K = 0 returns the base unchanged.
-    ``base`` (B, 3, H, W): what a pixel outside every mask becomes; the paper's form is B = X
-    (the object motions act before the camera motion); ``object_motion_frame="camera"`` passes
-    the camera-moved points, B = C(X), so that M_k maps frame t's points into frame t+1's camera
-    directly (M_k = identity: the object rides along with the camera).
+    points (B, 3, H, W) metres; masks (B, K, H, W) in [0, 1]; rot (B, K, 3, 3); trans (B, K, 3)
+    metres; pivot (B, K, 3) metres; M_k(X) = R_k (X - p_k) + p_k + t_k. K = 0 returns the points.
     """
     _check("points", points, 4, {1: 3})
     b, _, h, w = points.shape
-    if base is None:
-        base = points
-    elif base.shape != points.shape:
-        raise ValueError(f"base must have the points' shape {tuple(points.shape)}, got {tuple(base.shape)}")
     _check("masks", masks, 4, {0: b, 2: h, 3: w})
     k = masks.shape[1]
     _check("rot", rot, 4, {0: b, 1: k, 2: 3, 3: 3})
-    dense = trans.dim() == 5
-    if dense:
-        _check("trans", trans, 5, {0: b, 1: k, 2: 3, 3: h, 4: w})
-    else:
-        _check("trans", trans, 3, {0: b, 1: k, 2: 3})
+    _check("trans", trans, 3, {0: b, 1: k, 2: 3})
     _check("pivot", pivot, 3, {0: b, 1: k, 2: 3})
-    out = base
+    out = points
     for i in range(k):
-        if dense:
-            moved = rigid_transform(points, rot[:, i], trans.new_zeros(b, 3), pivot[:, i], mode) + trans[:, i]
-        else:
-            moved = rigid_transform(points, rot[:, i], trans[:, i], pivot[:, i], mode)
-        out = out + masks[:, i : i + 1] * (moved - base)
+        moved = rigid_transform(points, rot[:, i], trans[:, i], pivot[:, i])
+        out = out + masks[:, i : i + 1] * (moved - points)
     return out
 
 
-def motion_matrix(rot: torch.Tensor, trans: torch.Tensor, pivot: torch.Tensor,
-                  mode: PivotMode = PivotMode.ABOUT_PIVOT) -> torch.Tensor:
-    """(..., 3, 3), (..., 3), (..., 3) -> (..., 4, 4) homogeneous matrix of the rigid motion."""
-    mode = PivotMode(mode)
+def motion_matrix(rot: torch.Tensor, trans: torch.Tensor, pivot: torch.Tensor) -> torch.Tensor:
+    """(..., 3, 3), (..., 3) metres, (..., 3) metres -> (..., 4, 4) homogeneous matrix of the
+    rigid motion ``R (X - p) + p + t`` (translation t - R p + p)."""
     t = trans - (rot @ pivot.unsqueeze(-1)).squeeze(-1)
-    if mode is PivotMode.ABOUT_PIVOT:
-        t = t + pivot
+    t = t + pivot
     top = torch.cat([rot, t.unsqueeze(-1)], dim=-1)
     bottom = torch.zeros(top.shape[:-2] + (1, 4), dtype=rot.dtype, device=rot.device)
     bottom[..., 0, 3] = 1.0

@@ -15,12 +15,6 @@ Configuration keys (all optional):
 ``seed``     training seed; default: ``FitContext.seed``.
 ``overrides`` dict of :class:`~.config.SfMNetConfig` field overrides (e.g.
              ``{"translation_prior_m": [0, 0, 0]}`` for the prior-free sequence variant).
-``warm_start`` sequence variants: ``none`` (default, fully self-supervised) or ``stereo``: first
-             fit ``sfmnet_stereo`` (same profile and seed, ``warm_start_steps`` steps) on the
-             same training sequences, and start this variant's structure network from it.
-             Stereo pairs are then training supervision (the row must say so); with the same
-             work folder the stereo fit is the stereo row's own (cached, not trained twice).
-``warm_start_steps`` steps of that stereo fit (default: the stereo profile's).
 
 Stereo pairs in the loss (monodepth2's "MS" setting): ``overrides={"weights":
 {"photometric_stereo": 1.0}}`` adds the photometric error of frame t against the right
@@ -61,13 +55,12 @@ import torch.nn.functional as F
 from ...errors import InputError
 from ...types import Capability, Prediction, Sequence, Supervision
 from ..base import FitContext, Method
-from .config import MODES, STRUCTURE_SHAPE_FIELDS, SfMNetConfig, Variant, config_to_dict, make_config
+from .config import MODES, SfMNetConfig, Variant, config_to_dict, make_config
 from .data import normalized_intrinsics, resize_image
 from .losses import pair_geometry
 from .train import load_model, train
 
 PROFILES = ("smoke", "default", "paper")
-WARM_STARTS = ("none", "stereo")
 SMOKE_STEPS = 5
 DEFAULT_STEPS = 1500
 #: Bumped whenever code changes what training produces for the same configuration (network
@@ -92,8 +85,7 @@ class _SfMNetMethod(Method):
 
     def __init__(self, profile: str = "default", steps: int | None = None, mode: str = "self",
                  checkpoint: str | None = None, device: str | None = None, seed: int | None = None,
-                 overrides: dict[str, Any] | None = None, warm_start: str = "none",
-                 warm_start_steps: int | None = None):
+                 overrides: dict[str, Any] | None = None):
         if profile not in PROFILES:
             raise ValueError(f"profile must be one of {PROFILES}, got {profile!r}")
         if mode not in MODES:
@@ -106,17 +98,6 @@ class _SfMNetMethod(Method):
         if self.checkpoint is not None and not self.checkpoint.is_file():
             raise InputError(f"{self.name}: checkpoint {self.checkpoint} not found")
         self.device, self.seed = device, seed
-        if warm_start not in WARM_STARTS:
-            raise ValueError(f"warm_start must be one of {WARM_STARTS}, got {warm_start!r}")
-        if warm_start != "none" and self.variant is Variant.STEREO:
-            raise ValueError("warm_start applies to the sequence variants, not to sfmnet_stereo")
-        self.warm_start = warm_start
-        self._warm: _SfMNetMethod | None = None
-        if warm_start == "stereo":
-            # the stereo net shares this one's structure shape (resolution, widths, head)
-            shape = {k: v for k, v in dict(overrides or {}).items() if k in STRUCTURE_SHAPE_FIELDS}
-            self._warm = SfMNetStereo(profile=profile, steps=warm_start_steps, device=device, seed=seed,
-                                      overrides=shape or None)
         self.model = None
         self.checkpoint_path: Path | None = None
         if self.variant is Variant.STEREO:
@@ -124,24 +105,16 @@ class _SfMNetMethod(Method):
         else:
             self.supervision = frozenset({{"self": Supervision.NONE, "depth": Supervision.DEPTH,
                                            "egomotion": Supervision.EGOMOTION}[mode]})
-            # a stereo warm start, or the right frames in the loss (weights.photometric_stereo),
-            # make the known stereo baseline part of the training signal
-            if self._warm is not None or self.net_config.weights.photometric_stereo > 0:
+            # the right frames in the loss (weights.photometric_stereo) make the known stereo
+            # baseline part of the training signal
+            if self.net_config.weights.photometric_stereo > 0:
                 self.supervision = (self.supervision - {Supervision.NONE}) | {Supervision.STEREO}
-            # the ground-truth camera motion in the loss (a diagnostic) is camera-motion supervision
-            if self.net_config.camera_motion_gt:
-                self.supervision = (self.supervision - {Supervision.NONE}) | {Supervision.EGOMOTION}
-            # so are the ground-truth moving-object masks in the loss (segmentation supervision)
-            if self.net_config.object_masks_gt or self.net_config.moving_pixels_gt_dropped:
-                self.supervision = (self.supervision - {Supervision.NONE}) | {Supervision.MASKS}
 
     def config(self) -> dict[str, Any]:
         out: dict[str, Any] = {"name": self.name, "code_version": SFMNET_CODE_VERSION, "profile": self.profile, "mode": self.mode, "steps": self.steps,
                                "seed": self.seed, "net": config_to_dict(self.net_config)}
         if self.checkpoint is not None:
             out["checkpoint_sha256"] = _file_sha256(self.checkpoint)
-        if self._warm is not None:
-            out["warm_start"] = {"kind": self.warm_start, "model": self._warm.config()}
         return out
 
     # ------------------------------------------------------------------ fit
@@ -154,13 +127,8 @@ class _SfMNetMethod(Method):
         key = hashlib.sha256(json.dumps(self.config() | {"seed": seed}, sort_keys=True).encode()).hexdigest()[:12]
         root = Path(ctx.work_dir) if ctx.work_dir else Path(tempfile.mkdtemp(prefix="sfmnet_"))
         out_dir = root / f"{self.name}_{key}"
-        init = None
-        if self._warm is not None:
-            self._warm.fit(train_sequences, ctx)
-            init = self._warm.checkpoint_path
         path = train(self.net_config, train_sequences, out_dir, seed=seed, device=device, steps=self.steps,
-                     resume=True, progress=ctx.log is None, log=ctx.log, init_structure_from=init,
-                     confirm=ctx.confirm)
+                     resume=True, progress=ctx.log is None, log=ctx.log, confirm=ctx.confirm)
         self._load(path, device)
 
     def _load(self, path: Path, device: str) -> None:
@@ -207,7 +175,7 @@ class _SfMNetMethod(Method):
                 flow[0] *= w / cfg.width
                 flow[1] *= h / cfg.height
                 kwargs["flow"] = flow.permute(1, 2, 0).cpu().numpy().astype(np.float32)
-                kwargs["cam1_from_cam0"] = motion.cam1_from_cam0(cfg.pivot_mode)[0].double().cpu().numpy()
+                kwargs["cam1_from_cam0"] = motion.cam1_from_cam0()[0].double().cpu().numpy()
                 if motion.masks.shape[1]:
                     masks = F.interpolate(motion.masks, size=(h, w), mode="bilinear", align_corners=False)[0]
                     kwargs["masks"] = masks.clamp(0, 1).cpu().numpy().astype(np.float32)

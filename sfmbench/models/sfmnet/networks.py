@@ -16,17 +16,11 @@ parameters), two fully connected layers, then for the camera and each object: 3 
 (scaled, clamped to [-1, 1]), a translation (prior + scale x output) and a pivot: a softmax heat
 map over the full-resolution image whose expected pixel is back-projected at an FC-predicted
 depth (softplus). Instead of the FC layers the rigid motions can come from an encoder of their
-own (``pose_net``): a plain conv encoder over the stacked pair (:class:`PoseEncoder`), or one
-over the correlation volume of the two frames' features (:class:`CorrPoseEncoder`, the CPU
-preset's). With ``object_motion_head="mask_pooled"`` the object motions are instead the
-mask-weighted means of per-pixel estimates from the U-Net's full-resolution features
-(:func:`mask_pooled`); with ``"dense_translation"`` each object's translation is a map over the
-image, t_k(x) = the global head's t_k + a per-pixel residual from those features (Li et al.
-2020's residual translation field, gated by the masks), its rotation and pivot stay global.
+own (``pose_net="corr_encoder"``, the CPU preset's): one over the correlation volume of the two
+frames' features (:class:`CorrPoseEncoder`).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
@@ -51,10 +45,9 @@ def _activation(kind: str) -> nn.Module:
     raise ValueError(f"unknown activation {kind!r}; expected relu or leaky_relu")
 
 
-def conv_block(cin: int, cout: int, stride: int, norm: bool, act: str = "relu", padding: str = "zeros") -> nn.Sequential:
-    """3x3 conv (``padding``: torch's padding_mode), batch norm when ``norm``, activation."""
-    layers: list[nn.Module] = [nn.Conv2d(cin, cout, 3, stride=stride, padding=1, bias=not norm,
-                                         padding_mode=padding)]
+def conv_block(cin: int, cout: int, stride: int, norm: bool, act: str = "relu") -> nn.Sequential:
+    """3x3 conv (zero padding), batch norm when ``norm``, activation."""
+    layers: list[nn.Module] = [nn.Conv2d(cin, cout, 3, stride=stride, padding=1, bias=not norm)]
     if norm:
         layers.append(nn.BatchNorm2d(cout))
     layers.append(_activation(act))
@@ -63,11 +56,9 @@ def conv_block(cin: int, cout: int, stride: int, norm: bool, act: str = "relu", 
 
 class UNet(nn.Module):
     """Conv/deconv trunk: (B, Cin, H, W) -> (bottom (B, w[-1], H/2^L, W/2^L), [decoder features
-    at scales 0..L-1, scale s of shape (B, w[s], H/2^s, W/2^s)]); ``padding``: the 3x3
-    convolutions' padding_mode."""
+    at scales 0..L-1, scale s of shape (B, w[s], H/2^s, W/2^s)])."""
 
-    def __init__(self, in_channels: int, widths: tuple[int, ...], norm: bool, act: str = "relu",
-                 padding: str = "zeros"):
+    def __init__(self, in_channels: int, widths: tuple[int, ...], norm: bool, act: str = "relu"):
         super().__init__()
         self.widths = tuple(widths)
         levels = len(widths) - 1
@@ -75,14 +66,14 @@ class UNet(nn.Module):
         self.enc_down = nn.ModuleList()
         cin = in_channels
         for i in range(levels):
-            self.enc_same.append(conv_block(cin, widths[i], 1, norm, act, padding))
-            self.enc_down.append(conv_block(widths[i], widths[i + 1], 2, norm, act, padding))
+            self.enc_same.append(conv_block(cin, widths[i], 1, norm, act))
+            self.enc_down.append(conv_block(widths[i], widths[i + 1], 2, norm, act))
             cin = widths[i + 1]
-        self.bottom = conv_block(widths[-1], widths[-1], 1, norm, act, padding)
+        self.bottom = conv_block(widths[-1], widths[-1], 1, norm, act)
         self.dec = nn.ModuleList()
         for i in reversed(range(levels)):
             cin = widths[i + 1] // (UPSAMPLE * UPSAMPLE) + widths[i]
-            self.dec.append(conv_block(cin, widths[i], 1, norm, act, padding))
+            self.dec.append(conv_block(cin, widths[i], 1, norm, act))
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
         skips = []
@@ -124,24 +115,12 @@ class DepthOutput(nn.Module):
         return (F.relu(z) + 1.0).clamp(max=self.max_depth)
 
 
-def normalized_depth(depth: torch.Tensor, statistic: str, init_depth_m: float) -> torch.Tensor:
-    """``depth`` (B, 1, h, w) metres rescaled per map so that ``statistic`` of it is fixed
-    (``SfMNetConfig.normalize_statistic``): "mean_disparity" - mean of 1 / depth at
-    1 / ``init_depth_m``; "mean_log_depth" - mean of log depth at log ``init_depth_m``;
-    "median_log_depth" - its median there (the gradient passes through the median pixel).
-    Depth must be positive; the result has the input's shape."""
+def normalized_depth(depth: torch.Tensor, init_depth_m: float) -> torch.Tensor:
+    """``depth`` (B, 1, h, w) metres, positive, rescaled per map so that its mean disparity
+    (mean of 1 / depth) is 1 / ``init_depth_m`` (``SfMNetConfig.normalize_disparity``); same shape."""
     if depth.ndim != 4 or depth.shape[1] != 1:
         raise ValueError(f"depth must be (B, 1, h, w), got {tuple(depth.shape)}")
-    if statistic == "mean_disparity":
-        return depth * (1.0 / depth).mean(dim=(2, 3), keepdim=True) * init_depth_m
-    log_d = torch.log(depth)
-    if statistic == "mean_log_depth":
-        centre = log_d.mean(dim=(2, 3), keepdim=True)
-    elif statistic == "median_log_depth":
-        centre = log_d.flatten(1).median(dim=1).values.view(-1, 1, 1, 1)
-    else:
-        raise ValueError(f"unknown normalize_statistic {statistic!r}")
-    return torch.exp(log_d - centre + math.log(init_depth_m))
+    return depth * (1.0 / depth).mean(dim=(2, 3), keepdim=True) * init_depth_m
 
 
 class StructureNet(nn.Module):
@@ -149,24 +128,17 @@ class StructureNet(nn.Module):
 
     def __init__(self, cfg: SfMNetConfig):
         super().__init__()
-        self.coords = cfg.structure_coords
-        self.trunk = UNet(4 if self.coords else 3, cfg.structure_widths, norm=True, padding=cfg.structure_padding)
+        self.trunk = UNet(3, cfg.structure_widths, norm=True)
         self.heads = nn.ModuleList(DepthOutput(cfg.structure_widths[s], cfg) for s in range(cfg.scales))
         self.normalize = cfg.normalize_disparity
-        self.normalize_statistic = cfg.normalize_statistic
         self.init_depth = cfg.init_depth_m
         self.flip_average = cfg.test_flip_average
 
     def forward(self, image: torch.Tensor) -> list[torch.Tensor]:
-        x = image - 0.5
-        if self.coords:  # the row coordinate, -1 (top) .. 1 (bottom), as a fourth channel
-            b, _, h, w = image.shape
-            row = torch.linspace(-1.0, 1.0, h, dtype=image.dtype, device=image.device).view(1, 1, h, 1)
-            x = torch.cat([x, row.expand(b, 1, h, w)], dim=1)
-        _, feats = self.trunk(x)
+        _, feats = self.trunk(image - 0.5)
         depths = [head(feats[s]) for s, head in enumerate(self.heads)]
         if self.normalize:
-            depths = [normalized_depth(d, self.normalize_statistic, self.init_depth) for d in depths]
+            depths = [normalized_depth(d, self.init_depth) for d in depths]
         return depths
 
     def test_depth(self, image: torch.Tensor) -> torch.Tensor:
@@ -178,24 +150,6 @@ class StructureNet(nn.Module):
             return depth
         mirrored = torch.flip(self(torch.flip(image, dims=[-1]))[0], dims=[-1])
         return 2.0 / (1.0 / depth + 1.0 / mirrored)
-
-
-class PoseEncoder(nn.Module):
-    """Plain conv encoder over a pair (SfMLearner's pose net shape): (B, Cin, H, W) ->
-    (B, widths[-1], H / 2^L, W / 2^L); stride-2 convs with 7x7, 5x5, then 3x3 kernels, no norm."""
-
-    def __init__(self, in_channels: int, widths: tuple[int, ...], act: str):
-        super().__init__()
-        layers: list[nn.Module] = []
-        cin = in_channels
-        for i, cout in enumerate(widths):
-            k = 7 if i == 0 else 5 if i == 1 else 3
-            layers += [nn.Conv2d(cin, cout, k, stride=2, padding=k // 2), _activation(act)]
-            cin = cout
-        self.net = nn.Sequential(*layers)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x)
 
 
 def correlation(f0: torch.Tensor, f1: torch.Tensor, max_disp: int) -> torch.Tensor:
@@ -227,18 +181,10 @@ class CorrPoseEncoder(nn.Module):
     displacements up to ``max_disp`` feature pixels (:func:`correlation`) and frame t's
     features are concatenated, then stride-2 3x3 convs of ``widths``. No norm. The volume
     measures the apparent motion directly instead of leaving the network to learn it from
-    stacked frames: see the ``pose_net`` field of :class:`~.config.SfMNetConfig` for why.
-
-    ``coords``: each stride-2 conv also gets the pixel's normalised camera coordinates
-    ((x / w - cx_n) / fx_n, (y / h - cy_n) / fy_n) at its resolution as two more channels
-    (CoordConv, Liu et al. 2018; ``intr_n`` (B, 4) is then required by :meth:`forward`).
-    Without them the convolutions and the final spatial mean see where a flow vector lies only
-    through the zero padding at the borders, and the motions whose flow depends on the position
-    (roll; the focus of expansion of a translation off the optical axis) average out.
+    stacked frames.
     """
 
-    def __init__(self, widths: tuple[int, ...], feature_width: int, max_disp: int, down: int, act: str,
-                 coords: bool = False):
+    def __init__(self, widths: tuple[int, ...], feature_width: int, max_disp: int, down: int, act: str):
         super().__init__()
         layers: list[nn.Module] = []
         cin = 3
@@ -248,37 +194,24 @@ class CorrPoseEncoder(nn.Module):
         layers.append(nn.Conv2d(cin, feature_width, 3, padding=1))
         self.features = nn.Sequential(*layers)
         self.max_disp = max_disp
-        self.coords = coords
-        extra = 2 if coords else 0
         layers, cin = [], (2 * max_disp + 1) ** 2 + feature_width
         for cout in widths:
-            layers += [nn.Conv2d(cin + extra, cout, 3, stride=2, padding=1), _activation(act)]
+            layers += [nn.Conv2d(cin, cout, 3, stride=2, padding=1), _activation(act)]
             cin = cout
         self.net = nn.Sequential(*layers)
 
-    def forward(self, x: torch.Tensor, intr_n: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.dim() != 4 or x.shape[1] != 6:
             raise ValueError(f"pair must be (B, 6, H, W), got {tuple(x.shape)}")
-        if self.coords and (intr_n is None or intr_n.shape != (x.shape[0], 4)):
-            got = None if intr_n is None else tuple(intr_n.shape)
-            raise ValueError(f"coords=True needs intr_n of shape ({x.shape[0]}, 4), got {got}")
         f0, f1 = F.normalize(self.features(torch.cat([x[:, :3], x[:, 3:]], dim=0)), dim=1).chunk(2, dim=0)
-        y = torch.cat([correlation(f0, f1, self.max_disp), f0], dim=1)
-        for layer in self.net:
-            if self.coords and isinstance(layer, nn.Conv2d):
-                # unit-depth back-projection of this resolution's grid: the rays' (x, y)
-                rays = G.backproject(y.new_ones(y.shape[0], 1, *y.shape[-2:]), intr_n.to(y.dtype))
-                y = torch.cat([y, rays[:, :2]], dim=1)
-            y = layer(y)
-        return y
+        return self.net(torch.cat([correlation(f0, f1, self.max_disp), f0], dim=1))
 
 
 @dataclass
 class MotionOutput:
     """Motion-net outputs for a pair. Shapes: masks (B, K, H, W) in [0, 1]; cam_rot (B, 3, 3);
-    cam_trans (B, 3) m; cam_pivot (B, 3) m; obj_rot (B, K, 3, 3); obj_trans (B, K, 3) m, or
-    (B, K, 3, H, W) with ``object_motion_head="dense_translation"``;
-    obj_pivot (B, K, 3); cam_sines (B, 3); obj_sines (B, K, 3)."""
+    cam_trans (B, 3) m; cam_pivot (B, 3) m; obj_rot (B, K, 3, 3); obj_trans (B, K, 3) m;
+    obj_pivot (B, K, 3) m; cam_sines (B, 3); obj_sines (B, K, 3)."""
 
     masks: torch.Tensor
     cam_rot: torch.Tensor
@@ -290,24 +223,9 @@ class MotionOutput:
     obj_pivot: torch.Tensor
     obj_sines: torch.Tensor
 
-    def cam1_from_cam0(self, mode: G.PivotMode) -> torch.Tensor:
+    def cam1_from_cam0(self) -> torch.Tensor:
         """(B, 4, 4) camera motion of the pair."""
-        return G.motion_matrix(self.cam_rot, self.cam_trans, self.cam_pivot, mode)
-
-
-#: keeps :func:`mask_pooled` finite where a mask is zero everywhere
-MASK_POOL_EPS = 1e-6
-
-
-def mask_pooled(per_pixel: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
-    """Mask-weighted means: per_pixel (B, K, C, H, W), masks (B, K, H, W) in [0, 1] ->
-    (B, K, C) = sum_x m_k(x) f_k(x) / max(sum_x m_k(x), eps); an all-zero mask gives 0."""
-    if per_pixel.dim() != 5 or masks.dim() != 4 or per_pixel.shape[:2] != masks.shape[:2] \
-            or per_pixel.shape[-2:] != masks.shape[-2:]:
-        raise ValueError(f"need per_pixel (B, K, C, H, W) and masks (B, K, H, W) of the same B, K, H, W, got "
-                         f"{tuple(per_pixel.shape)} and {tuple(masks.shape)}")
-    weight = masks.sum(dim=(-2, -1)).clamp_min(MASK_POOL_EPS)  # (B, K)
-    return (per_pixel * masks.unsqueeze(2)).sum(dim=(-2, -1)) / weight.unsqueeze(-1)
+        return G.motion_matrix(self.cam_rot, self.cam_trans, self.cam_pivot)
 
 
 class MotionNet(nn.Module):
@@ -318,7 +236,7 @@ class MotionNet(nn.Module):
         self.cfg = cfg
         self.k = cfg.k
         widths = cfg.motion_widths
-        own_pose = cfg.pose_net in ("conv_encoder", "corr_encoder")  # an encoder of its own
+        own_pose = cfg.pose_net == "corr_encoder"  # an encoder of its own
         # The U-Net trunk feeds the masks, the pivot heat maps and the "unet_fc" pose head; with
         # an own pose encoder, no masks and no camera pivot (seq_nomasks in the CPU preset)
         # nothing reads it, so it is not built (and costs no time).
@@ -329,14 +247,9 @@ class MotionNet(nn.Module):
         # per motion: 3 sines, 3 translation, 1 pivot depth
         self.fc = self.pose_encoder = None
         if own_pose:
-            if cfg.pose_net == "corr_encoder":
-                self.pose_encoder = CorrPoseEncoder(cfg.corr_pose_widths, cfg.corr_feature_width, cfg.corr_max_disp,
-                                                    cfg.corr_downsample, cfg.motion_activation, cfg.corr_coords)
-                pose_out = cfg.corr_pose_widths[-1]
-            else:
-                self.pose_encoder = PoseEncoder(6, cfg.pose_widths, cfg.motion_activation)
-                pose_out = cfg.pose_widths[-1]
-            self.motion_head = nn.Conv2d(pose_out, n_motions * 7, 1)
+            self.pose_encoder = CorrPoseEncoder(cfg.corr_pose_widths, cfg.corr_feature_width, cfg.corr_max_disp,
+                                                cfg.corr_downsample, cfg.motion_activation)
+            self.motion_head = nn.Conv2d(cfg.corr_pose_widths[-1], n_motions * 7, 1)
         else:
             self.fc = nn.Sequential(nn.Linear(widths[-1], cfg.fc_width), _activation(cfg.motion_activation),
                                     nn.Linear(cfg.fc_width, cfg.fc_width), _activation(cfg.motion_activation))
@@ -357,58 +270,30 @@ class MotionNet(nn.Module):
                                         nonlinearity="leaky_relu")
                 if m.bias is not None:
                     nn.init.zeros_(m.bias)
-        # the per-pixel object heads, per pixel and object: "mask_pooled" the 7 raw motion
-        # parameters, "dense_translation" a residual translation (raw units); zero at the start
-        # like the global head, and built last, so the other layers' random initialisation is
-        # the same as without them
-        self.object_motion_map = None
-        per_pixel = {"mask_pooled": 7, "dense_translation": 3}.get(cfg.object_motion_head)
-        if self.k and per_pixel:
-            self.object_motion_map = nn.Conv2d(widths[0], self.k * per_pixel, 1)
-            nn.init.zeros_(self.object_motion_map.weight)
-            nn.init.zeros_(self.object_motion_map.bias)
         self.register_buffer("translation_prior", torch.tensor(cfg.translation_prior_m, dtype=torch.float32))
 
     def mask_logit_factor(self, step: int) -> float:
         return min(self.cfg.mask_logit_max, 1.0 + self.cfg.mask_logit_growth * float(step))
 
-    def forward(self, pair: torch.Tensor, intr_n: torch.Tensor, step: int = 0,
-                masks: torch.Tensor | None = None) -> MotionOutput:
-        """``masks`` (B, K, H, W): used in place of the predicted masks, in the output and for
-        the mask pooling of ``object_motion_head="mask_pooled"`` (``object_masks_gt``)."""
+    def forward(self, pair: torch.Tensor, intr_n: torch.Tensor, step: int = 0) -> MotionOutput:
+        """``pair`` (B, 6, H, W) in [0, 1]; ``intr_n`` (B, 4) normalised intrinsics (for the
+        pivots); ``step`` the training step (the masks' logit factor)."""
         b, c, h, w = pair.shape
         if c != 6:
             raise ValueError(f"pair must be (B, 6, H, W), got {tuple(pair.shape)}")
-        if masks is not None and tuple(masks.shape) != (b, self.k, h, w):
-            raise ValueError(f"masks must be (B, K, H, W) = {(b, self.k, h, w)}, got {tuple(masks.shape)}")
         cfg = self.cfg
         bottom, feats = self.trunk(pair - 0.5) if self.trunk is not None else (None, None)
         if self.pose_encoder is not None:
-            enc = (self.pose_encoder(pair - 0.5, intr_n) if isinstance(self.pose_encoder, CorrPoseEncoder)
-                   else self.pose_encoder(pair - 0.5))
-            raw = self.motion_head(enc).mean(dim=(2, 3)).view(b, self.n_motions, 7)
+            raw = self.motion_head(self.pose_encoder(pair - 0.5)).mean(dim=(2, 3)).view(b, self.n_motions, 7)
         else:
             raw = self.motion_head(self.fc(bottom.mean(dim=(2, 3)))).view(b, self.n_motions, 7)
-        predicted = (torch.sigmoid(self.mask_head(feats[0]) * self.mask_logit_factor(step)) if self.k
-                     else pair.new_zeros(b, 0, h, w))
-        if masks is None:
-            masks = predicted
-        else:
-            # the mask head stays in the graph (times zero), as DistributedDataParallel requires
-            masks = masks.to(pair.dtype) + 0.0 * predicted
-        if self.object_motion_map is not None and cfg.object_motion_head == "mask_pooled":
-            per_pixel = self.object_motion_map(feats[0]).view(b, self.k, 7, h, w)
-            raw = torch.cat([raw[:, :1], mask_pooled(per_pixel, masks)], dim=1)
+        masks = (torch.sigmoid(self.mask_head(feats[0]) * self.mask_logit_factor(step)) if self.k
+                 else pair.new_zeros(b, 0, h, w))
         sines = (cfg.rotation_scale * raw[..., 0:3]).clamp(-1.0, 1.0)
         scale = torch.tensor([cfg.translation_scale] + [cfg.object_translation_scale] * self.k,
                              dtype=pair.dtype, device=pair.device).view(1, -1, 1)
         trans = scale * raw[..., 3:6]
         trans = torch.cat([trans[:, :1] + self.translation_prior.to(pair.dtype), trans[:, 1:]], dim=1)
-        obj_trans = trans[:, 1:]
-        if self.object_motion_map is not None and cfg.object_motion_head == "dense_translation":
-            # (B, K, 3, H, W): global + per-pixel residual
-            residual = self.object_motion_map(feats[0]).view(b, self.k, 3, h, w)
-            obj_trans = obj_trans[..., None, None] + cfg.object_translation_scale * residual
         pivot_z = F.softplus(raw[..., 6]) + PIVOT_DEPTH_OFFSET_M  # (B, M)
         if self.pivot_heat is not None:
             # pivots: softmax heat map -> expected pixel -> back-projected at pivot_z
@@ -427,7 +312,7 @@ class MotionNet(nn.Module):
             pivots = torch.cat([pivots[:, :1] * 0.0, pivots[:, 1:]], dim=1)
         rots = G.euler_sines_to_rotmat(sines)
         return MotionOutput(masks=masks, cam_rot=rots[:, 0], cam_trans=trans[:, 0], cam_pivot=pivots[:, 0],
-                            cam_sines=sines[:, 0], obj_rot=rots[:, 1:], obj_trans=obj_trans,
+                            cam_sines=sines[:, 0], obj_rot=rots[:, 1:], obj_trans=trans[:, 1:],
                             obj_pivot=pivots[:, 1:], obj_sines=sines[:, 1:])
 
 
@@ -444,27 +329,22 @@ class SfMNet(nn.Module):
         self.motion = MotionNet(cfg) if cfg.variant.value != "stereo" else None
 
     def forward(self, image_t: torch.Tensor, image_t1: torch.Tensor | None, intr_n: torch.Tensor, step: int = 0,
-                depth_of_t1: bool = False, image_tm1: torch.Tensor | None = None,
-                masks_t: torch.Tensor | None = None):
+                depth_of_t1: bool = False, image_tm1: torch.Tensor | None = None):
         """Returns (depths of t per scale, motion output or None, depths of t+1 per scale or None,
-        motion output of the previous pair or None: of (t-1, t) in time order, or of (t, t-1)
-        with ``prev_pair_reversed``).
+        motion output of the pair (t-1, t) in time order or None).
 
-        ``image_tm1`` (B, 3, H, W): frame t-1, for the ``min_reprojection`` option (sequence
-        variants); its pair goes through the same motion network here so that
-        DistributedDataParallel sees every use of the weights. ``masks_t`` (B, K, H, W): masks on
-        frame t's pixels used in place of the predicted ones (``object_masks_gt``) by the pair
-        (t, t+1) and, with ``prev_pair_reversed``, by (t, t-1).
+        ``image_t``, ``image_t1`` (B, 3, H, W) in [0, 1]; ``intr_n`` (B, 4); ``image_tm1``
+        (B, 3, H, W): frame t-1, for the ``min_reprojection`` option (sequence variants); its
+        pair goes through the same motion network here so that DistributedDataParallel sees
+        every use of the weights.
         """
         depths = self.structure(image_t)
         motion = motion_prev = None
         depths_t1 = None
         if self.motion is not None and image_t1 is not None:
-            motion = self.motion(torch.cat([image_t, image_t1], dim=1), intr_n, step, masks_t)
+            motion = self.motion(torch.cat([image_t, image_t1], dim=1), intr_n, step)
         if self.motion is not None and image_tm1 is not None:
-            pair = [image_t, image_tm1] if self.cfg.prev_pair_reversed else [image_tm1, image_t]
-            motion_prev = self.motion(torch.cat(pair, dim=1), intr_n, step,
-                                      masks_t if self.cfg.prev_pair_reversed else None)
+            motion_prev = self.motion(torch.cat([image_tm1, image_t], dim=1), intr_n, step)
         if depth_of_t1 and image_t1 is not None:
             depths_t1 = self.structure(image_t1)
         return depths, motion, depths_t1, motion_prev

@@ -36,8 +36,8 @@ from ...errors import InputError
 from ...io.atomic import atomic_path, write_json
 from ...longwork import ProgressLines, StepEstimate, StepTimer, check_estimate, is_terminal
 from ...types import Sequence
-from .config import STRUCTURE_SHAPE_FIELDS, SfMNetConfig, Variant, config_from_dict, config_to_dict, config_to_json
-from .data import augment_pair, make_dataset, pooled_images
+from .config import SfMNetConfig, Variant, config_from_dict, config_to_dict, config_to_json
+from .data import augment_pair, make_dataset
 from .losses import sfmnet_losses
 from .networks import SfMNet
 
@@ -139,12 +139,6 @@ def auto_mask_on(config: SfMNetConfig, step: int) -> bool:
     return config.auto_mask and step >= config.auto_mask_from_step
 
 
-def mask_competition_on(config: SfMNetConfig, step: int) -> bool:
-    """Whether seq_masks' motions compete per pixel at ``step`` (0-based): with
-    ``config.mask_competition``, from ``config.mask_competition_from_step`` on."""
-    return config.mask_competition and step >= config.mask_competition_from_step
-
-
 def learning_rate(config: SfMNetConfig, step: int, total_steps: int) -> float:
     """Learning rate of ``step`` (0-based) in a run of ``total_steps``: ``config.lr``, times
     ``config.lr_decay_factor`` from ``floor(lr_decay_at * total_steps)`` on when decay is set.
@@ -154,27 +148,8 @@ def learning_rate(config: SfMNetConfig, step: int, total_steps: int) -> float:
     return config.lr
 
 
-def warm_start_structure(model: SfMNet, checkpoint: str | Path) -> str:
-    """Copy the structure network of ``checkpoint`` into ``model`` (same widths, heads and
-    resolution required); returns the checkpoint file's SHA-256."""
-    import hashlib
-
-    path = Path(checkpoint)
-    ckpt = read_checkpoint(path)
-    src = config_from_dict(json.loads(ckpt["config_json"]))
-    dst = model.cfg
-    for name in STRUCTURE_SHAPE_FIELDS:
-        if getattr(src, name) != getattr(dst, name):
-            raise InputError(f"{path}: its structure network has {name}={getattr(src, name)!r}, "
-                             f"this configuration {getattr(dst, name)!r}; cannot warm-start from it")
-    prefix = "structure."
-    state = {k[len(prefix):]: v for k, v in ckpt["model"].items() if k.startswith(prefix)}
-    model.structure.load_state_dict(state)
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def save_checkpoint(path: Path, model: torch.nn.Module, optimizer, cfg: SfMNetConfig, seed: int, step: int,
-                    history: dict[str, list[float]], init_structure_sha256: str = "") -> None:
+                    history: dict[str, list[float]]) -> None:
     payload = {
         "format": CHECKPOINT_FORMAT,
         "config_json": config_to_json(cfg),
@@ -183,7 +158,6 @@ def save_checkpoint(path: Path, model: torch.nn.Module, optimizer, cfg: SfMNetCo
         "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
         "optimizer": optimizer.state_dict() if optimizer is not None else {},
         "history": {k: [float(x) for x in v] for k, v in history.items()},
-        "init_structure_sha256": init_structure_sha256,
     }
     with atomic_path(path) as tmp:
         torch.save(payload, tmp)
@@ -238,7 +212,6 @@ def save_loss_curve(path: Path, history: dict[str, list[float]], title: str) -> 
 def train(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], out_dir: str | Path, seed: int = 0,
           device: str = "cpu", steps: int | None = None, resume: bool = False, progress: bool = True,
           checkpoint_every: int = DEFAULT_CHECKPOINT_EVERY, log: Callable[[str], None] | None = None,
-          init_structure_from: str | Path | None = None,
           confirm: Callable[[StepEstimate], bool] | None = None) -> Path:
     """Train SfM-Net on ``train_sequences`` and return the checkpoint path (``out_dir/checkpoint.pt``).
 
@@ -248,31 +221,17 @@ def train(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], out_dir:
     run's total steps: an interrupted run resumed with the same ``steps`` continues exactly,
     one resumed with more steps follows the longer run's schedule from there.
 
-    ``init_structure_from``: a checkpoint (any variant) whose structure network initialises
-    this one's (a warm start, e.g. from the stereo variant); its SHA-256 is recorded in the
-    checkpoint and config.json, and resuming from another start is refused.
-
     ``confirm``: asked with the estimate measured on the first steps (printed through ``log``,
     else to stderr); when it says no the fit stops with ``RunDeclined`` (nothing is saved). None:
     the estimate is printed and the fit goes on.
     """
     return train_model(config, train_sequences, out_dir, seed, device, steps, resume, progress, checkpoint_every, log,
-                       init_structure_from, confirm)[0]
-
-
-def _true_mask_channels(config: SfMNetConfig) -> int:
-    """How many channels of frame t's true moving-object masks the training pairs carry: K for
-    ``object_masks_gt`` (one per object, as the masks it replaces), 1 for
-    ``moving_pixels_gt_dropped`` (only which pixels move), else none."""
-    if config.object_masks_gt:
-        return config.k
-    return 1 if config.moving_pixels_gt_dropped else 0
+                       confirm)[0]
 
 
 def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], out_dir: str | Path, seed: int = 0,
                 device: str = "cpu", steps: int | None = None, resume: bool = False, progress: bool = True,
                 checkpoint_every: int = DEFAULT_CHECKPOINT_EVERY, log: Callable[[str], None] | None = None,
-                init_structure_from: str | Path | None = None,
                 confirm: Callable[[StepEstimate], bool] | None = None) -> tuple[Path, SfMNet]:
     """:func:`train`, also returning this rank's trained model (for DDP checks)."""
     out = Path(out_dir)
@@ -286,14 +245,9 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
         torch.manual_seed(seed)
         torch.use_deterministic_algorithms(True, warn_only=True)
         dataset = make_dataset(config.variant.value, train_sequences, config.height, config.width,
-                               with_right=config.weights.photometric_stereo > 0, with_prev=config.min_reprojection,
-                               upscale=config.photometric_upscale, need_poses=config.camera_motion_gt,
-                               masks_k=_true_mask_channels(config), stride=config.frame_stride)
+                               with_right=config.weights.photometric_stereo > 0, with_prev=config.min_reprojection)
         batches = StepBatches(len(dataset), config.batch_size, seed, rank, world)
         model = SfMNet(config).to(device)
-        init_sha = ""
-        if init_structure_from is not None:
-            init_sha = warm_start_structure(model, init_structure_from)
         optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
         start = 0
         history: dict[str, list[float]] = {"step": [], "total": [], "seconds": []}
@@ -302,9 +256,6 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
             saved = config_from_dict(json.loads(ckpt["config_json"]))
             if config_to_dict(saved) | {"steps": 0} != config_to_dict(config) | {"steps": 0} or ckpt["seed"] != seed:
                 raise InputError(f"{ckpt_path}: checkpoint was trained with another configuration or seed; "
-                                 "use a new --out folder or drop --resume")
-            if ckpt.get("init_structure_sha256", "") != init_sha:
-                raise InputError(f"{ckpt_path}: checkpoint was warm-started from another structure network; "
                                  "use a new --out folder or drop --resume")
             model.load_state_dict(ckpt["model"])
             optimizer.load_state_dict(ckpt["optimizer"])
@@ -328,22 +279,16 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
                 gen = torch.Generator().manual_seed(_AUG_SEED_STRIDE * (seed * _AUG_SEED_STRIDE + step) + rank)
                 samples = [augment_pair(s, config.variant is Variant.STEREO, gen) for s in samples]
             batch = collate(samples, device)
-            inputs = pooled_images(batch, config.photometric_upscale)  # the networks' resolution
-            depths, motion, depths_t1, motion_prev = net(inputs["image_t"], inputs["image_t1"], batch["intr_n"], step,
-                                                         want_t1_depth, inputs.get("image_tm1"),
-                                                         batch["masks_t"] if config.object_masks_gt else None)
+            depths, motion, depths_t1, motion_prev = net(batch["image_t"], batch["image_t1"], batch["intr_n"], step,
+                                                         want_t1_depth, batch.get("image_tm1"))
             loss, terms, _ = sfmnet_losses(config, batch, depths, motion, depths_t1, motion_prev,
-                                           auto_mask=auto_mask_on(config, step),
-                                           competition=mask_competition_on(config, step))
+                                           auto_mask=auto_mask_on(config, step))
             if not math.isfinite(float(loss.detach())):
                 raise FloatingPointError(f"SfM-Net loss became {float(loss)} at step {step} ({terms})")
             for group in optimizer.param_groups:
                 group["lr"] = learning_rate(config, step, total_steps)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
-            if step < config.structure_frozen_steps:
-                for p in model.structure.parameters():
-                    p.grad = None  # Adam skips parameters without a gradient
             if config.grad_clip:
                 torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
             optimizer.step()
@@ -362,16 +307,15 @@ def train_model(config: SfMNetConfig, train_sequences: SequenceABC[Sequence], ou
                 if progress:
                     display = _progress_display(label, total_steps, done, say)
             if rank == 0 and (done % checkpoint_every == 0) and done < total_steps:
-                save_checkpoint(ckpt_path, model, optimizer, config, seed, done, history, init_sha)
+                save_checkpoint(ckpt_path, model, optimizer, config, seed, done, history)
         if display is not None:
             display.close()
             display = None
         if rank == 0:
             if start < total_steps or not ckpt_path.is_file():
-                save_checkpoint(ckpt_path, model, optimizer, config, seed, max(start, total_steps), history, init_sha)
+                save_checkpoint(ckpt_path, model, optimizer, config, seed, max(start, total_steps), history)
             write_json(out / "config.json", {"config": config_to_dict(config), "seed": seed, "steps": total_steps,
-                                             "world_size": world, "device": device,
-                                             "init_structure_sha256": init_sha})
+                                             "world_size": world, "device": device})
             if history["step"]:
                 save_loss_curve(out / "loss_curve.png", history, f"SfM-Net {config.variant.value} ({config.mode})")
             if log is not None:
