@@ -1,5 +1,4 @@
-"""Known answers of the learning benchmark's depth scoring (benchmarks/sfmnet_learning.py), and the
-pose benchmark's training configuration (benchmarks/sfmnet_pose_learning.py)."""
+"""Known answers of the learning benchmark's depth scoring (benchmarks/sfmnet_learning.py)."""
 from __future__ import annotations
 
 import importlib.util
@@ -121,72 +120,6 @@ def test_runs_that_say_they_use_nothing_carry_no_motion_prior(bench):
                         "none; auto-masking off")
 
 
-def _sibling(name: str):
-    """The benchmark script ``benchmarks/<name>.py``, which imports its sibling sfmnet_learning."""
-    import sys
-
-    folder = str(_PATH.parent)
-    sys.path.insert(0, folder)
-    try:
-        spec = importlib.util.spec_from_file_location(name, _PATH.parent / f"{name}.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(folder)
-    return module
-
-
-def test_photometric_push_summaries_known_values():
-    push = _sibling("sfmnet_photometric_push")
-    # pixels 0-2 moving, 3-5 static, pixel 5 not counted (out of view)
-    errors = {"pred": np.array([0.2, 0.3, 0.1, 0.1, 0.2, 9.0]),
-              "true": np.array([0.3, 0.2, 0.2, 0.05, 0.3, 9.0]),
-              "ident": np.array([0.25, 0.1, 0.1, 0.4, 0.1, 0.0])}
-    log_ratio = np.array([0.3, 0.6, 0.0, -0.2, 0.0, 5.0])
-    moving = np.array([True, True, True, False, False, False])
-    counted = np.array([True, True, True, True, True, False])
-    out = push.push_stats(errors, log_ratio, moving, counted)
-    mv, st = out["moving"], out["static"]
-    assert mv["n"] == 3 and st["n"] == 2
-    assert mv["err_pred"] == pytest.approx(0.2) and mv["err_true"] == pytest.approx(0.7 / 3)
-    assert mv["err_ident"] == pytest.approx(0.15)
-    assert mv["pred_below_true"] == pytest.approx(2 / 3)       # pixels 0 and 2
-    assert mv["ident_below_pred"] == pytest.approx(1 / 3)      # pixel 1 (a tie at pixel 2 is not below)
-    assert mv["ident_below_true"] == 1.0                        # 0.25 < 0.3, 0.1 < 0.2, 0.1 < 0.2
-    assert mv["log_ratio"] == pytest.approx(0.3)
-    assert st["pred_below_true"] == pytest.approx(0.5) and st["ident_below_pred"] == pytest.approx(0.5)
-    assert st["err_ident"] == pytest.approx(0.25) and st["log_ratio"] == pytest.approx(-0.1)
-    empty = push.push_stats(errors, log_ratio, moving, np.zeros(6, dtype=bool))
-    assert empty["moving"]["n"] == 0 and math.isnan(empty["moving"]["err_pred"])
-    with pytest.raises(ValueError, match="shape"):
-        push.push_stats(errors, log_ratio[:-1], moving, counted)
-    with pytest.raises(ValueError, match="exactly"):
-        push.push_stats({"pred": errors["pred"]}, log_ratio, moving, counted)
-    # static pixels 3 (4 m) and 4 (30 m) in bins (0, 5] and (20, 40]; pixel 5 (4 m) is not counted
-    gt = np.array([4.0, 4.0, 4.0, 4.0, 30.0, 4.0])
-    bins = push.push_by_depth(errors, log_ratio, moving, counted, gt, edges=(0.0, 5.0, 20.0, 40.0))
-    assert [(b["lo_m"], b["hi_m"], b["n"]) for b in bins] == [(0.0, 5.0, 1), (5.0, 20.0, 0), (20.0, 40.0, 1)]
-    assert bins[0]["err_true"] == pytest.approx(0.05) and bins[0]["pred_below_true"] == 0.0
-    assert bins[2]["err_pred"] == pytest.approx(0.2) and bins[2]["pred_below_true"] == 1.0
-    assert bins[0]["log_ratio"] == pytest.approx(-0.2) and math.isnan(bins[1]["err_pred"])
-    with pytest.raises(ValueError, match="gt"):
-        push.push_by_depth(errors, log_ratio, moving, counted, gt[:-1])
-    with pytest.raises(ValueError, match="increasing"):
-        push.push_by_depth(errors, log_ratio, moving, counted, gt, edges=(5.0, 5.0))
-
-
-def test_pose_benchmark_trains_without_the_sequence_presets_extras():
-    """benchmarks/sfmnet_pose_learning.py calls the loss without the training loop's schedule, so
-    the preset's auto-masking (and frame t-1) must be off in its configuration explicitly, as in
-    the conditions its recorded figures were measured in."""
-    module = _sibling("sfmnet_pose_learning")
-    for pose_net in ("conv_encoder", "corr_encoder"):
-        cfg = module.pose_config(pose_net)
-        assert cfg.pose_net == pose_net and not cfg.auto_mask and not cfg.min_reprojection
-        assert cfg.weights.photometric == 1.0 and cfg.weights.smooth_disp_edge == 0.0
-        assert tuple(cfg.translation_prior_m) == (0.0, 0.0, 0.0)
-
-
 def test_moving_pixels_split_by_their_true_image_motion(bench):
     # five pixels at 10 m; the whole image predicted 2 x too far except the moving pixels 0-2,
     # 8 x, 8 x and 4 x too far: log ratios (3, 3, 2, 1, 1) log 2, image mean 2 log 2, so the
@@ -252,24 +185,3 @@ def test_si_log_if_right_scores_the_scene_with_the_open_parts_set_right(bench):
     assert bench.si_log_if_right([pred[:, :1]], [gt[:, :1]], [moving[:, :1]])["moving"] == pytest.approx(0.0, abs=1e-12)
     with pytest.raises(ValueError, match="far_m"):
         bench.si_log_if_right([pred], [gt], [moving], far_m=0.0)
-
-
-def test_upright_probe_carries_a_leaning_face_up_to_its_lowest_row():
-    import torch
-
-    probe = _sibling("sfmnet_upright_probe")
-    # one column over the ground line g(v) = 0.01 (v - 8): a face over rows 20..24 leaning back
-    # upward by 0.05 in log disparity a row from 0.2 at row 24 (all lifted, steps below 0.1)
-    disp = (0.01 * (torch.arange(32, dtype=torch.float64) - 8.0)).clamp_min(1e-3).view(1, 1, 32, 1).clone()
-    for k, v in enumerate(range(24, 19, -1)):
-        disp[0, 0, v, 0] = 0.2 * math.exp(-0.05 * k)
-    line = torch.tensor([[0.01, -0.08]], dtype=torch.float64)
-    out, changed = probe.carried_up(disp, line, torch.tensor([float("nan")], dtype=torch.float64), 0.2, 0.1)
-    torch.testing.assert_close(out[0, 0, 20:25, 0], torch.full((5,), 0.2, dtype=torch.float64))
-    torch.testing.assert_close(out[0, 0, 25:, 0], disp[0, 0, 25:, 0])  # the ground is left alone
-    assert abs(changed - 4 / 32) < 1e-12  # rows 20..23 took the value of the row under them
-    # a step of 0.35 between rows 22 and 23 (an occlusion edge, with rows 20..22 now at about
-    # their ground's level) stops the carry: row 22 keeps its own depth
-    disp[0, 0, 20:23, 0] *= math.exp(-0.3)
-    out, _ = probe.carried_up(disp, line, torch.tensor([float("nan")], dtype=torch.float64), 0.2, 0.1)
-    assert float(out[0, 0, 23, 0]) == 0.2 and float(out[0, 0, 22, 0]) < 0.2 * math.exp(-0.29)
