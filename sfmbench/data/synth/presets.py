@@ -1,5 +1,5 @@
-"""Generator presets as plain data: sizes, frame counts, noise. See README figures in
-benchmarks/synth_speed.py for what each costs."""
+"""Generator presets as plain data: sizes, frame counts, noise. See
+``benchmarks/harness_speed.py synth`` for what each costs."""
 from __future__ import annotations
 
 from dataclasses import dataclass, replace

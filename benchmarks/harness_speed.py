@@ -1,0 +1,274 @@
+"""What the harness itself costs (not a test): the metrics, the scene generator and the pre-flight check.
+
+    OMP_NUM_THREADS=1 nice -n 10 python benchmarks/harness_speed.py metrics [--frames 700] [--poses 5000] [--dense]
+    OMP_NUM_THREADS=1 python benchmarks/harness_speed.py synth [--presets tiny default] [--formats ...] [--stats]
+    python benchmarks/harness_speed.py preflight DIR        # DIR from `sfmbench data synth --out DIR`
+    python benchmarks/harness_speed.py preflight ROOT --format tum_rgbd [--option KEY=VALUE ...]
+
+``metrics``: depth metrics over 700 frames of 375x1242 and RPE over 5,000 poses, in frames (or
+poses) per second. Ground truth is KITTI-like: sparse (about 4 % of pixels valid, as projected
+LiDAR) or dense (--dense). A pool of 8 random maps is reused so generation is not timed.
+
+``synth``: seconds per preset and format for the built-in scene generator (one process, one
+core): one line per (preset, format) with wall and CPU seconds, frames written, milliseconds per
+frame, size on disk, and the total per preset. Each run writes into a fresh temporary folder
+(deleted afterwards). ``--stats`` also prints, per format, what the issue asks of the scenes,
+measured on the written data: the share of moving-object pixels, camera rotation per frame
+(median / max over each sequence, and the share of frames >= 1 deg), translation per frame, and
+SIFT keypoints per image.
+
+``preflight``: per format, the files checked, the seconds of the pre-flight
+(``sfmbench.data.preflight``: layout, index files, every frame's headers; MoSeg also decodes its
+marked frames) and per file the header read, a full ``PIL.Image.verify()`` (every PNG chunk's
+CRC) and a full decode. Nothing is asserted.
+"""
+from __future__ import annotations
+
+import argparse
+import shutil
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+HEIGHT, WIDTH = 375, 1242
+POOL = 8
+SPARSE_VALID_FRACTION = 0.04
+
+
+# --- metrics ------------------------------------------------------------------------------------
+class Pool(Sequence):
+    def __init__(self, items, n):
+        self.items, self.n = items, n
+
+    def __len__(self):
+        return self.n
+
+    def __getitem__(self, i):
+        return self.items[i % len(self.items)]
+
+
+def depth_bench(n_frames: int, dense: bool) -> None:
+    from sfmbench.metrics import depth as D
+
+    rng = np.random.default_rng(0)
+    gts, preds, half = [], [], []
+    for _ in range(POOL):
+        gt = rng.uniform(1, 90, (HEIGHT, WIDTH)).astype(np.float32)
+        if not dense:
+            gt[rng.random(gt.shape) > SPARSE_VALID_FRACTION] = 0
+        pred = (np.where(gt > 0, gt, 20) * rng.uniform(0.8, 1.2, gt.shape) * 0.3).astype(np.float32)
+        gts.append(gt)
+        preds.append(pred)
+        half.append(np.ascontiguousarray(pred[::2, ::2]))
+    for label, pr, proto in (("kitti protocol, full-res prediction", preds, D.KITTI_PROTOCOL),
+                             ("kitti protocol, half-res prediction (bilinear resize)", half, D.KITTI_PROTOCOL),
+                             ("no protocol (metric), full-res", preds, D.NO_PROTOCOL)):
+        t = time.perf_counter()
+        ev = D.evaluate_depth(Pool(pr, n_frames), Pool(gts, n_frames), proto)
+        dt = time.perf_counter() - t
+        print(f"depth  {label:<55} {n_frames} frames {dt:7.2f} s  {n_frames / dt:8.1f} frames/s  "
+              f"({ev.n_valid_pixels / n_frames:.0f} valid px/frame)")
+
+
+def rpe_bench(n_poses: int) -> None:
+    from scipy.spatial.transform import Rotation
+
+    from sfmbench.metrics import pose as P
+
+    rng = np.random.default_rng(1)
+    steps = Rotation.from_rotvec(np.radians(1.0) * rng.normal(size=(n_poses, 3))).as_matrix()
+    gt = np.zeros((n_poses, 4, 4))
+    gt[0] = np.eye(4)
+    for k in range(1, n_poses):
+        d = np.eye(4)
+        d[:3, :3] = steps[k]
+        d[:3, 3] = 0.02 * rng.normal(size=3)
+        gt[k] = gt[k - 1] @ d
+    est = gt.copy()
+    est[:, :3, 3] += 0.003 * rng.normal(size=(n_poses, 3))
+    stamps = np.arange(n_poses) / 30.0
+    for label, fn in (
+        ("tum association (evaluate_rpe.py rules)", lambda: P.relative_pose_error(stamps, gt, stamps, est)),
+        ("evo association + evo RPE", lambda: P.relative_pose_error(stamps, gt, stamps, est, association=P.Association.EVO)),
+        ("indexed (harness, pre-associated)", lambda: P.relative_pose_error_indexed(gt, est)),
+        ("KITTI devkit segments", lambda: P.kitti_odometry_errors(gt, est)),
+    ):
+        fn() if "evo" in label else None  # warm evo's imports outside the timing
+        t = time.perf_counter()
+        r = fn()
+        dt = time.perf_counter() - t
+        n = getattr(r, "pairs", getattr(r, "n_segments", 0))
+        print(f"pose   {label:<55} {n_poses} poses {dt:7.3f} s  {n_poses / dt:9.0f} poses/s  ({n} pairs/segments)")
+
+
+def metrics(args) -> None:
+    depth_bench(args.frames, args.dense)
+    rpe_bench(args.poses)
+
+
+# --- synth --------------------------------------------------------------------------------------
+#: the frame images of the main camera in a written dataset
+FRAME_GLOBS = {
+    "kitti_raw": "*/*/image_02/data/*.png",
+    "kitti_stereo_2012": "training/colored_0/*.png",
+    "kitti_stereo_2015": "training/image_2/*.png",
+    "kitti_odometry": "sequences/*/image_2/*.png",
+    "tum_rgbd": "*/rgb/*.png",
+    "moseg": "*/*.ppm",
+}
+
+
+def scene_stats(root: Path, fmt: str) -> str:
+    """Measured properties of a written dataset (see the module docstring)."""
+    import cv2
+
+    from sfmbench.data import load_dataset
+    from sfmbench.data.synth import read_gt
+    from sfmbench.geometry.transforms import rotation_angle, se3_inverse
+
+    sift = cv2.SIFT_create()
+    seqs = load_dataset(fmt, root)
+    moving, rot_med, rot_max, turning, trans, kps = [], [], [], [], [], []
+    for seq in seqs:
+        poses = []
+        for k, frame in enumerate(seq.frames):
+            g = read_gt(root, seq.name, frame.name)
+            poses.append(g["world_from_cam"])
+            if "instance_mask" in g:
+                moving.append(float((g["instance_mask"] > 0).mean()))
+            if k % 4 == 0:
+                grey = cv2.cvtColor(frame.image, cv2.COLOR_RGB2GRAY)
+                kps.append(len(sift.detect(grey, None)))
+        rel = [se3_inverse(poses[i + 1]) @ poses[i] for i in range(len(poses) - 1)]
+        if rel:
+            deg = np.rad2deg([rotation_angle(r[:3, :3]) for r in rel])
+            rot_med.append(float(np.median(deg)))
+            rot_max.append(float(deg.max()))
+            turning.append(float((deg >= 1.0).mean()))
+            trans.append(float(np.median([np.linalg.norm(r[:3, 3]) for r in rel])))
+    parts = [f"{len(seqs)} seqs"]
+    if moving:
+        parts.append(f"moving px {100 * np.mean(moving):.1f}% (min frame {100 * np.min(moving):.1f}%)")
+    if rot_med:
+        parts.append(f"rot/frame median {np.mean(rot_med):.2f} deg, max per seq {np.min(rot_max):.2f}..{np.max(rot_max):.2f} deg, "
+                     f">=1 deg {100 * np.mean(turning):.0f}% of frames; trans/frame median {100 * np.mean(trans):.1f} cm")
+    parts.append(f"SIFT/img {np.mean(kps):.0f}")
+    return "; ".join(parts)
+
+
+def synth(args) -> None:
+    from sfmbench.data.synth import write_format
+
+    for preset in args.presets:
+        total = total_cpu = 0.0
+        for fmt in args.formats:
+            tmp = Path(tempfile.mkdtemp(prefix="synth_speed_"))
+            try:
+                start, cpu0 = time.perf_counter(), time.process_time()
+                root = write_format(tmp / fmt, fmt, preset, args.seed)
+                seconds, cpu = time.perf_counter() - start, time.process_time() - cpu0
+                n = len(list(root.glob(FRAME_GLOBS[fmt])))
+                size_mb = sum(p.stat().st_size for p in root.rglob("*") if p.is_file()) / 1e6
+                stats = scene_stats(root, fmt) if args.stats else ""
+            finally:
+                shutil.rmtree(tmp, ignore_errors=True)
+            total += seconds
+            total_cpu += cpu
+            print(f"{preset:8s} {fmt:18s} {seconds:7.2f} s wall {cpu:7.2f} s cpu  {n:4d} frames  "
+                  f"{cpu / max(n, 1) * 1000:6.1f} ms cpu/frame  {size_mb:7.1f} MB")
+            if stats:
+                print(f"{'':27s} {stats}")
+        print(f"{preset:8s} {'TOTAL':18s} {total:7.2f} s wall {total_cpu:7.2f} s cpu")
+
+
+# --- preflight ----------------------------------------------------------------------------------
+def _image_files(fmt: str, root: Path, options: dict) -> list[Path]:
+    from sfmbench.data import load_dataset
+    from sfmbench.types import LazyFrames
+
+    out = []
+    for seq in load_dataset(fmt, root, **options):
+        for frames in (seq.frames, seq.right_frames):
+            if isinstance(frames, LazyFrames) and frames.files:
+                out += [Path(p) for roles in frames.files for p in roles.values()]
+    return sorted({p for p in out if p.suffix.lower() in (".png", ".jpg", ".jpeg", ".ppm", ".pgm")})
+
+
+def _per_file(fn, files: list[Path]) -> float:
+    t0 = time.perf_counter()
+    for p in files:
+        fn(p)
+    return (time.perf_counter() - t0) / max(len(files), 1)
+
+
+def _verify(p: Path) -> None:
+    from PIL import Image
+
+    with Image.open(p) as img:
+        img.verify()
+
+
+def _decode(p: Path) -> None:
+    from PIL import Image
+
+    with Image.open(p) as img:
+        img.load()
+
+
+def preflight_report(fmt: str, root: Path, options: dict) -> None:
+    from sfmbench.data import preflight
+    from sfmbench.io.headers import read_image_header
+
+    t0 = time.perf_counter()
+    problems = preflight(fmt, root, **options)
+    total = time.perf_counter() - t0
+    files = _image_files(fmt, root, options)
+    sample = files[:: max(1, len(files) // 200)]
+    print(f"{fmt:<18} {len(files):6d} image files  pre-flight {total:7.3f} s ({len(problems)} problems)  per file: "
+          f"header {1e3 * _per_file(read_image_header, files):.3f} ms, verify() {1e3 * _per_file(_verify, sample):.3f} ms, "
+          f"decode {1e3 * _per_file(_decode, sample):.3f} ms")
+
+
+def preflight_speed(args) -> None:
+    from sfmbench.data import FORMATS
+
+    options = dict(item.split("=", 1) for item in args.option)
+    if args.format:
+        preflight_report(args.format, args.root, options)
+        return
+    for fmt in FORMATS:
+        if (args.root / fmt).is_dir():
+            preflight_report(fmt, args.root / fmt, {})
+
+
+def main(argv: list[str] | None = None) -> int:
+    from sfmbench.data.synth import FORMAT_NAMES, PRESETS
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="what", required=True)
+    p = sub.add_parser("metrics", help="depth metrics and RPE throughput")
+    p.add_argument("--frames", type=int, default=700)
+    p.add_argument("--poses", type=int, default=5000)
+    p.add_argument("--dense", action="store_true", help="dense ground truth instead of LiDAR-like sparse")
+    p.set_defaults(fn=metrics)
+    p = sub.add_parser("synth", help="seconds per preset and format of the scene generator")
+    p.add_argument("--presets", nargs="+", default=list(PRESETS))
+    p.add_argument("--formats", nargs="+", default=list(FORMAT_NAMES))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--stats", action="store_true", help="also measure the written scenes")
+    p.set_defaults(fn=synth)
+    p = sub.add_parser("preflight", help="the pre-flight check beside PIL verify() and a decode")
+    p.add_argument("root", type=Path)
+    p.add_argument("--format", default=None, help="one format at ROOT (default: ROOT/<format> for each)")
+    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE")
+    p.set_defaults(fn=preflight_speed)
+    args = ap.parse_args(argv)
+    args.fn(args)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
