@@ -70,26 +70,11 @@ import numpy as np
 MIN_DEPTH_M, MAX_DEPTH_M = 1e-3, 80.0
 TARGET_RATIO = 0.70
 
-#: name -> (registry model, config, what it uses beyond the images)
+#: no street motion prior: what "fully self-supervised" means for a sequence run
 _NO_PRIOR = {"translation_prior_m": [0.0, 0.0, 0.0]}
-_PRIOR = "motion prior: t = (0,0,-0.6 m) + 0.05 x net"
-#: stereo warm start: the structure net starts from sfmnet_stereo (trained first, same steps),
-#: and is frozen for the first WARM_FROZEN_STEPS steps while the pose network catches up
-WARM_FROZEN_STEPS = 200
-_WARM = {"warm_start": "stereo", "overrides": {**_NO_PRIOR, "structure_frozen_steps": WARM_FROZEN_STEPS}}
 #: stereo pairs in the loss beside the temporal pair (monodepth2's "MS"): no motion prior
 _STEREO_LOSS = {**_NO_PRIOR, "weights": {"photometric_stereo": 1.0}}
-#: the true camera motion in the loss (a diagnostic), and with frame t+1 as the only source and no
-#: auto-masking (nothing but the masks can then explain a moving object)
-_GTCAM = {**_NO_PRIOR, "camera_motion_gt": True}
-_GTCAM_PLAIN = {**_GTCAM, "min_reprojection": False, "auto_mask": False}
-_PLAIN = "frame t+1 as the only source, no auto-masking"
 _STEREO_LOSS_USES = "stereo pairs in the loss (known baseline)"
-#: seq_masks' object translations as per-pixel fields, regularised (sparsity, smoothness)
-_DENSE_OVERRIDES = {"object_motion_head": "dense_translation",
-                    "weights": {"object_motion_sparsity": 1e-2, "object_motion_smooth": 1e-3}}
-_DENSE = "object translations per pixel, sparse and smooth"
-_CAMFRAME = "object motions relative to the camera"
 
 
 def _ablation(variant: str, what: str, **overrides) -> tuple[str, dict, str]:
@@ -98,266 +83,33 @@ def _ablation(variant: str, what: str, **overrides) -> tuple[str, dict, str]:
     return f"sfmnet_{variant}", {"overrides": {**_NO_PRIOR, **overrides}}, f"none; {what}"
 
 
-def _gtcam(variant: str, what: str | None, base: dict, **overrides) -> tuple[str, dict, str]:
-    """A run of ``variant`` with the true camera motion in the loss (``base``: :data:`_GTCAM` or
-    :data:`_GTCAM_PLAIN`) and further ``overrides``; ``what`` names them in the row."""
-    uses = "ground-truth camera motion in the loss" + (f"; {what}" if what else "")
-    return f"sfmnet_{variant}", {"overrides": {**base, **overrides}}, uses
+def _stereo(what: str, **overrides) -> tuple[str, dict, str]:
+    """A run of ``sfmnet_stereo`` with ``overrides``; its row says "stereo baseline (known); <what>"."""
+    return "sfmnet_stereo", {"overrides": overrides}, f"stereo baseline (known); {what}"
 
 
-#: the true moving objects in the loss with the ground-contact prior on them, its horizon held at the
-#: predicted camera motion's focus of expansion (the ceiling of a segmentation; a diagnostic)
-_GT_CONTACT_FOE = {**_NO_PRIOR, "object_masks_gt": True, "contact_regions": "object_masks",
-                   "contact_horizon": "camera_motion", "weights": {"contact_prior": 0.1}}
-_GT_CONTACT_FOE_USES = ("ground-truth moving-object masks in the loss; ground-contact prior 0.1 on them, its horizon at "
-                        "the predicted camera motion's")
+#: name -> (registry model, config, what it uses beyond the images): the README's five rows, then
+#: each of the CPU preset's choices switched back one at a time (docs/sfmnet_learning.md's first table)
 RUNS: dict[str, tuple[str, dict, str]] = {
     "stereo": ("sfmnet_stereo", {}, "stereo baseline (known)"),
-    "seq_nomasks": ("sfmnet_seq_nomasks", {"overrides": _NO_PRIOR}, "none (fully self-supervised)"),
-    "seq_masks": ("sfmnet_seq_masks", {"overrides": _NO_PRIOR}, "none (fully self-supervised)"),
-    "seq_nomasks_stereo_init": ("sfmnet_seq_nomasks", _WARM, "structure net warm-started by the stereo variant"),
-    "seq_masks_stereo_init": ("sfmnet_seq_masks", _WARM, "structure net warm-started by the stereo variant"),
-    "seq_nomasks_stereo_loss": ("sfmnet_seq_nomasks", {"overrides": _STEREO_LOSS}, _STEREO_LOSS_USES),
     "seq_masks_stereo_loss": ("sfmnet_seq_masks", {"overrides": _STEREO_LOSS}, _STEREO_LOSS_USES),
-    "seq_nomasks_prior": ("sfmnet_seq_nomasks", {}, _PRIOR),
-    "seq_masks_prior": ("sfmnet_seq_masks", {}, _PRIOR),
-    "seq_nomasks_unet_fc": _ablation("seq_nomasks", "pose from FC over the motion U-Net (the paper's head)",
-                                     pose_net="unet_fc"),
-    "seq_nomasks_depthsup": ("sfmnet_seq_nomasks", {"mode": "depth", "overrides": _NO_PRIOR}, "depth supervision"),
-    "seq_nomasks_no_normdisp": _ablation("seq_nomasks", "disparity not normalised", normalize_disparity=False),
-    "seq_masks_no_normdisp": _ablation("seq_masks", "disparity not normalised", normalize_disparity=False),
-    "seq_masks_one_source": _ablation("seq_masks", "frame t+1 as the only source", min_reprojection=False),
-    "seq_nomasks_one_source": _ablation("seq_nomasks", "frame t+1 as the only source", min_reprojection=False),
-    "seq_nomasks_corr_coords": _ablation("seq_nomasks", "pose encoder with camera coordinates", corr_coords=True),
-    "seq_masks_corr_coords": _ablation("seq_masks", "pose encoder with camera coordinates", corr_coords=True),
-    # what each of the preset's photometric and depth-head choices buys, one switched back at a time
-    "stereo_no_ssim": ("sfmnet_stereo", {"overrides": {"ssim": False}},
-                       "stereo baseline (known); plain L1 photometric error"),
+    "seq_nomasks_stereo_loss": ("sfmnet_seq_nomasks", {"overrides": _STEREO_LOSS}, _STEREO_LOSS_USES),
+    "seq_masks": ("sfmnet_seq_masks", {"overrides": _NO_PRIOR}, "none (fully self-supervised)"),
+    "seq_nomasks": ("sfmnet_seq_nomasks", {"overrides": _NO_PRIOR}, "none (fully self-supervised)"),
+    "stereo_relu_head": _stereo("the paper's ReLU depth head", depth_head="paper_relu"),
+    "seq_nomasks_relu_head": _ablation("seq_nomasks", "the paper's ReLU depth head", depth_head="paper_relu"),
+    "stereo_no_ssim": _stereo("plain L1 photometric error", ssim=False),
     "seq_nomasks_no_ssim": _ablation("seq_nomasks", "plain L1 photometric error", ssim=False),
     "seq_masks_no_ssim": _ablation("seq_masks", "plain L1 photometric error", ssim=False),
-    "stereo_no_smooth": ("sfmnet_stereo", {"overrides": {"weights": {"smooth_disp_edge": 0.0}}},
-                         "stereo baseline (known); no disparity smoothness"),
+    "stereo_no_smooth": _stereo("no disparity smoothness", weights={"smooth_disp_edge": 0.0}),
     "seq_nomasks_no_smooth": _ablation("seq_nomasks", "no disparity smoothness", weights={"smooth_disp_edge": 0.0}),
-    "stereo_relu_head": ("sfmnet_stereo", {"overrides": {"depth_head": "paper_relu"}},
-                         "stereo baseline (known); the paper's ReLU depth head"),
-    "seq_nomasks_relu_head": _ablation("seq_nomasks", "the paper's ReLU depth head", depth_head="paper_relu"),
-    "seq_nomasks_smooth_x3": _ablation("seq_nomasks", "disparity smoothness 3e-3", weights={"smooth_disp_edge": 3e-3}),
-    "seq_nomasks_smooth_x10": _ablation("seq_nomasks", "disparity smoothness 1e-2", weights={"smooth_disp_edge": 1e-2}),
-    "seq_nomasks_norm_logmean": _ablation("seq_nomasks", "each depth map's mean log depth fixed (not its mean disparity)",
-                                          normalize_statistic="mean_log_depth"),
-    "seq_nomasks_norm_median": _ablation("seq_nomasks", "each depth map's median log depth fixed (not its mean disparity)",
-                                         normalize_statistic="median_log_depth"),
-    "seq_nomasks_gtdrop": ("sfmnet_seq_nomasks", {"overrides": {**_NO_PRIOR, "moving_pixels_gt_dropped": True}},
-                           "true moving pixels out of the photometric term (diagnostic)"),
-    "seq_nomasks_lr_x2": _ablation("seq_nomasks", "learning rate 2e-3", lr=2e-3),
-    "seq_nomasks_lr_x05": _ablation("seq_nomasks", "learning rate 5e-4", lr=5e-4),
-    "seq_nomasks_smooth_x03": _ablation("seq_nomasks", "disparity smoothness 3e-4", weights={"smooth_disp_edge": 3e-4}),
-    "seq_masks_mask_logit0": _ablation("seq_masks", "masks start at 0.5", mask_init_logit=0.0),
-    "seq_nomasks_small_pose": _ablation("seq_nomasks", "pose convs of half the width",
-                                        corr_pose_widths=[32, 64, 128, 128]),
-    "seq_nomasks_no_automask": _ablation("seq_nomasks", "auto-masking off", auto_mask=False),
-    "seq_masks_no_automask": _ablation("seq_masks", "auto-masking off", auto_mask=False),
-    "seq_nomasks_automask_450": _ablation("seq_nomasks", "auto-masking from step 450", auto_mask_from_step=450),
-    "seq_masks_automask_450": _ablation("seq_masks", "auto-masking from step 450", auto_mask_from_step=450),
-    "seq_nomasks_smooth2": _ablation("seq_nomasks", "second-order disparity smoothness 1e-3",
-                                     weights={"smooth_disp_edge": 0.0, "smooth_disp2_edge": 1e-3}),
-    "seq_nomasks_smooth2_x10": _ablation("seq_nomasks", "second-order disparity smoothness 1e-2",
-                                         weights={"smooth_disp_edge": 0.0, "smooth_disp2_edge": 1e-2}),
-    "seq_nomasks_upscale2": _ablation("seq_nomasks", "finest photometric term at 2 x the input resolution",
-                                      photometric_upscale=2),
-    "seq_masks_upscale2": _ablation("seq_masks", "finest photometric term at 2 x the input resolution",
-                                    photometric_upscale=2),
-    "seq_nomasks_scales2": _ablation("seq_nomasks", "photometric terms at 2 scales", num_scales=2),
     "seq_nomasks_scales1": _ablation("seq_nomasks", "photometric term at the input scale only", num_scales=1),
-    "seq_nomasks_automask_margin": _ablation("seq_nomasks", "auto-masking with a 10 % margin", auto_mask_margin=0.1),
-    "seq_nomasks_batch8_margin": _ablation("seq_nomasks", "batch 8; auto-masking with a 10 % margin", batch_size=8,
-                                           auto_mask_margin=0.1),
-    "seq_nomasks_batch8": _ablation("seq_nomasks", "batch 8", batch_size=8),
-    "seq_nomasks_wide": _ablation("seq_nomasks", "structure net widths 16..256", structure_widths=(16, 32, 64, 128, 256)),
-    "seq_nomasks_structure_coords": _ablation("seq_nomasks", "image row as a fourth input of the structure net",
-                                              structure_coords=True),
-    "seq_nomasks_egosup": ("sfmnet_seq_nomasks", {"mode": "egomotion", "overrides": _NO_PRIOR},
-                           "camera-motion supervision"),
-    # diagnostics: the depth (and masks) trained against the true camera motion; the pose net
-    # gets no signal, so these rows' camera-motion errors are those of an untrained network
-    "seq_nomasks_gtcam": _gtcam("seq_nomasks", None, _GTCAM),
-    "seq_masks_gtcam": _gtcam("seq_masks", None, _GTCAM),
-    # ... with frame t+1 as the only source (its object motions then explain every pixel), and
-    # also without auto-masking
-    "seq_masks_gtcam_one_source": _gtcam("seq_masks", "frame t+1 as the only source", _GTCAM, min_reprojection=False),
-    "seq_masks_gtcam_plain": _gtcam("seq_masks", _PLAIN, _GTCAM_PLAIN),
-    # ... and the masks without the growing logit factor and the mask smoothness, or with 10 x
-    # the object translations' output scale and masks starting at 0.5
-    "seq_masks_gtcam_plain_free": _gtcam("seq_masks", f"{_PLAIN}; masks without logit growth or smoothness",
-                                         _GTCAM_PLAIN, mask_logit_growth=0.0, weights={"smooth_mask": 0.0}),
-    "seq_masks_gtcam_plain_obj10": _gtcam("seq_masks", f"{_PLAIN}; object translations at 10 x output scale, masks "
-                                          "from 0.5", _GTCAM_PLAIN, object_translation_scale=0.5, mask_init_logit=0.0),
-    # object motions pooled from per-pixel estimates with each mask as weights
-    "seq_masks_objpool": _ablation("seq_masks", "object motions mask-pooled from per-pixel estimates",
-                                   object_motion_head="mask_pooled"),
-    "seq_masks_gtcam_plain_objpool": _gtcam("seq_masks", f"{_PLAIN}; object motions mask-pooled from per-pixel "
-                                            "estimates", _GTCAM_PLAIN, object_motion_head="mask_pooled"),
-    # object translations per pixel (Li et al. 2020's residual translation field, gated by the
-    # masks) with that paper's regularisers of the object displacement field
-    "seq_masks_dense": _ablation("seq_masks", _DENSE, **_DENSE_OVERRIDES),
-    "seq_masks_dense_masks_on": _ablation("seq_masks", f"{_DENSE}; masks start at 0.73", mask_init_logit=1.0,
-                                          **_DENSE_OVERRIDES),
-    "seq_masks_dense_masks_on_sparse10": _ablation(
-        "seq_masks", f"{_DENSE} (x 10); masks start at 0.73", mask_init_logit=1.0,
-        **{**_DENSE_OVERRIDES, "weights": {"object_motion_sparsity": 0.1, "object_motion_smooth": 1e-2}}),
-    "seq_masks_gtcam_plain_dense": _gtcam("seq_masks", f"{_PLAIN}; {_DENSE}", _GTCAM_PLAIN, **_DENSE_OVERRIDES),
-    # the true moving-object masks in the loss (a diagnostic: can the object motions and the depth
-    # use a segmentation at all?): the mask-pooled head (each object's motion pooled under its
-    # mask), that head relative to the camera, and the preset's global head
-    "seq_masks_gtmasks_objpool": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True,
-                                                                    "object_motion_head": "mask_pooled"}},
-                                  "ground-truth moving-object masks in the loss; object motions mask-pooled"),
-    "seq_masks_gtmasks_camframe_objpool": (
-        "sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True, "object_motion_head": "mask_pooled",
-                                           "object_motion_frame": "camera"}},
-        "ground-truth moving-object masks in the loss; object motions mask-pooled and relative to the camera"),
-    "seq_masks_gtmasks_global": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True}},
-                                 "ground-truth moving-object masks in the loss"),
-    # object motions relative to the camera (zero output: the object rides along with the
-    # camera), the masks starting low because at zero output they now hold pixels still
-    "seq_masks_camframe": _ablation("seq_masks", f"{_CAMFRAME}; masks start at 0.047", object_motion_frame="camera",
-                                    mask_init_logit=-3.0),
-    "seq_masks_camframe_m2": _ablation("seq_masks", f"{_CAMFRAME}; masks start at 0.12", object_motion_frame="camera",
-                                       mask_init_logit=-2.0),
-    # ... with the object translations held near zero (riding along) unless masked pixels pay
-    "seq_masks_camframe_l1": _ablation("seq_masks", f"{_CAMFRAME}; masks start at 0.12; object translation L1 1e-2",
-                                       object_motion_frame="camera", mask_init_logit=-2.0,
-                                       weights={"object_translation_l1": 1e-2}),
-    "seq_masks_camframe_pooled_l1": _ablation(
-        "seq_masks", f"{_CAMFRAME}, mask-pooled from per-pixel estimates; masks start at 0.12; object translation L1 "
-        "1e-2", object_motion_frame="camera", object_motion_head="mask_pooled", mask_init_logit=-2.0,
-        weights={"object_translation_l1": 1e-2}),
-    # ... with per-pixel object translations (each pixel's residual gets its own gradient)
-    "seq_masks_camframe_dense_l1": _ablation(
-        "seq_masks", f"{_CAMFRAME}, translations per pixel; masks start at 0.12; object translation L1 1e-2",
-        object_motion_frame="camera", object_motion_head="dense_translation", mask_init_logit=-2.0,
-        weights={"object_translation_l1": 1e-2}),
-    "seq_masks_camframe_dense_l1_m1": _ablation(
-        "seq_masks", f"{_CAMFRAME}, translations per pixel; object translation L1 1e-2",
-        object_motion_frame="camera", object_motion_head="dense_translation", weights={"object_translation_l1": 1e-2}),
-    "seq_masks_camframe_l1x10": _ablation("seq_masks", f"{_CAMFRAME}; masks start at 0.12; object translation L1 0.1",
-                                          object_motion_frame="camera", mask_init_logit=-2.0,
-                                          weights={"object_translation_l1": 0.1}),
-    # a trimmed photometric term: each image's highest-error pixels drop out of the photometric
-    # term (meant for the moving vehicles', whose depth the loss pushes too far)
-    "seq_nomasks_trim10": _ablation("seq_nomasks", "photometric term trimmed by 10 %", photometric_trim=0.1),
-    "seq_nomasks_trim20": _ablation("seq_nomasks", "photometric term trimmed by 20 %", photometric_trim=0.2),
-    # monodepth2's multi-scale rule: every scale's depth upsampled to the input images
-    "seq_nomasks_fullres": _ablation("seq_nomasks", "every scale's photometric term at the input resolution",
-                                     multi_scale_full_res=True),
-    # the true masks with the stereo term, which makes a moving object's depth observable: can
-    # seq_masks then beat seq_nomasks_stereo_loss on the moving pixels, given the segmentation?
-    "seq_masks_stereo_loss_gtmasks": ("sfmnet_seq_masks", {"overrides": {**_STEREO_LOSS, "object_masks_gt": True}},
-                                      f"{_STEREO_LOSS_USES}; ground-truth moving-object masks in the loss"),
-    # the photometric gradient of depth boosted where the warp's parallax is small (far, near the
-    # focus of expansion), up to 4 x
-    "seq_nomasks_parallax4": _ablation("seq_nomasks", "depth gradient boosted up to 4 x where parallax is small",
-                                       parallax_grad_boost=4.0),
-    # a constant learning rate (the preset decays it x 0.1 for the last 30 %, chosen on stereo)
+    "seq_nomasks_scales2": _ablation("seq_nomasks", "photometric terms at 2 scales", num_scales=2),
+    "seq_nomasks_one_source": _ablation("seq_nomasks", "frame t+1 as the only source", min_reprojection=False),
+    "seq_nomasks_no_automask": _ablation("seq_nomasks", "auto-masking off", auto_mask=False),
+    "seq_nomasks_no_normdisp": _ablation("seq_nomasks", "disparity not normalised", normalize_disparity=False),
+    "stereo_no_flip": _stereo("plain prediction (no flip average at test time)", test_flip_average=False),
     "seq_nomasks_no_lr_decay": _ablation("seq_nomasks", "constant learning rate", lr_decay_at=0.0),
-    "seq_masks_no_lr_decay": _ablation("seq_masks", "constant learning rate", lr_decay_at=0.0),
-    "seq_nomasks_stride2": _ablation("seq_nomasks", "pairs of frames 2 apart", frame_stride=2),
-    "seq_masks_stride2": _ablation("seq_masks", "pairs of frames 2 apart", frame_stride=2),
-    "seq_nomasks_ground": _ablation("seq_nomasks", "flat-ground bound 1", weights={"ground_bound": 1.0}),
-    "seq_nomasks_ground10": _ablation("seq_nomasks", "flat-ground bound 10", weights={"ground_bound": 10.0}),
-    # the upright-faces prior (sfmbench/models/sfmnet/upright.py): lifted pixels take the depth of
-    # the lifted pixel under them (vertical faces), at three weights (0.03: about the photometric
-    # term's gradient on those pixels)
-    "seq_nomasks_upright": _ablation("seq_nomasks", "upright-faces prior 0.03", weights={"upright_faces": 0.03}),
-    "seq_nomasks_upright003": _ablation("seq_nomasks", "upright-faces prior 0.003", weights={"upright_faces": 0.003}),
-    "seq_nomasks_upright03": _ablation("seq_nomasks", "upright-faces prior 0.3", weights={"upright_faces": 0.3}),
-    # the straight-ground prior (sfmbench/models/sfmnet/ground.py): the road's row quantiles pulled to
-    # the line held at the camera motion's horizon, against the compressed depth range
-    "seq_nomasks_straight": _ablation("seq_nomasks", "straight-ground prior 0.1", weights={"ground_straight": 0.1}),
-    "seq_nomasks_straight001": _ablation("seq_nomasks", "straight-ground prior 0.01",
-                                         weights={"ground_straight": 0.01}),
-    # smoothness that stops more at image edges (a vehicle's outline against the far scene behind it)
-    "seq_nomasks_edge3": _ablation("seq_nomasks", "edge-aware smoothness weighted by exp(-3 |dI|)", smooth_edge_gamma=3.0),
-    "seq_nomasks_edge10": _ablation("seq_nomasks", "edge-aware smoothness weighted by exp(-10 |dI|)",
-                                    smooth_edge_gamma=10.0),
-    # the same priors with the motion masks: a mask with its own motion lets the depth meet the prior at
-    # no photometric cost on a vehicle that rides along, where the camera motion alone cannot
-    "seq_masks_upright": _ablation("seq_masks", "upright-faces prior 0.03", weights={"upright_faces": 0.03}),
-    "seq_masks_ground": _ablation("seq_masks", "flat-ground bound 1", weights={"ground_bound": 1.0}),
-    # the paper's forward-backward depth consistency |d_t + W_t - d_t+1(x + U, y + V)| (metres): a vehicle
-    # that rides along keeps its depth from frame to frame, which the camera motion alone cannot explain
-    # (it brings a static point one camera step nearer), and an object motion under a mask can
-    "seq_nomasks_fb": _ablation("seq_nomasks", "forward-backward depth consistency 0.1", weights={"fb_consistency": 0.1}),
-    "seq_masks_fb": _ablation("seq_masks", "forward-backward depth consistency 0.1", weights={"fb_consistency": 0.1}),
-    "seq_nomasks_fb001": _ablation("seq_nomasks", "forward-backward depth consistency 0.01",
-                                   weights={"fb_consistency": 0.01}),
-    "seq_masks_fb001": _ablation("seq_masks", "forward-backward depth consistency 0.01", weights={"fb_consistency": 0.01}),
-    "seq_nomasks_reflect": _ablation("seq_nomasks", "structure net padded by reflection", structure_padding="reflect"),
-    "seq_nomasks_batch8_no_lr_decay": _ablation("seq_nomasks", "batch 8; constant learning rate", batch_size=8,
-                                                lr_decay_at=0.0),
-    # the ground-contact prior (sfmbench/models/sfmnet/contact.py): on the components of the pixels
-    # that auto-masking drops, and (a diagnostic) on the true moving objects
-    "seq_nomasks_contact": _ablation("seq_nomasks", "ground-contact prior 0.1 on the unexplained pixels",
-                                     weights={"contact_prior": 0.1}),
-    "seq_masks_gtmasks_contact": ("sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True,
-                                                                    "contact_regions": "object_masks",
-                                                                    "weights": {"contact_prior": 0.1}}},
-                                  "ground-truth moving-object masks in the loss; ground-contact prior 0.1 on them"),
-    "seq_nomasks_contact_one_sided": _ablation("seq_nomasks", "one-sided ground-contact prior 0.1 on the unexplained "
-                                               "pixels", weights={"contact_prior": 0.1}, contact_one_sided=True),
-    "seq_nomasks_contact_columns": _ablation("seq_nomasks", "one-sided ground-contact prior 0.1 per column of the "
-                                             "unexplained regions", weights={"contact_prior": 0.1},
-                                             contact_one_sided=True, contact_per_column=True),
-    "seq_nomasks_contact_near": _ablation("seq_nomasks", "one-sided ground-contact prior 0.1 on the unexplained "
-                                          "regions whose contact lies in the ground line's rows",
-                                          weights={"contact_prior": 0.1}, contact_one_sided=True,
-                                          contact_fitted_rows_only=True),
-    "seq_masks_gtmasks_contact_near": (
-        "sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True, "contact_regions": "object_masks",
-                                           "contact_fitted_rows_only": True, "weights": {"contact_prior": 0.1}}},
-        "ground-truth moving-object masks in the loss; ground-contact prior 0.1 on those with a contact in the "
-        "ground line's rows"),
-    "seq_masks_gtmasks_contact_one_sided": (
-        "sfmnet_seq_masks", {"overrides": {**_NO_PRIOR, "object_masks_gt": True, "contact_regions": "object_masks",
-                                           "contact_one_sided": True, "weights": {"contact_prior": 0.1}}},
-        "ground-truth moving-object masks in the loss; one-sided ground-contact prior 0.1 on them"),
-    # the same priors with the ground line held at the horizon of the predicted camera motion
-    # (SfMNetConfig.contact_horizon), which the depth network cannot bend
-    "seq_nomasks_contact_foe": _ablation("seq_nomasks", "ground-contact prior 0.1 on the unexplained pixels, its "
-                                         "horizon at the predicted camera motion's", weights={"contact_prior": 0.1},
-                                         contact_horizon="camera_motion"),
-    "seq_nomasks_contact_foe_far": _ablation("seq_nomasks", "ground-contact prior 0.1 on the unexplained pixels that a "
-                                             "farther static point explains, its horizon at the predicted camera "
-                                             "motion's", weights={"contact_prior": 0.1}, contact_horizon="camera_motion",
-                                             contact_regions="unexplained_far"),
-    "seq_masks_gtmasks_contact_foe": ("sfmnet_seq_masks", {"overrides": _GT_CONTACT_FOE}, _GT_CONTACT_FOE_USES),
-    "seq_masks_gtmasks_contact_foe_no_lr_decay": ("sfmnet_seq_masks", {"overrides": {**_GT_CONTACT_FOE, "lr_decay_at": 0.0}},
-                                                  f"{_GT_CONTACT_FOE_USES}; a constant learning rate"),
-    # the pixels whose best static explanation lies under the ground (losses.under_ground_static_pixels)
-    # dropped from the photometric term, and also as the contact prior's regions
-    "seq_nomasks_drop_under": _ablation("seq_nomasks", "auto-masking also drops pixels a static point under the ground "
-                                        "explains", auto_mask_under_ground=True),
-    "seq_nomasks_drop_under_contact": _ablation("seq_nomasks", "auto-masking also drops pixels a static point under the "
-                                                "ground explains; ground-contact prior 0.1 on them, its horizon at the "
-                                                "predicted camera motion's", auto_mask_under_ground=True,
-                                                weights={"contact_prior": 0.1}, contact_horizon="camera_motion",
-                                                contact_regions="under_ground"),
-    # the motions compete per pixel instead of blending (SfMNetConfig.mask_competition), from the
-    # step auto-masking starts at, the masks trained on the claims
-    # (margin 0.05, before the object hypotheses detached the depth: at step 400 of seed 0 the objects
-    # claimed 59 % of the pixels, at random: precision 0.14
-    # on the moving objects, which are 13 % of the pixels; benchmarks/sfmnet_claims_probe.py; margin 0.4,
-    # stopped at step 853: 37-38 % at steps 400 and 600, precision 0.10-0.11)
-    "seq_masks_compete": _ablation("seq_masks", "motions compete per pixel (margin 0.2), masks trained on the claims",
-                                   mask_competition=True, mask_competition_from_step=150, mask_competition_margin=0.2,
-                                   weights={"mask_assignment": 0.1}),
-    # and only where no rescaled depth (x 0.5 .. 2) explains the pixel as well, comparing 7 x 7 windows
-    "seq_masks_compete_strict": _ablation("seq_masks", "motions compete per pixel (margin 0.2, 7 x 7 windows) with "
-                                          "the camera motion at depths x 0.5 / 0.71 / 1.41 / 2 too, masks trained on "
-                                          "the claims", mask_competition=True, mask_competition_from_step=150,
-                                          mask_competition_margin=0.2,
-                                          mask_competition_depth_scales=(0.5, 0.71, 1.41, 2.0),
-                                          mask_competition_window=7, weights={"mask_assignment": 0.1}),
 }
 
 
@@ -409,32 +161,6 @@ def _moving_truth(root: Path, seq_name: str, frame_names: list[str]) -> tuple[li
         movings.append(None if inst is None else inst > 0)
         flows.append(flow)
     return movings, flows
-
-
-def with_moving_instances(sequences: list, root: Path, with_flow: bool = False) -> list:
-    """The sequences with each frame's ``instance_mask`` set to its moving instances from
-    sfmbench_gt (for the ``object_masks_gt`` diagnostic; frames load lazily as before; a frame
-    without a file keeps none), and with ``with_flow`` its ``flow`` (H, W, 2) to the next frame
-    from there too (where the file has one)."""
-    from dataclasses import replace
-
-    from sfmbench.runner.data import map_frames
-    from sfmbench.runner.scoring import SYNTH_GT_FOLDER
-
-    def wrap(seq):
-        def attach(frame):
-            inst, _ = _moving_instances(root, seq.name, frame.name)
-            if inst is None:
-                return frame
-            frame = frame.with_(instance_mask=inst)
-            if with_flow:
-                with np.load(root / SYNTH_GT_FOLDER / seq.name / f"{frame.name}.npz") as z:
-                    frame = frame.with_(flow=z["flow"]) if "flow" in z else frame
-            return frame
-
-        return replace(seq, frames=map_frames(seq.frames, attach))
-
-    return [wrap(seq) for seq in sequences]
 
 
 def _valid(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
@@ -679,12 +405,12 @@ def main(argv: list[str] | None = None) -> int:
                          "default's test frames with 4 x the training drives)")
     ap.add_argument("--profile", default="default", choices=("smoke", "default", "paper"))
     ap.add_argument("--steps", type=int, default=None, help="override the profile's steps")
-    ap.add_argument("--runs", default="stereo,seq_nomasks,seq_masks,seq_nomasks_stereo_loss,seq_masks_stereo_loss,"
-                    "seq_nomasks_stereo_init,seq_masks_stereo_init", help=f"comma list of: {', '.join(RUNS)}")
+    ap.add_argument("--runs", default="stereo,seq_masks_stereo_loss,seq_nomasks_stereo_loss,seq_masks,seq_nomasks",
+                    help=f"comma list of: {', '.join(RUNS)}")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--seeds", default=None,
                     help="comma list of training seeds (overrides --seed): every run once per seed, then the "
-                         "mean and range per run, the target judged on the mean (one seed is noisy by ~0.02)")
+                         "mean and range per run, the target judged on the mean")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--json", default=None, help="write the table as JSON here")
     args = ap.parse_args(argv)
@@ -750,11 +476,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg = dict(config, profile=args.profile, seed=seed)
             if args.steps is not None:
                 cfg["steps"] = args.steps
-                if "warm_start" in cfg:
-                    cfg["warm_start_steps"] = args.steps
             train_set = train_stereo if name.startswith("stereo") else train_seq
-            if any(config.get("overrides", {}).get(k) for k in ("object_masks_gt", "moving_pixels_gt_dropped")):
-                train_set = with_moving_instances(train_set, root)
             run_method(f"sfmnet_{name}", model_name, cfg, uses, train_set, seed)
 
     layout = next(r["si_log"] for r in rows if r["method"] == "layout_prior")

@@ -103,14 +103,14 @@ def test_static_log_slope_measures_a_compressed_depth_range(bench):
 
 def test_runs_that_say_they_use_nothing_carry_no_motion_prior(bench):
     """A row labelled "none" (fully self-supervised) must not train with the street motion prior,
-    stereo pairs, a warm start or a supervised mode."""
+    stereo pairs or a supervised mode."""
     from sfmbench.registry import create_model
 
     named = [name for name, (_, _, uses) in bench.RUNS.items() if uses.startswith("none")]
-    assert {"seq_nomasks", "seq_masks", "seq_nomasks_automask_450", "seq_masks_corr_coords"} <= set(named)
+    assert {"seq_nomasks", "seq_masks", "seq_nomasks_no_automask", "seq_masks_no_ssim"} <= set(named)
     for name in named:
         model_name, config, _ = bench.RUNS[name]
-        assert set(config) == {"overrides"}, name  # no mode, no warm start
+        assert set(config) == {"overrides"}, name  # no mode
         model = create_model(model_name, **config)
         cfg = model.net_config
         assert tuple(cfg.translation_prior_m) == (0.0, 0.0, 0.0), name
@@ -118,6 +118,22 @@ def test_runs_that_say_they_use_nothing_carry_no_motion_prior(bench):
     ablation = bench._ablation("seq_masks", "auto-masking off", auto_mask=False)
     assert ablation == ("sfmnet_seq_masks", {"overrides": {"translation_prior_m": [0.0, 0.0, 0.0], "auto_mask": False}},
                         "none; auto-masking off")
+
+
+def test_every_run_builds_its_configuration_with_the_override_applied(bench):
+    """Each run of RUNS names a registry model and fields the configuration has (a field removed
+    from SfMNetConfig fails here, not after a training run), and each override takes effect."""
+    from sfmbench.registry import create_model
+
+    for name, (model_name, config, uses) in bench.RUNS.items():
+        cfg = create_model(model_name, **config).net_config
+        assert uses, name
+        for key, value in config.get("overrides", {}).items():
+            got = getattr(cfg, key)
+            if key == "weights":
+                assert all(getattr(got, term) == w for term, w in value.items()), name
+            else:
+                assert (list(got) if isinstance(got, tuple) else got) == value, (name, key)
 
 
 def test_moving_pixels_split_by_their_true_image_motion(bench):
