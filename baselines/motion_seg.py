@@ -17,8 +17,7 @@ Per pair (i, i+1):
    ``grouping="kmeans"`` clusters them by k-means (k-means++ init from ``ctx.seed``) on
    (residual flow, position). Mask k = probability x [pixel in group k]. With fewer than
    ``min_moving_fraction`` moving pixels the masks are all zero. Forcing one object into K
-   k-means clusters can split it (best-match IoU 0.47 and 0.93 on two pairs of the
-   static-camera test scene, vs 0.83 and 0.81 for components), hence the default.
+   k-means clusters can split it, hence the default (docs/baselines.md).
 
 Output: ``Prediction.masks`` KxHxW float32 in [0, 1] and ``Prediction.flow`` HxWx2 for pairs;
 None for the last frame. ``info`` names the model used and the moving fraction. Lens distortion
@@ -44,9 +43,8 @@ GROUPINGS = ("components", "kmeans")
 DEFAULT_SAMPLE_STRIDE = 8
 #: RANSAC threshold for the camera-motion fit (pixels).
 DEFAULT_FIT_THRESHOLD_PX = 1.0
-#: A homography is used when it explains this fraction of the sampled correspondences
-#: (test box room: 0.84-0.86 with a static or rotating camera and a moving sphere covering
-#: 11 % of the frame; 0.34-0.43 for a translating camera, where the fundamental matrix wins).
+#: A homography is used when it explains this fraction of the sampled correspondences (a
+#: static or rotating camera; a translating one gets the fundamental matrix: docs/baselines.md).
 DEFAULT_HOMOGRAPHY_INLIER_RATIO = 0.7
 #: Residual (pixels) above which a pixel is moving, and the width of the soft transition.
 DEFAULT_RESIDUAL_THRESHOLD_PX = 1.5

@@ -52,8 +52,7 @@ DEPTH_FACTOR = 5000.0
 ODOMETRY_TYPES = ("rgbd", "depth", "rgb")
 ALGO_TYPES = ("common", "fast")
 #: OpenCV's defaults are tuned for a Kinect at 30 Hz (max depth 4 m, depth difference 0.07 m,
-#: translation 0.15 m). With 0.07 m the test box room (5 cm steps) came out at 0.3-0.9 deg /
-#: 2-5 cm error and 25 cm steps failed; with 0.3 m both were within 0.0003 deg / 3 mm.
+#: translation 0.15 m), too tight for the built-in rooms' steps (docs/baselines.md).
 DEFAULT_MIN_DEPTH_M = 0.0
 DEFAULT_MAX_DEPTH_M = 10.0
 DEFAULT_MAX_DEPTH_DIFF_M = 0.3

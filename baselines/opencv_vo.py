@@ -53,9 +53,8 @@ DEFAULT_RANSAC_THRESHOLD_PX = 1.0
 #: RANSAC confidence and iteration cap.
 DEFAULT_RANSAC_CONFIDENCE = 0.999
 DEFAULT_RANSAC_MAX_ITERS = 2000
-#: Robust estimator for the essential matrix. MAGSAC++ (OpenCV's USAC framework, with local
-#: optimisation and a final least-squares polish) measured 5-20x lower rotation error than
-#: plain RANSAC on the test box room (0.004-0.02 vs 0.13-0.35 degrees).
+#: Robust estimator for the essential matrix: MAGSAC++ (OpenCV's USAC framework, with local
+#: optimisation and a final least-squares polish), against plain RANSAC in docs/baselines.md.
 ESSENTIAL_METHODS = ("usac_magsac", "usac_accurate", "ransac", "lmeds")
 DEFAULT_ESSENTIAL_METHOD = "usac_magsac"
 #: A pair needs this many ratio-test matches, and this many essential-matrix inliers.
@@ -73,9 +72,8 @@ DEFAULT_MIN_PNP_POINTS = 12
 DEFAULT_PNP_MAX_ITERS = 1000
 #: What a near-zero-translation (or chirality-failed) pair returns: the identity, or the
 #: rotation fitted to the matches (Kabsch on the bearing vectors of homography inliers) with
-#: zero translation (``info["rotation_only"]``). Both are flagged degenerate. On the built-in
-#: TUM "360" room (near-pure rotation, 1.8-1.9 deg per frame) identity costs 1.8-1.9 deg of
-#: rotation error per pair, rotation_only 0.06-0.08 deg.
+#: zero translation (``info["rotation_only"]``). Both are flagged degenerate; what each costs
+#: on the built-in near-pure-rotation room is in docs/baselines.md.
 DEGENERATE_POSES = ("identity", "rotation_only")
 
 

@@ -38,8 +38,7 @@ PRESETS: dict[str, Preset] = {
         moseg_label_every=5,
     ),
     # What `sfmbench run` uses: all six layouts in about a minute of one core. 40 training drives:
-    # with 6, SfM-Net's stereo variant memorised its 42 training pairs (SI log RMSE 0.326 on the
-    # test drives after 600 steps; 0.294 with 40 drives, 0.276 after 1500 steps).
+    # with 6, SfM-Net's stereo variant memorised its training pairs (docs/sfmnet_learning.md).
     "default": Preset(
         name="default", raw_train_drives=40, raw_test_drives=6, raw_frames=8, stereo_pairs=8,
         odometry_sequences=2, odometry_frames=16, tum_frames=16, moseg_sequences=3, moseg_frames=16,
