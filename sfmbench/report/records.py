@@ -37,7 +37,8 @@ SCALE = "@scale_protocol"
 SUPERVISION = "@supervision"
 NOTE = "@note"
 TEST_INPUTS = "@test_inputs"    # a row's test-time grant beyond its datasets' (e.g. "stereo")
-CHECKPOINT = "@checkpoint"      # "shipped" | "trained" (learned methods)
+CHECKPOINT = "@checkpoint"      # "shipped (...)" | "given (...)": a learned row's checkpoint file
+WEIGHTS = "@weights"            # a learned row's weights: shipped (steps, command), given, or trained here and why
 PAPER_KEY = "@paper_key"        # the paper row a table row sits beside
 DATA_SOURCE = "@data_source"    # per dataset (method == "")
 DATA_KIND = "@data_kind"        # "built-in" | "real"

@@ -164,6 +164,13 @@ def fingerprint(root: str | Path) -> str:
     return h.hexdigest()[:16]
 
 
+def content_fingerprint(root: str | Path) -> str:
+    """A hash of every file under ``root`` by relative path and content (for the built-in scenes,
+    whose files are rewritten with new times but the same bytes)."""
+    root = Path(root)
+    return _hash_files(_files_following_links(root), root)[:16]
+
+
 def _files_following_links(root: Path) -> list[Path]:
     """Every file under ``root`` (as paths under ``root``), through symlinked folders, each real
     folder visited once (a link loop ends there)."""

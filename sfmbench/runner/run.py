@@ -18,6 +18,7 @@ back, so the tables are identical to an uninterrupted run's.
 from __future__ import annotations
 
 import inspect
+import os
 import random
 import shutil
 import sys
@@ -39,13 +40,15 @@ from ..report.records import Record
 from ..suites.spec import FitScope, MethodSpec, Profile, ScaleProtocol, Suite, Task
 from ..types import Capability, LazyFrames, Sequence, Supervision
 from ..evaluate.results_rows import ROW_FILE, row_file_text
-from ..io.atomic import DISK_FULL_ERRNOS, output_error, write_text
+from ..io.atomic import DISK_FULL_ERRNOS, output_error, write_json, write_text
+from ..io.hashing import file_sha256
 from . import data as D
-from .cache import HARNESS_CACHE_VERSION, ResultStore, code_version, stable_hash
+from .cache import HARNESS_CACHE_VERSION, ResultStore, code_version, stable_hash, to_plain
 from .exports import (frame_keys, write_depth, write_ground_truth_trajectory, write_kitti_results, write_masks,
                       write_trajectory)
 from .outcome import (KIND_OF_RECORD, RECORD_OF_KIND, STATUS_FAILED, STATUS_SKIPPED, Failure, FailureKind,
                       expected_frames, kind_of, row_outcome)
+from . import shipped as SH
 from .output import CACHE_DIRNAME, output_session
 from .scoring import moving_mask_for, score
 from .threads import thread_count, threads_change_results
@@ -75,6 +78,8 @@ class Entry:
     cached: bool = False
     #: the cached (predictions, meta), read once when the row checks its cache
     loaded: tuple[list, dict] | None = None
+    #: a per-sequence fit's shipped weights (None: it trains)
+    shipped: SH.Shipped | None = None
 
 
 @dataclass
@@ -87,6 +92,10 @@ class RowResult:
     code: dict[str, str] = field(default_factory=dict)
     fit_s: float | None = None
     checkpoint: str | None = None
+    #: the row's configuration (the suite's, the profile's, a shipped or given checkpoint)
+    config: dict[str, Any] = field(default_factory=dict)
+    #: where a learned row's weights come from (shipped, given, or trained here and why), for the table
+    weights: str | None = None
     entries: list[Entry] = field(default_factory=list)
     #: torch's CPU thread count in the row's cache key (None where its results do not depend on it)
     threads: int | None = None
@@ -192,8 +201,11 @@ class Runner:
                  environ: Mapping[str, str] | None, log: Callable[[str], None],
                  data_options: Mapping[str, Mapping[str, Any]] | None = None,
                  only_datasets: SequenceABC[str] | None = None, sequences: SequenceABC[str] | None = None,
-                 confirm: ConfirmFn | None = None):
+                 confirm: ConfirmFn | None = None, weights: Mapping[str, str] | None = None):
         self.suite, self.profile, self.out = suite, profile, Path(out)
+        #: row label -> a checkpoint given for it (``--weights``)
+        self.weights = dict(weights or {})
+        self._shipped_index: list[SH.Shipped] | None = None
         self.confirm = confirm
         self.data_root, self.seed, self.device, self.retrain = data_root, int(seed), device, bool(retrain)
         self.models, self.progress, self.environ, self.log = models, progress, environ, log
@@ -274,10 +286,13 @@ class Runner:
         return self._train_cache
 
     # --- keys ---------------------------------------------------------------------------
-    def _row_identity(self, spec: MethodSpec, method: Method, granted: frozenset[Supervision]) -> dict[str, Any]:
+    def _row_identity(self, spec: MethodSpec, method: Method, granted: frozenset[Supervision],
+                      config: Mapping[str, Any]) -> dict[str, Any]:
         ident = {
             "harness": HARNESS_CACHE_VERSION, "suite": self.suite.name, "task": self.suite.task,
-            "model": spec.model, "variant": spec.variant, "spec_config": self._config(spec),
+            "model": spec.model, "variant": spec.variant,
+            # a checkpoint by its content (method_config's hash of it), not by where this clone keeps it
+            "spec_config": {k: v for k, v in config.items() if k != "checkpoint"},
             "method_config": method.config(), "code": code_version(method), "granted": granted,
             "profile": self.profile.name, "method_options": dict(self.profile.method_options),
             "seed": self.seed, "device": self.device,
@@ -286,11 +301,13 @@ class Runner:
             ident["torch_threads"] = thread_count()
         return ident
 
-    def _fit_identity(self, method: Method, scope: FitScope) -> dict[str, Any] | None:
+    def _fit_identity(self, method: Method, scope: FitScope, config: Mapping[str, Any]) -> dict[str, Any] | None:
         if not method.learns:
             return None
         ident: dict[str, Any] = {"scope": scope, "retrain": self.retrain}
-        if scope is FitScope.TRAIN_SPLIT:
+        if config.get("checkpoint"):   # loaded, not fitted: no training data is resolved or read
+            ident["checkpoint"] = file_sha256(str(config["checkpoint"]))
+        elif scope is FitScope.TRAIN_SPLIT:
             self.resolve_training()
             ident["train"] = [(r.fmt, r.split, self.options[r.fmt], self.fingerprints[r.fmt]) for r in self.suite.train]
             ident["max_train_sequences"] = self.profile.max_train_sequences
@@ -305,6 +322,8 @@ class Runner:
         config = {**dict(spec.config), **dict(spec.profile_config.get(self.profile.name, {}))}
         if self.retrain:  # --retrain: train from scratch instead of loading a shipped checkpoint
             config.pop("checkpoint", None)
+        if spec.label in self.weights:   # --weights ROW=PATH
+            config["checkpoint"] = self.weights[spec.label]
         if "profile" not in config:
             try:
                 params = inspect.signature(load_factory(spec.model)).parameters
@@ -320,6 +339,70 @@ class Runner:
                           # With progress bars on, ctx.log is None: methods may draw their own (tqdm).
                           profile=self.profile.name, log=None if self.progress else self.log, options=options,
                           confirm=self.confirm)
+
+    # --- shipped weights ----------------------------------------------------------------
+    def _builtin(self, fmt: str) -> bool:
+        """Whether ``fmt`` is (or, not resolved yet, would be) read from the built-in scenes."""
+        if fmt in self.sources:
+            return self.sources[fmt].kind == D.SOURCE_BUILTIN
+        var = D.ENV_VARS.get(fmt)
+        environ = os.environ if self.environ is None else self.environ
+        return fmt not in self._given and self.data_root is None and not (var and environ.get(var))
+
+    def _fit_data(self, scope: FitScope, fmt: str | None = None, seq: Sequence | None = None) -> dict | None:
+        """The ``fit`` part of a shipped-weights key for this run's data (None unless built-in)."""
+        if scope is FitScope.TRAIN_SPLIT:
+            refs, names = list(self.suite.train), {}
+        elif scope is FitScope.TEST_IMAGES:
+            refs = list(self.test_refs)
+            names = {r.fmt: [s.name for s in self.test_sets[r.fmt]] for r in refs}
+        else:
+            refs, names = [r for r in self.test_refs if r.fmt == fmt], {}
+        if not all(self._builtin(r.fmt) for r in refs):
+            return None
+        preset = self.profile.synth_preset
+        datasets = [{**SH.builtin_identity(r.fmt, preset), "split": r.split, "sequences": names.get(r.fmt),
+                     "options": D.effective_options(r, self.data_options.get(r.fmt), self.environ)} for r in refs]
+        limit = {"max_train_sequences": self.profile.max_train_sequences} if scope is FitScope.TRAIN_SPLIT else \
+            {"max_frames": self.profile.max_frames}
+        return SH.fit_data(scope.value, datasets, seq.name if seq is not None else None) | limit
+
+    def _shipped_for(self, spec: MethodSpec, method: Method, config: Mapping[str, Any], scope: FitScope,
+                     fmt: str | None = None, seq: Sequence | None = None) -> tuple[SH.Shipped | None, str | None]:
+        """(the shipped weights of this row's fit, else None and why the row trains although
+        weights for it are shipped, or None when none are)."""
+        if not method.learns or self.retrain or config.get("checkpoint"):
+            return None, None
+        if self._shipped_index is None:
+            self._shipped_index = SH.load_index()
+        fit = self._fit_data(scope, fmt, seq)
+        if fit is not None:
+            found = SH.find(self._shipped_index, SH.fit_key(spec.model, method.config(), self.seed, fit))
+            if found is not None:
+                return found, None
+        return None, SH.why_not(self._shipped_index, spec.label, method.config(), self.seed, fit)
+
+    def _write_fit_record(self, work: Path, row: RowResult, method: Method, scope: FitScope,
+                          fmt: str | None = None, seq: Sequence | None = None) -> None:
+        """``work/fit.json``: what a fit that trained was trained with and on, from which its
+        checkpoint can be shipped (:func:`sfmbench.runner.shipped.ship`)."""
+        if row.config.get("checkpoint") or not work.is_dir():
+            return
+        write_json(work / SH.FIT_RECORD, {
+            "suite": self.suite.name, "row": row.spec.label, "model": row.spec.model,
+            "row_config": to_plain(row.config), "method_config": to_plain(method.config()), "seed": self.seed,
+            "fit": self._fit_data(scope, fmt, seq), "threads": thread_count(),
+            "checkpoint": str(getattr(method, "checkpoint_path", "") or "")})
+
+    def _weights_note(self, method: Method, config: Mapping[str, Any], why: str | None) -> str | None:
+        """The table's word on a learned row's weights that are not shipped ones."""
+        if not method.learns:
+            return None
+        if config.get("checkpoint"):
+            return f"given weights ({config['checkpoint']})"
+        if self.retrain:
+            return "trained here (--retrain)"
+        return f"trained here: {why}" if why else "trained here"
 
     # --- one row ------------------------------------------------------------------------
     def run_row(self, spec: MethodSpec) -> RowResult:
@@ -351,14 +434,23 @@ class Runner:
                 else ScaleProtocol.GT_PAIR_NORM)
             row.spec = spec = replace(spec, supervision=frozenset(method.supervision), scale=scale)
         granted = spec.supervision
-        row.checkpoint = _checkpoint_origin(self._config(spec).get("checkpoint"))
-        ident = self._row_identity(spec, method, granted)
+        scope = self.suite.fit_scope
+        config = self._config(spec)
+        if scope is not FitScope.PER_SEQUENCE:
+            shipped, why = self._shipped_for(spec, method, config, scope)
+            if shipped is not None:
+                config = {**config, "checkpoint": str(shipped.path)}
+                method = create_model(spec.model, **config)
+            row.weights = shipped.origin if shipped is not None else self._weights_note(method, config, why)
+        row.config = config
+        row.checkpoint = _checkpoint_origin(config.get("checkpoint"))
+        ident = self._row_identity(spec, method, granted, config)
         row.config_hash = stable_hash(ident)
         row.fit_hash = stable_hash({k: v for k, v in ident.items() if k not in ("suite", "task", "variant")})
         row.code = ident["code"]
         row.threads = ident.get("torch_threads")
-        scope = self.suite.fit_scope
-        fit_ident = self._fit_identity(method, scope)
+        fit_ident = self._fit_identity(method, scope, config)
+        notes: list[str] = []
         for ref in self.test_refs:
             for seq in self.test_sets[ref.fmt]:
                 inputs = ref.inputs | spec.inputs   # what the dataset gives every row, and this row's grant
@@ -367,13 +459,19 @@ class Runner:
                              "n_frames": len(seq.frames), "frames": _frame_names_hash(seq), "split": ref.split,
                              "inputs": inputs, "options": self.options[ref.fmt]}
                 if fit_ident is not None and scope is FitScope.PER_SEQUENCE:
-                    fit_seq = {**fit_ident, "on": seq_ident}
+                    entry.shipped, why = self._shipped_for(spec, method, config, scope, ref.fmt, seq)
+                    notes.append(entry.shipped.origin if entry.shipped is not None
+                                 else self._weights_note(method, config, why))
+                    fit_seq = {**fit_ident, "on": seq_ident,
+                               "shipped": entry.shipped.manifest["key"] if entry.shipped is not None else None}
                 else:
                     fit_seq = fit_ident
                 entry.key = stable_hash({"row": ident, "seq": seq_ident, "fit": fit_seq}, 24)
                 entry.loaded = self.store.load_intact(entry.key, len(seq.frames))
                 entry.cached = entry.loaded is not None
                 row.entries.append(entry)
+        if notes:
+            row.weights = "; ".join(dict.fromkeys(n for n in notes if n)) or None
         missing = [e for e in row.entries if not e.cached]
         if missing:
             self._compute(row, method, granted, fit_ident, missing)
@@ -385,15 +483,19 @@ class Runner:
         if fit_ident is not None and scope in (FitScope.TRAIN_SPLIT, FitScope.TEST_IMAGES):
             # Keyed without the suite: suites that train the same model on the same data share the fit.
             work = fit_root / stable_hash({"model": row.fit_hash, "fit": fit_ident}, 24)
-            if scope is FitScope.TRAIN_SPLIT:
+            if row.config.get("checkpoint"):   # the method loads it: it gets no training data
+                train = []
+            elif scope is FitScope.TRAIN_SPLIT:
                 train = [D.training_view(s, granted) for s in self.train_sequences()]
             else:
                 train = [D.training_view(s, granted) for seqs in self.test_sets.values() for s in seqs]
             t0 = time.perf_counter()
             try:
                 _seed_everything(self.seed)
-                self.log(f"[{self.suite.name}] fitting {spec.label} on {len(train)} sequences")
+                self.log(f"[{self.suite.name}] loading {spec.label}'s checkpoint" if row.config.get("checkpoint")
+                         else f"[{self.suite.name}] fitting {spec.label} on {len(train)} sequences")
                 method.fit(train, self._ctx(work))
+                self._write_fit_record(work, row, method, scope)
             except Exception as exc:  # noqa: BLE001 - a plugin must not take the run down
                 _stop_on_output_failure(exc, work)
                 msg = f"fit failed: {_error_text(exc)}"
@@ -412,10 +514,12 @@ class Runner:
             try:
                 m = method
                 if fit_ident is not None and scope is FitScope.PER_SEQUENCE:
-                    m = create_model(spec.model, **self._config(spec))  # a fresh model per sequence
+                    config = row.config if entry.shipped is None else {**row.config, "checkpoint": str(entry.shipped.path)}
+                    m = create_model(spec.model, **config)  # a fresh model per sequence
                     work = fit_root / stable_hash({"model": row.fit_hash, "entry": entry.key}, 24)
                     _seed_everything(self.seed)
-                    m.fit([D.training_view(entry.sequence, granted)], self._ctx(work))
+                    m.fit([] if config.get("checkpoint") else [D.training_view(entry.sequence, granted)], self._ctx(work))
+                    self._write_fit_record(work, row, m, scope, entry.fmt, entry.sequence)
                 _seed_everything(self.seed)
                 preds = m.predict(D.prediction_view(entry.sequence, entry.inputs), self._ctx(None))
                 preds = validate_predictions(spec.model, entry.sequence, preds, frozenset({self.suite.task.capability}),
@@ -548,6 +652,8 @@ class Runner:
             if checkpoints:
                 row.checkpoint = ",".join(sorted(checkpoints))
                 meta(R.CHECKPOINT, row.checkpoint)
+            if row.weights:
+                meta(R.WEIGHTS, row.weights)
             for sub in EXPORT_DIRS:   # what --results NAME=<a row's folder> needs to read it back as this row
                 if (suite_dir / sub / label_dir).is_dir() and label_dir != GROUND_TRUTH_DIR:
                     write_text(suite_dir / sub / label_dir / ROW_FILE, row_file_text(spec, s))
@@ -581,7 +687,8 @@ def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str
               datasets: Mapping[str, SequenceABC[Sequence]] | None = None,
               data_options: Mapping[str, Mapping[str, Any]] | None = None,
               only_datasets: SequenceABC[str] | None = None, sequences: SequenceABC[str] | None = None,
-              results: SequenceABC[MethodSpec] = (), confirm: ConfirmFn | None = None) -> SuiteRun:
+              results: SequenceABC[MethodSpec] = (), confirm: ConfirmFn | None = None,
+              weights: Mapping[str, str] | None = None) -> SuiteRun:
     """Run one suite into ``out`` (results cached under ``out/.cache``); no tables yet.
 
     ``datasets`` (format -> sequences) replaces data resolution for those formats (tests,
@@ -592,7 +699,10 @@ def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str
     in place of the suite's own; ``results`` are rows read from files (``--results``,
     :func:`sfmbench.evaluate.results_rows.results_spec`), scored after the suite's rows.
     ``confirm`` answers a long fit's estimate (``FitContext.confirm``; the CLI's
-    :class:`~sfmbench.longwork.Confirmation`); None lets every fit go on.
+    :class:`~sfmbench.longwork.Confirmation`); None lets every fit go on. ``weights`` (row label
+    -> checkpoint, ``--weights``) gives rows the checkpoints they load instead of fitting; a row
+    without one loads the weights shipped in the package when its configuration and data are
+    theirs (:mod:`sfmbench.runner.shipped`), unless ``retrain``.
 
     The output is checked first (:func:`sfmbench.runner.output.output_session`: an ``out`` that
     cannot be written raises :class:`~sfmbench.errors.OutputError` before anything is computed)
@@ -604,18 +714,18 @@ def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str
         return _run_suite(suite, profile, out=out, data_root=data_root, seed=seed, device=device, retrain=retrain,
                           models=models, progress=progress, environ=environ, log=log, datasets=datasets,
                           data_options=data_options, only_datasets=only_datasets, sequences=sequences,
-                          results=results, confirm=confirm)
+                          results=results, confirm=confirm, weights=weights)
 
 
 def _run_suite(suite: Suite, profile: Profile, *, out, data_root, seed, device, retrain, models, progress, environ,
-               log, datasets, data_options, only_datasets, sequences, results, confirm) -> SuiteRun:
+               log, datasets, data_options, only_datasets, sequences, results, confirm, weights) -> SuiteRun:
     from ..report.manifest import git_state
 
     git_at_start = git_state(output=out)
     t_start = time.perf_counter()
     runner = Runner(suite, profile, out=Path(out), data_root=data_root, seed=seed, device=device, retrain=retrain,
                     models=models, progress=progress, environ=environ, log=log, data_options=data_options,
-                    only_datasets=only_datasets, sequences=sequences, confirm=confirm)
+                    only_datasets=only_datasets, sequences=sequences, confirm=confirm, weights=weights)
     runner.resolve(datasets)
     rows = []
     for spec in [*select_rows(suite, models), *results]:

@@ -53,6 +53,7 @@ import torch
 import torch.nn.functional as F
 
 from ...errors import InputError
+from ...io.hashing import file_sha256
 from ...types import Capability, Prediction, Sequence, Supervision
 from ..base import FitContext, Method
 from .config import MODES, SfMNetConfig, Variant, config_to_dict, make_config
@@ -70,12 +71,19 @@ SFMNET_CODE_VERSION = 4
 _PRESET_OF_PROFILE = {"smoke": "cpu_small", "default": "cpu_small", "paper": "paper"}
 
 
-def _file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+#: the configuration fields in which a given checkpoint may differ from its row's: how it was
+#: optimised, not what the networks are or what signal they were trained on
+OPTIMISATION_FIELDS = frozenset({"steps", "lr", "lr_decay_at", "lr_decay_factor", "batch_size", "grad_clip", "augment",
+                                 "auto_mask_from_step"})
+
+
+def checkpoint_misfit(trained: SfMNetConfig, row: SfMNetConfig) -> list[str]:
+    """The fields (``weights.<term>`` for loss weights) in which a checkpoint's configuration
+    ``trained`` differs from the row's ``row``, apart from :data:`OPTIMISATION_FIELDS`."""
+    a, b = config_to_dict(trained), config_to_dict(row)
+    out = [k for k in sorted(a.keys() | b.keys()) if k not in OPTIMISATION_FIELDS | {"weights"} and a.get(k) != b.get(k)]
+    wa, wb = a["weights"], b["weights"]
+    return out + [f"weights.{k}" for k in sorted(wa.keys() | wb.keys()) if wa.get(k) != wb.get(k)]
 
 
 class _SfMNetMethod(Method):
@@ -114,7 +122,7 @@ class _SfMNetMethod(Method):
         out: dict[str, Any] = {"name": self.name, "code_version": SFMNET_CODE_VERSION, "profile": self.profile, "mode": self.mode, "steps": self.steps,
                                "seed": self.seed, "net": config_to_dict(self.net_config)}
         if self.checkpoint is not None:
-            out["checkpoint_sha256"] = _file_sha256(self.checkpoint)
+            out["checkpoint_sha256"] = file_sha256(self.checkpoint)
         return out
 
     # ------------------------------------------------------------------ fit
@@ -135,6 +143,11 @@ class _SfMNetMethod(Method):
         model, cfg, ckpt = load_model(path, device)
         if cfg.variant is not self.variant:
             raise InputError(f"{path}: checkpoint is for variant {cfg.variant.value}, not {self.variant.value}")
+        differ = checkpoint_misfit(cfg, self.net_config)
+        if differ:
+            raise InputError(f"{path}: checkpoint does not fit {self.name}'s configuration (profile {self.profile}, "
+                             f"mode {self.mode}): it differs in {', '.join(differ)}; give the row's configuration "
+                             "(e.g. --profile, --models with its options) or a checkpoint trained with it")
         self.model, self.net_config, self._device = model, cfg, device
         # the masks' logit factor grows with the training step: predict with the factor of the
         # last step trained, the masks the loss saw (not the schedule's cap, never reached in a
