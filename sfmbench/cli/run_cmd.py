@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 from ..errors import InputError, OutputError, SfmbenchError
 from .exit_codes import EPILOG, EXIT_BAD_INPUT, EXIT_OK, EXIT_ROWS_NOT_OK
@@ -52,6 +53,12 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed for every method (default 0)")
     p.add_argument("--device", default="cpu", help="torch device for learned methods (default cpu)")
     p.add_argument("--retrain", action="store_true", help="train learned methods from scratch (ignore shipped checkpoints)")
+    p.add_argument("--weights", action="append", default=[], metavar="ROW=PATH",
+                   help="evaluate the row ROW (model:variant) with the checkpoint PATH (a file, or a folder "
+                        "holding checkpoint.pt as `sfmbench train --out` writes it) instead of fitting it; "
+                        "a checkpoint that does not fit the row's configuration is refused; repeatable. "
+                        "A folder alone gives every row whose <model>-<variant>.pt or <model>-<variant>/ "
+                        "checkpoint.pt it holds")
     p.add_argument("--yes", action="store_true",
                    help="go on with fits estimated (from their first steps) at over an hour without asking")
     p.add_argument("--no-progress", action="store_true",
@@ -88,12 +95,46 @@ def main(args: argparse.Namespace) -> int:
             raise InputError(f"--datasets {', '.join(unknown)}: no suite of {args.suite} tests it "
                              f"(test datasets: {', '.join(sorted({r.fmt for s in suites for r in s.test}))})")
         suites = [s for s in suites if any(n in (r.fmt, r.label) for r in s.test for n in datasets)]
+    weights = parse_weights(args.weights, [m.label for s in suites for m in s.methods])
     confirm = Confirmation(assume_yes=args.yes)   # one answer for the whole command
     with output_session(args.out, [s.name for s in suites], lambda msg: print(msg, file=sys.stderr)):
-        return _run_suites(args, suites, profile, models, datasets, data_options, results, confirm)
+        return _run_suites(args, suites, profile, models, datasets, data_options, results, confirm, weights)
 
 
-def _run_suites(args, suites, profile, models, datasets, data_options, results, confirm) -> int:
+def _checkpoint_file(path: Path, what: str) -> str:
+    """``path`` itself, or the ``checkpoint.pt`` in the folder ``path``; an error naming ``what``."""
+    if path.is_dir() and (path / "checkpoint.pt").is_file():
+        return str(path / "checkpoint.pt")
+    if path.is_file():
+        return str(path)
+    raise InputError(f"--weights {what}: {path} is neither a checkpoint file nor a folder with checkpoint.pt")
+
+
+def parse_weights(items: list[str], rows: list[str]) -> dict[str, str]:
+    """``--weights`` items (``ROW=PATH``, or a folder of ``<model>-<variant>.pt`` or
+    ``<model>-<variant>/checkpoint.pt``) -> row label -> checkpoint file; ``rows`` are the labels
+    of the suites run (an unknown ROW is an error naming them)."""
+    out: dict[str, str] = {}
+    for item in items:
+        row, sep, path = item.partition("=")
+        if sep:
+            if row not in rows:
+                raise InputError(f"--weights {item}: no row {row!r} in the suites run (rows: {', '.join(sorted(set(rows)))})")
+            out[row] = _checkpoint_file(Path(path).expanduser(), item)
+            continue
+        folder = Path(item).expanduser()
+        if not folder.is_dir():
+            raise InputError(f"--weights {item}: expected ROW=PATH or a folder of checkpoints")
+        found = {r: p for r in rows for p in (folder / f"{r.replace(':', '-')}.pt",
+                                               folder / r.replace(":", "-") / "checkpoint.pt") if p.is_file()}
+        if not found:
+            raise InputError(f"--weights {item}: no <model>-<variant>.pt or <model>-<variant>/checkpoint.pt of the "
+                             f"rows run there (rows: {', '.join(sorted(set(rows)))})")
+        out |= {r: str(p) for r, p in found.items()}
+    return out
+
+
+def _run_suites(args, suites, profile, models, datasets, data_options, results, confirm, weights) -> int:
     from ..evaluate.results_rows import results_spec
     from ..report import write_suite_outputs
     from ..runner import run_suite
@@ -108,7 +149,7 @@ def _run_suites(args, suites, profile, models, datasets, data_options, results, 
             run = run_suite(suite, profile, out=args.out, data_root=args.data_root, seed=args.seed,
                             device=args.device, retrain=args.retrain, models=models, progress=not args.no_progress,
                             data_options=data_options, only_datasets=only, sequences=_names(args.sequences),
-                            results=rows, confirm=confirm)
+                            results=rows, confirm=confirm, weights=weights)
         except OutputError:   # the output cannot be written: no other suite could be either
             raise
         except SfmbenchError as exc:

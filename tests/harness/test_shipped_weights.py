@@ -122,3 +122,28 @@ def test_a_given_checkpoint_that_does_not_fit_its_row_is_refused(trained, tmp_pa
     row = run.rows[0]
     assert row.status == "failed" and "does not fit sfmnet_stereo's configuration" in row.error
     assert "preset" in row.error and "structure_widths" in row.error
+
+
+def test_weights_arguments_name_rows_files_and_folders(tmp_path):
+    from sfmbench.cli.run_cmd import parse_weights
+    from sfmbench.errors import InputError
+
+    rows = [ROW, "sfmnet_seq_masks:seq_masks"]
+    ckpt = tmp_path / "a.pt"
+    ckpt.write_bytes(b"x")
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "checkpoint.pt").write_bytes(b"x")
+    assert parse_weights([f"{ROW}={ckpt}"], rows) == {ROW: str(ckpt)}
+    assert parse_weights([f"{ROW}={tmp_path / 'run'}"], rows) == {ROW: str(tmp_path / "run" / "checkpoint.pt")}
+    folder = tmp_path / "many"
+    (folder / "sfmnet_seq_masks-seq_masks").mkdir(parents=True)
+    (folder / "sfmnet_seq_masks-seq_masks" / "checkpoint.pt").write_bytes(b"x")
+    (folder / "sfmnet_stereo-stereo.pt").write_bytes(b"x")
+    assert parse_weights([str(folder)], rows) == {ROW: str(folder / "sfmnet_stereo-stereo.pt"),
+                                                  "sfmnet_seq_masks:seq_masks": str(folder / "sfmnet_seq_masks-seq_masks" / "checkpoint.pt")}
+    with pytest.raises(InputError, match="no row 'nope:x'"):
+        parse_weights([f"nope:x={ckpt}"], rows)
+    with pytest.raises(InputError, match="neither a checkpoint file"):
+        parse_weights([f"{ROW}={tmp_path / 'missing.pt'}"], rows)
+    with pytest.raises(InputError, match="no <model>-<variant>.pt"):
+        parse_weights([str(tmp_path / "run")], rows)
