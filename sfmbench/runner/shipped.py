@@ -218,11 +218,13 @@ def serving_suites(row: str, fit: Mapping[str, Any]) -> list[str]:
     return out
 
 
-def ship(run_dirs, command: str, dest: Path | None = None, half: bool = True) -> list[Path]:
+def ship(run_dirs, command: str, dest: Path | None = None, half: bool = True,
+         only: set[str] | None = None) -> list[Path]:
     """Ship every fit on built-in data recorded under ``run_dirs`` (runs of ``sfmbench run
     --retrain``; ``command`` is what produced them, for the manifest) into ``dest``: the
     checkpoint without its optimizer state, its floating tensors in half precision with ``half``,
-    and its manifest. Returns the manifests written."""
+    and its manifest; with ``only``, the fits of those names (:func:`shipped_name`) alone.
+    Returns the manifests written."""
     import torch
 
     from ..io.atomic import atomic_path, write_json
@@ -236,6 +238,8 @@ def ship(run_dirs, command: str, dest: Path | None = None, half: bool = True) ->
         key = fit_key(rec["model"], rec["method_config"], rec["seed"], rec["fit"])
         suites = serving_suites(rec["row"], rec["fit"])
         name = shipped_name(rec)
+        if only is not None and name not in only:
+            continue
         ckpt = torch.load(rec["checkpoint"], map_location="cpu", weights_only=True)
         slim = {k: v for k, v in ckpt.items() if k not in ("optimizer", "history")}
         if half:
