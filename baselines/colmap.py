@@ -32,9 +32,10 @@ stage runs in a child process that an interrupt kills (:mod:`sfmbench.baselines.
 A database left by an interrupted (or killed) run, with its SQLite side files, is removed
 before the sequence is reconstructed again.
 
-Scale protocols: ``none`` (reconstruction units), ``gt_sequence`` (one factor per sequence:
-sum of ground-truth pair translation norms / sum of predicted, applied to poses and depth),
-``gt_norm`` (each pair's translation to its ground-truth norm; depth with the sequence factor).
+Scale sources (the ``scale`` option, a :class:`~sfmbench.scale.ScaleSource`): ``none``
+(reconstruction units), ``gt_sequence`` (one factor per sequence: sum of ground-truth pair
+translation norms / sum of predicted, applied to poses and depth), ``gt_norm`` (each pair's
+translation to its ground-truth norm; depth with the sequence factor).
 
 pycolmap is pinned: its options API moves between releases (see ``PYCOLMAP_SERIES``).
 Importing pycolmap before the system zlib is loaded makes every later zlib user (PNG writes in
@@ -61,11 +62,12 @@ from ..errors import InputError, PluginError
 from ..geometry.distortion import distortion_coefficients, has_distortion
 from ..geometry.transforms import se3_inverse
 from ..models.base import FitContext, Method
+from ..scale import Scale, ScaleSource
 from ..types import Capability, Intrinsics, Prediction, Sequence, Supervision
 from .colmap_match import match_exhaustive_in_child
 from .features import DEFAULT_MASK_THRESHOLD, per_frame_masks, static_pixels
 from .opencv_vo import sparse_depth_map
-from .scale import ScaleProtocol, gt_cam1_from_cam0, sequence_scale, with_translation_scale
+from .scale import gt_cam1_from_cam0, sequence_scale, with_translation_scale
 
 #: The pycolmap release series this wrapper is written and tested against.
 PYCOLMAP_SERIES = "4.2."
@@ -177,7 +179,8 @@ class ColmapConfig:
     #: built-in street drives where COLMAP's own choice (a consecutive pair classified
     #: planar/panoramic) gave a sideways camera (80 deg direction error).
     init_pair: str = "first_last"
-    scale: str = ScaleProtocol.NONE.value
+    #: Where the metric scale comes from (a ScaleSource or its value; held as the member).
+    scale: ScaleSource = ScaleSource.NONE
     mask_threshold: float = DEFAULT_MASK_THRESHOLD
     num_threads: int = DEFAULT_NUM_THREADS
     log_level: int = DEFAULT_LOG_LEVEL
@@ -185,8 +188,10 @@ class ColmapConfig:
     def __post_init__(self) -> None:
         if self.matching not in MATCHING_MODES:
             raise ValueError(f"colmap: matching must be one of {MATCHING_MODES}, got {self.matching!r}")
-        if ScaleProtocol(self.scale) is ScaleProtocol.DEPTH_PNP:
+        scale = ScaleSource.coerce(self.scale, "colmap: scale")
+        if scale is ScaleSource.DEPTH_PNP:
             raise ValueError("colmap: scale must be none, gt_norm or gt_sequence")
+        object.__setattr__(self, "scale", scale)
         if self.init_pair not in INIT_PAIRS:
             raise ValueError(f"colmap: init_pair must be one of {INIT_PAIRS}, got {self.init_pair!r}")
         if not 0 < self.max_h_inlier_ratio <= 1:
@@ -261,10 +266,10 @@ class Colmap(Method):
     def __init__(self, **config: Any):
         self.cfg = ColmapConfig(**config)
         self.pycolmap_version = check_pycolmap_version()
-        scale = ScaleProtocol(self.cfg.scale)
-        self.pose_scale = {ScaleProtocol.NONE: "reconstruction_units", ScaleProtocol.GT_NORM: "gt_norm_per_pair",
-                           ScaleProtocol.GT_SEQUENCE: "gt_sequence"}[scale]
-        self.depth_scale = "up_to_scale" if scale is ScaleProtocol.NONE else "gt_sequence"
+        scale = self.cfg.scale
+        self.pose_scale = scale.pose_scale(as_estimated=Scale.RECONSTRUCTION_UNITS)
+        # depth takes the sequence factor under either ground-truth source
+        self.depth_scale = Scale.UP_TO_SCALE if scale is ScaleSource.NONE else Scale.GT_SEQUENCE
 
     def config(self) -> dict[str, Any]:
         return {"name": self.name, "pycolmap": self.pycolmap_version, **asdict(self.cfg)}
@@ -434,7 +439,7 @@ class Colmap(Method):
         names = info.pop("frame_names", None) or [str(i) for i in range(n)]
         frames_gt = info.pop("world_from_cam", None) or [None] * n
         h, w = sequence.intrinsics.height, sequence.intrinsics.width
-        scale = ScaleProtocol(self.cfg.scale)
+        scale = self.cfg.scale
         base = {"scale_protocol": scale.value, "n_frames": n, **info}
         if rec is None:
             return [Prediction(depth=np.zeros((h, w), np.float32),
@@ -447,7 +452,7 @@ class Colmap(Method):
             c0, c1 = rec.cam_from_world.get(i), rec.cam_from_world.get(i + 1)
             rel.append(None if c0 is None or c1 is None else c1 @ se3_inverse(c0))
         depth_factor = 1.0
-        if scale is not ScaleProtocol.NONE:
+        if scale is not ScaleSource.NONE:
             gts = [gt_cam1_from_cam0(frames_gt[i], frames_gt[i + 1]) for i in range(n - 1)]
             pred_norms = [np.nan if r is None or g is None else np.linalg.norm(r[:3, 3]) for r, g in zip(rel, gts)]
             gt_norms = [np.nan if r is None or g is None else np.linalg.norm(g[:3, 3]) for r, g in zip(rel, gts)]
@@ -463,7 +468,7 @@ class Colmap(Method):
                         continue
                     if g is None:
                         rel[i] = None
-                    elif scale is ScaleProtocol.GT_SEQUENCE:
+                    elif scale is ScaleSource.GT_SEQUENCE:
                         rel[i] = with_translation_scale(r, factor)
                     else:
                         norm = np.linalg.norm(r[:3, 3])

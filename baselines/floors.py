@@ -20,6 +20,7 @@ import numpy as np
 
 from ..errors import DatasetError, PluginError
 from ..models.base import FitContext, Method
+from ..scale import Scale
 from ..types import Capability, Prediction, Sequence, Supervision
 
 #: Depths at or below this (metres) are treated as invalid when taking training statistics.
@@ -70,8 +71,8 @@ class ConstDepth(Method):
     name = "const_depth"
     capabilities = frozenset({Capability.DEPTH})
     supervision = frozenset({Supervision.DEPTH})
-    pose_scale = "none"
-    depth_scale = "metric"
+    pose_scale = Scale.NONE
+    depth_scale = Scale.METRIC
     learns = True
     threads_change_results = False   # numpy statistics of the training depth
 
@@ -130,8 +131,8 @@ class LayoutPrior(Method):
     name = "layout_prior"
     capabilities = frozenset({Capability.DEPTH})
     supervision = frozenset({Supervision.DEPTH})
-    pose_scale = "none"
-    depth_scale = "metric"
+    pose_scale = Scale.NONE
+    depth_scale = Scale.METRIC
     learns = True
     threads_change_results = False   # numpy statistics of the training depth
 
@@ -216,8 +217,8 @@ class IdentityPose(Method):
     name = "identity_pose"
     capabilities = frozenset({Capability.POSE})
     supervision = frozenset({Supervision.NONE})
-    pose_scale = "metric"
-    depth_scale = "none"
+    pose_scale = Scale.METRIC
+    depth_scale = Scale.NONE
 
     def config(self) -> dict[str, Any]:
         return {"name": self.name}
@@ -232,8 +233,8 @@ class FullMask(Method):
     name = "full_mask"
     capabilities = frozenset({Capability.MASKS})
     supervision = frozenset({Supervision.NONE})
-    pose_scale = "none"
-    depth_scale = "none"
+    pose_scale = Scale.NONE
+    depth_scale = Scale.NONE
 
     def config(self) -> dict[str, Any]:
         return {"name": self.name}

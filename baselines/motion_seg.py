@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from ..models.base import FitContext, Method
+from ..scale import Scale
 from ..types import Capability, Prediction, Sequence, Supervision
 from .features import to_gray_u8
 
@@ -156,8 +157,8 @@ class ClassicalMotionSeg(Method):
     name = "motion_seg_classical"
     capabilities = frozenset({Capability.MASKS, Capability.FLOW})
     supervision = frozenset({Supervision.NONE})
-    pose_scale = "none"
-    depth_scale = "none"
+    pose_scale = Scale.NONE
+    depth_scale = Scale.NONE
 
     def __init__(self, **config: Any):
         self.cfg = MotionSegConfig(**config)

@@ -44,6 +44,7 @@ import numpy as np
 from ..errors import PluginError
 from ..geometry.distortion import has_distortion
 from ..models.base import FitContext, Method
+from ..scale import Scale
 from ..types import Capability, Prediction, Sequence, Supervision
 from .features import DEFAULT_MASK_THRESHOLD, per_frame_masks, static_pixels, to_gray_u8
 
@@ -172,8 +173,8 @@ class OpenCVRGBD(Method):
     name = "opencv_rgbd"
     capabilities = frozenset({Capability.POSE})
     supervision = frozenset({Supervision.NONE})
-    pose_scale = "metric"
-    depth_scale = "none"
+    pose_scale = Scale.METRIC
+    depth_scale = Scale.NONE
 
     def __init__(self, **config: Any):
         self.cfg = RGBDConfig(**config)

@@ -20,7 +20,7 @@ which the row must be granted at test time: ``MethodSpec(inputs={"stereo"})``):
    (:func:`sfmbench.data.kitti_flow.disparity_to_depth`), 0 where there is no estimate or the
    disparity is 0 (never a negative or infinite depth).
 
-Metric depth (``depth_scale = "metric"``): the scale comes from the rig's known baseline. It
+Metric depth (``depth_scale = Scale.METRIC``): the scale comes from the rig's known baseline. It
 learns nothing (no ``fit``). ``cv2`` is imported lazily.
 """
 from __future__ import annotations
@@ -34,6 +34,7 @@ import numpy as np
 from ..data.kitti_flow import disparity_to_depth
 from ..errors import PluginError
 from ..models.base import FitContext, Method
+from ..scale import Scale
 from ..types import Capability, Prediction, Sequence, Supervision
 
 #: OpenCV requires numDisparities to be a positive multiple of this.
@@ -164,8 +165,8 @@ class OpenCVSGBM(Method):
     name = "opencv_sgbm"
     capabilities = frozenset({Capability.DEPTH})
     supervision = frozenset({Supervision.NONE})
-    pose_scale = "none"
-    depth_scale = "metric"
+    pose_scale = Scale.NONE
+    depth_scale = Scale.METRIC
 
     def __init__(self, **config: Any):
         self.cfg = SGBMConfig(**config)

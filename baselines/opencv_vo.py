@@ -7,7 +7,7 @@ when in front of both cameras, reprojecting within ``max_reprojection_px`` and s
 least ``min_triangulation_angle_deg``) into a sparse depth map of frame i (frame n-1 uses the
 last pair's points seen from its camera).
 
-Scale protocols (:class:`~sfmbench.baselines.scale.ScaleProtocol`), stated in every
+Scale sources (the ``scale`` option, a :class:`~sfmbench.scale.ScaleSource`), stated in every
 prediction's ``info["scale_protocol"]``:
 
 * ``none``: unit-norm translation, depth in units of the pair's baseline;
@@ -43,10 +43,11 @@ import numpy as np
 
 from ..geometry.distortion import distort_points, has_distortion, undistort_points
 from ..models.base import FitContext, Method
+from ..scale import Scale, ScaleSource
 from ..types import Capability, Intrinsics, Prediction, Sequence, Supervision
 from .features import (DEFAULT_MASK_THRESHOLD, DEFAULT_MAX_FEATURES, DEFAULT_RATIO, FeatureType,
                        Features, detect, match_ratio, per_frame_masks, static_pixels, to_gray_u8)
-from .scale import ScaleProtocol, gt_cam1_from_cam0, with_translation_scale
+from .scale import gt_cam1_from_cam0, with_translation_scale
 
 #: RANSAC inlier threshold: distance to the epipolar line, pixels.
 DEFAULT_RANSAC_THRESHOLD_PX = 1.0
@@ -95,7 +96,8 @@ class VOConfig:
     min_parallax_px: float = DEFAULT_MIN_PARALLAX_PX
     min_triangulation_angle_deg: float = DEFAULT_MIN_TRIANGULATION_ANGLE_DEG
     max_reprojection_px: float = DEFAULT_MAX_REPROJECTION_PX
-    scale: str = ScaleProtocol.NONE.value
+    #: Where the metric scale comes from (a ScaleSource or its value; held as the member).
+    scale: ScaleSource = ScaleSource.NONE
     pnp_reprojection_px: float = DEFAULT_PNP_REPROJECTION_PX
     min_pnp_points: int = DEFAULT_MIN_PNP_POINTS
     pnp_max_iters: int = DEFAULT_PNP_MAX_ITERS
@@ -108,9 +110,10 @@ class VOConfig:
         FeatureType(self.feature)  # raises ValueError naming the bad value
         if self.essential_method not in ESSENTIAL_METHODS:
             raise ValueError(f"opencv_vo: essential_method must be one of {ESSENTIAL_METHODS}, got {self.essential_method!r}")
-        scale = ScaleProtocol(self.scale)
-        if scale is ScaleProtocol.GT_SEQUENCE:
+        scale = ScaleSource.coerce(self.scale, "opencv_vo: scale")
+        if scale is ScaleSource.GT_SEQUENCE:
             raise ValueError("opencv_vo: scale must be none, gt_norm or depth_pnp (gt_sequence is COLMAP's)")
+        object.__setattr__(self, "scale", scale)
         for name in ("ransac_threshold_px", "max_reprojection_px", "pnp_reprojection_px"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"opencv_vo: {name} must be > 0, got {getattr(self, name)}")
@@ -362,10 +365,9 @@ class OpenCVVO(Method):
 
     def __init__(self, **config: Any):
         self.cfg = VOConfig(**config)
-        scale = ScaleProtocol(self.cfg.scale)
-        self.pose_scale = {ScaleProtocol.NONE: "unit_norm", ScaleProtocol.GT_NORM: "gt_norm_per_pair",
-                           ScaleProtocol.DEPTH_PNP: "metric"}[scale]
-        self.depth_scale = "metric" if scale is ScaleProtocol.DEPTH_PNP else "up_to_scale"
+        scale = self.cfg.scale
+        self.pose_scale = scale.pose_scale(as_estimated=Scale.UNIT_NORM)
+        self.depth_scale = Scale.METRIC if scale is ScaleSource.DEPTH_PNP else Scale.UP_TO_SCALE
 
     def config(self) -> dict[str, Any]:
         from dataclasses import asdict
@@ -383,15 +385,15 @@ class OpenCVVO(Method):
             ideal0, ideal1 = undistort_points(xy0, intrinsics), undistort_points(xy1, intrinsics)
             ok = np.all(np.isfinite(ideal0), axis=1) & np.all(np.isfinite(ideal1), axis=1)
             stored_xy0, xy0, xy1 = xy0[ok], ideal0[ok], ideal1[ok]
-        scale = ScaleProtocol(self.cfg.scale)
-        if scale is ScaleProtocol.DEPTH_PNP:
+        scale = self.cfg.scale
+        if scale is ScaleSource.DEPTH_PNP:
             est = estimate_pnp(xy0, xy1, frame0.depth, K, self.cfg, depth_xy0=stored_xy0)
         else:
             est = estimate_essential(xy0, xy1, K, self.cfg)
         if distorted:   # the sparse depth goes where the stored image (and its ground truth) has the point
             est.xy0, est.xy1 = distort_points(est.xy0, intrinsics), distort_points(est.xy1, intrinsics)
             est.info["keypoints_undistorted"] = True
-        if scale is ScaleProtocol.GT_NORM and not est.info["degenerate"]:
+        if scale is ScaleSource.GT_NORM and not est.info["degenerate"]:
             gt = gt_cam1_from_cam0(frame0.world_from_cam, frame1.world_from_cam)
             if gt is None:
                 est.cam1_from_cam0 = None
@@ -432,7 +434,7 @@ class OpenCVVO(Method):
                 depth, src = sparse_depth_map(bwd.xy1, bwd.z1, h, w), f"pair {i - 1}->{i}"
             else:
                 depth, src = np.zeros((h, w), np.float32), "none"
-            info = {"depth_source": src, "scale_protocol": cfg.scale, "n_degenerate_pairs": n_degenerate}
+            info = {"depth_source": src, "scale_protocol": cfg.scale.value, "n_degenerate_pairs": n_degenerate}
             if fwd is not None:
                 info.update(fwd.info)
             out.append(Prediction(depth=depth, cam1_from_cam0=None if fwd is None else fwd.cam1_from_cam0, info=info))

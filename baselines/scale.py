@@ -1,7 +1,8 @@
-"""Scale protocols for monocular baselines (pure numpy).
+"""Scale helpers for the monocular baselines (pure numpy).
 
-A monocular method recovers translation only up to scale. Every result states which protocol
-put it in metres:
+A monocular method recovers translation only up to scale. A baseline's ``scale`` option is a
+:class:`~sfmbench.scale.ScaleSource` (defined with the rest of the scale vocabulary in
+:mod:`sfmbench.scale`), stated in every prediction's ``info["scale_protocol"]``:
 
 * ``none``: as estimated (VO: unit-norm translation per pair; COLMAP: the reconstruction's
   arbitrary unit). Direction-only metrics are meaningful, metric ones are not.
@@ -11,22 +12,16 @@ put it in metres:
   predicted pair norms (COLMAP; keeps the relative scale the reconstruction found).
 * ``depth_pnp``: metric from a depth image of frame i (RGB-D VO: PnP-RANSAC on the
   back-projected matches); no ground-truth pose used.
+
+The functions below are what ``gt_norm`` and ``gt_sequence`` compute.
 """
 from __future__ import annotations
 
-import enum
 from collections.abc import Sequence as SequenceABC
 
 import numpy as np
 
 from ..geometry.transforms import se3_inverse
-
-
-class ScaleProtocol(str, enum.Enum):
-    NONE = "none"
-    GT_NORM = "gt_norm"
-    GT_SEQUENCE = "gt_sequence"
-    DEPTH_PNP = "depth_pnp"
 
 
 def gt_cam1_from_cam0(world_from_cam0: np.ndarray | None, world_from_cam1: np.ndarray | None) -> np.ndarray | None:

@@ -36,7 +36,8 @@ import numpy as np
 from ..data.tum_rgbd import MAX_DIFFERENCE_S
 from ..errors import InputError, PluginError
 from ..models.base import FitContext, Method
-from ..suites.spec import TASK_SCALES, MethodSpec, ScaleProtocol, Suite, Task
+from ..scale import ScaleProtocol
+from ..suites.spec import TASK_SCALES, MethodSpec, Suite, Task
 from ..types import Capability, Prediction, Sequence, Supervision
 
 MODEL = "results"

@@ -23,9 +23,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..longwork import StepEstimate
+from ..scale import Scale
 from ..types import Capability, Prediction, Sequence, Supervision
 
 ProgressFn = Callable[[str], None]
+#: The attributes that declare the :class:`~sfmbench.scale.Scale` of a method's outputs.
+SCALE_ATTRIBUTES = ("pose_scale", "depth_scale")
 #: ``ctx.confirm(estimate) -> bool``: whether a fit goes on after measuring its first steps.
 ConfirmFn = Callable[[StepEstimate], bool]
 
@@ -48,14 +51,22 @@ class FitContext:
 
 
 class Method(abc.ABC):
-    """Base class for methods. Subclasses set ``name``, ``capabilities`` and ``supervision``."""
+    """Base class for methods. Subclasses set ``name``, ``capabilities`` and ``supervision``.
+
+    ``pose_scale`` and ``depth_scale`` declare the :class:`~sfmbench.scale.Scale` of the pose
+    and depth outputs. A subclass may set them as members (``Scale.UP_TO_SCALE``) or as their
+    string values (``"up_to_scale"``, as plugins written before the enum do): either way the
+    attribute holds the member, converted when the class is defined or the attribute is
+    assigned; an unknown value is a ``ValueError`` naming the class, the attribute and the
+    allowed values.
+    """
 
     name: str = "method"
     capabilities: frozenset[Capability] = frozenset()
     supervision: frozenset[Supervision] = frozenset({Supervision.NONE})
-    #: How pose outputs are scaled ("metric", "unit_norm", ...) and depth ("metric", "up_to_scale").
-    pose_scale: str = "metric"
-    depth_scale: str = "metric"
+    #: The scale of the pose outputs and of the depth outputs (:class:`~sfmbench.scale.Scale`).
+    pose_scale: Scale = Scale.METRIC
+    depth_scale: Scale = Scale.METRIC
     #: True when ``fit`` learns from the training split.
     learns: bool = False
     #: True when an answer missing for a frame the suite scores is an error, not a gap (rows read
@@ -64,6 +75,21 @@ class Method(abc.ABC):
     #: Whether the predictions depend on the CPU thread count (torch's reductions split over
     #: threads), so that it is part of their cache key: None (default) = as ``learns``.
     threads_change_results: bool | None = None
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        for attr in SCALE_ATTRIBUTES:
+            if attr not in cls.__dict__:
+                continue
+            value = cls.__dict__[attr]
+            # a property or other descriptor is converted where it is read (declared_scale)
+            if not hasattr(value, "__get__"):
+                setattr(cls, attr, Scale.coerce(value, f"{cls.__qualname__}.{attr}"))
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name in SCALE_ATTRIBUTES:
+            value = Scale.coerce(value, f"{type(self).__qualname__}.{name}")
+        super().__setattr__(name, value)
 
     def config(self) -> dict[str, Any]:
         """Everything that determines this method's outputs (hashed into the result cache key)."""
@@ -79,3 +105,17 @@ class Method(abc.ABC):
         Prediction ``i`` holds the depth of frame i and the pair (i, i+1): ``cam1_from_cam0``,
         masks and flow; these are None for the last frame.
         """
+
+
+def declared_scale(method: Method, capability: Capability) -> Scale:
+    """The :class:`~sfmbench.scale.Scale` ``method`` declares for the output of ``capability``:
+    ``depth_scale`` for depth, ``pose_scale`` for pose; ``Scale.NONE`` for the outputs that
+    have no scale (masks, flow). A value set as text (a property's) is converted here."""
+    if not isinstance(method, Method):
+        raise TypeError(f"declared_scale: expected a Method, got {type(method).__name__}")
+    if not isinstance(capability, Capability):
+        raise TypeError(f"declared_scale: capability must be a Capability, got {capability!r}")
+    attr = {Capability.DEPTH: "depth_scale", Capability.POSE: "pose_scale"}.get(capability)
+    if attr is None:
+        return Scale.NONE
+    return Scale.coerce(getattr(method, attr), f"{type(method).__qualname__}.{attr}")

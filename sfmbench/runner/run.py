@@ -32,12 +32,12 @@ from typing import Any
 import numpy as np
 
 from ..errors import DatasetError, OutputError, SfmbenchError
-from ..models.base import ConfirmFn, FitContext, Method
+from ..models.base import ConfirmFn, FitContext, Method, declared_scale
 from ..registry import available_models, create_model, load_factory
 from ..report import records as R
 from ..report.records import Record
-from ..suites.spec import FitScope, MethodSpec, Profile, ScaleProtocol, Suite, Task
-from ..types import Capability, LazyFrames, Sequence, Supervision
+from ..suites.spec import FitScope, MethodSpec, Profile, Suite, Task, default_protocol
+from ..types import LazyFrames, Sequence, Supervision
 from ..evaluate.results_rows import ROW_FILE, row_file_text
 from ..io.atomic import DISK_FULL_ERRNOS, output_error, write_text
 from . import data as D
@@ -345,10 +345,7 @@ class Runner:
             row.error = f"skipped because {spec.model} does not predict {cap.value} (it predicts {have})"
             return row
         if not spec.supervision:  # a model outside the preset: grant what it declares, name it in the row
-            metric = (method.depth_scale if cap is Capability.DEPTH else method.pose_scale) == "metric"
-            scale = ScaleProtocol.NOT_APPLICABLE if cap is Capability.MASKS else (
-                ScaleProtocol.METRIC if metric else ScaleProtocol.MEDIAN if cap is Capability.DEPTH
-                else ScaleProtocol.GT_PAIR_NORM)
+            scale = default_protocol(self.suite.task, declared_scale(method, cap))
             row.spec = spec = replace(spec, supervision=frozenset(method.supervision), scale=scale)
         granted = spec.supervision
         row.checkpoint = _checkpoint_origin(self._config(spec).get("checkpoint"))

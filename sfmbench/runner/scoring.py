@@ -15,7 +15,8 @@ from ..data.kitti_stereo import DISPARITY_META_KEY
 from ..errors import DatasetError
 from ..report import records as R
 from ..report.records import Record
-from ..suites.spec import Association, MethodSpec, ScaleProtocol, Suite, Task
+from ..scale import ScaleProtocol
+from ..suites.spec import Association, MethodSpec, Suite, Task
 from ..types import Prediction, Sequence
 
 # Depth: sfmbench.metrics.depth names -> long-form names.

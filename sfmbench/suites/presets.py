@@ -9,6 +9,7 @@ benchmark's baseline trajectories and SfM-Net).
 from __future__ import annotations
 
 from ..metrics.depth import Crop
+from ..scale import ScaleProtocol
 from ..types import Supervision
 from .spec import (
     Association,
@@ -20,7 +21,6 @@ from .spec import (
     PaperValue,
     PoseProtocol,
     Profile,
-    ScaleProtocol,
     Suite,
     TableColumn,
     Task,

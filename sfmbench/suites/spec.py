@@ -13,6 +13,7 @@ from types import MappingProxyType
 from typing import Any
 
 from ..metrics.depth import KITTI_MAX_DEPTH_M, KITTI_MIN_DEPTH_M, Crop
+from ..scale import Scale, ScaleProtocol
 from ..types import Capability, Supervision
 
 
@@ -39,17 +40,6 @@ class FitScope(str, enum.Enum):
     TRAIN_SPLIT = "train_split"          # once, on the suite's training datasets (KITTI raw)
     PER_SEQUENCE = "per_sequence"        # on each test sequence itself, then predict it (the paper's TUM protocol)
     TEST_IMAGES = "test_images"          # once, on the test sequences' images, labels stripped (self-supervised MoSeg)
-
-
-class ScaleProtocol(str, enum.Enum):
-    """How an estimate's unknown scale is fixed before scoring; every table row names one."""
-
-    METRIC = "metric"                    # as predicted, no rescaling
-    SCALE_INVARIANT = "scale-invariant"  # the metric itself ignores a global scale (SI log RMSE)
-    MEDIAN = "median-scaled"             # depth: per-image median(gt) / median(pred)
-    GT_PAIR_NORM = "gt-scaled per pair"  # pose: translation rescaled to the ground-truth norm per pair
-    SIM3 = "sim3-aligned"                # trajectory: Umeyama Sim(3) alignment
-    NOT_APPLICABLE = "n/a"               # masks: no scale
 
 
 class Association(str, enum.Enum):
@@ -109,6 +99,8 @@ class MethodSpec:
     inputs: frozenset[str] = frozenset()
 
     def __post_init__(self) -> None:
+        # a scale given as its text ("median-scaled") becomes the member; an unknown one is refused
+        object.__setattr__(self, "scale", ScaleProtocol.coerce(self.scale, f"row {self.label!r}: scale"))
         unknown = sorted(set(self.inputs) - set(TEST_TIME_INPUTS))
         if unknown:
             raise ValueError(f"row {self.label!r}: unknown test-time inputs {', '.join(unknown)}; "
@@ -170,6 +162,22 @@ TASK_SCALES: dict[Task, tuple[ScaleProtocol, ...]] = {
     Task.POSE: (ScaleProtocol.METRIC, ScaleProtocol.GT_PAIR_NORM, ScaleProtocol.SIM3),
     Task.MASKS: (ScaleProtocol.NOT_APPLICABLE,),
 }
+
+
+def default_protocol(task: Task, declared: Scale) -> ScaleProtocol:
+    """The scale protocol of a row that names none (a model outside the presets, ``--models``),
+    from the :class:`~sfmbench.scale.Scale` its method declares for the task's output
+    (``declared``, a member or its value): masks have no scale; a metric estimate is scored as
+    predicted; any other depth is median-scaled per image, any other pose rescaled to the
+    ground-truth norm per pair (the one protocol that also fixes unit-norm pair translations)."""
+    if not isinstance(task, Task):
+        raise TypeError(f"default_protocol: task must be a Task, got {task!r}")
+    declared = Scale.coerce(declared, f"default_protocol({task.value}): declared")
+    if task is Task.MASKS:
+        return ScaleProtocol.NOT_APPLICABLE
+    if declared is Scale.METRIC:
+        return ScaleProtocol.METRIC
+    return ScaleProtocol.MEDIAN if task is Task.DEPTH else ScaleProtocol.GT_PAIR_NORM
 
 
 #: How a table cell aggregates records: the mean over frame records, one sequence-level record,

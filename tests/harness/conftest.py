@@ -6,7 +6,8 @@ package would leave), removed afterwards. Its methods are honest: ``oracle_depth
 ground-truth depth the test wrote to a folder (a perfect method), ``const_ten`` predicts 10 m
 everywhere (and checks that no ground truth leaks to it), ``flaky`` fails on the sequences
 named in a file (raise, or kill -9 of its own process), ``bad_shape`` returns depth of the
-wrong size, ``pose_only`` predicts identity motion, ``broken`` fails to import. The module
+wrong size, ``pose_only`` predicts identity motion, ``text_scale`` declares its scales as text
+(a plugin older than the Scale enum), ``broken`` fails to import. The module
 also builds the hand-made data (``make_depth_data``) so a subprocess gets the same data.
 """
 from __future__ import annotations
@@ -155,6 +156,21 @@ MODULE_SOURCE = textwrap.dedent('''
         def predict(self, sequence, ctx):
             n = len(sequence.frames)
             return [Prediction(cam1_from_cam0=np.eye(4) if i < n - 1 else None) for i in range(n)]
+
+
+    class TextScale(Method):
+        """Declares its scales as text, as a plugin written before sfmbench.scale.Scale."""
+
+        name = "text_scale"
+        capabilities = frozenset({Capability.DEPTH, Capability.POSE})
+        depth_scale = "up_to_scale"
+        pose_scale = "unit_norm"
+
+        def predict(self, sequence, ctx):
+            h, w = sequence.intrinsics.height, sequence.intrinsics.width
+            n = len(sequence.frames)
+            return [Prediction(depth=np.full((h, w), 2.0, np.float32), cam1_from_cam0=np.eye(4) if i < n - 1 else None)
+                    for i in range(n)]
 ''')
 
 ENTRY_POINTS = textwrap.dedent(f'''
@@ -164,6 +180,7 @@ ENTRY_POINTS = textwrap.dedent(f'''
     flaky = {MODULE}:Flaky
     bad_shape = {MODULE}:BadShape
     pose_only = {MODULE}:PoseOnly
+    text_scale = {MODULE}:TextScale
     broken = {MODULE}_missing:Nothing
 ''')
 

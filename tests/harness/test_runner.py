@@ -216,6 +216,21 @@ def test_a_model_named_twice_is_one_row(depth_data):
     assert [s.label for s in select_rows(SUITES["kitti_depth"], ["const_ten", "const_ten"])] == ["const_ten"]
 
 
+def test_a_plugin_declaring_its_scale_as_text_gets_the_protocol_of_that_scale(depth_data, tmp_path):
+    # text_scale sets depth_scale = "up_to_scale" (text, as plugins older than the Scale enum): a
+    # row outside the preset is median-scaled, as for Scale.UP_TO_SCALE; a metric plugin is not
+    data, gt_dir = depth_data
+    rows = select_rows(SUITES["kitti_depth"], ["text_scale", "const_ten"])
+    assert [r.supervision for r in rows] == [frozenset(), frozenset()]   # outside the preset: nothing yet
+    result = run(replace(SUITES["kitti_depth"], methods=tuple(rows)), data, tmp_path / "out")
+    scales = {r.spec.model: r.spec.scale for r in result.rows}
+    assert scales == {"text_scale": ScaleProtocol.MEDIAN, "const_ten": ScaleProtocol.METRIC}
+    assert all(r.status == "ok" for r in result.rows), [(r.spec.model, r.error) for r in result.rows]
+    # a constant 2 m depth, median-scaled, is the ground truth's median: the constant's SI log RMSE
+    si = values(result.records, "text_scale", "kitti_stereo_2015", "si_log_rmse")
+    assert si == pytest.approx(values(result.records, "const_ten", "kitti_stereo_2015", "si_log_rmse"))
+
+
 def test_exports_hold_only_this_runs_predictions(depth_data, tmp_path, monkeypatch):
     # a sequence that fails on the rerun must not keep the earlier run's depth files beside the
     # new ones (sfmbench evaluate depth --pred would score a mix of runs)

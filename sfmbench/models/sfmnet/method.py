@@ -59,6 +59,7 @@ import torch
 import torch.nn.functional as F
 
 from ...errors import InputError
+from ...scale import Scale
 from ...types import Capability, Prediction, Sequence, Supervision
 from ..base import FitContext, Method
 from .config import MODES, STRUCTURE_SHAPE_FIELDS, SfMNetConfig, Variant, config_to_dict, make_config
@@ -211,7 +212,7 @@ class _SfMNetMethod(Method):
                 if motion.masks.shape[1]:
                     masks = F.interpolate(motion.masks, size=(h, w), mode="bilinear", align_corners=False)[0]
                     kwargs["masks"] = masks.clamp(0, 1).cpu().numpy().astype(np.float32)
-            kwargs["info"] = {"depth_scale": self.depth_scale, "pose_scale": self.pose_scale}
+            kwargs["info"] = {"depth_scale": self.depth_scale.value, "pose_scale": self.pose_scale.value}
             preds.append(Prediction(**kwargs))
             cur = nxt
         return preds
@@ -223,8 +224,8 @@ class SfMNetStereo(_SfMNetMethod):
     name = "sfmnet_stereo"
     variant = Variant.STEREO
     capabilities = frozenset({Capability.DEPTH})
-    depth_scale = "metric"
-    pose_scale = "metric"
+    depth_scale = Scale.METRIC
+    pose_scale = Scale.METRIC
 
 
 class SfMNetSeqMasks(_SfMNetMethod):
@@ -233,8 +234,8 @@ class SfMNetSeqMasks(_SfMNetMethod):
     name = "sfmnet_seq_masks"
     variant = Variant.SEQ_MASKS
     capabilities = frozenset({Capability.DEPTH, Capability.POSE, Capability.MASKS, Capability.FLOW})
-    depth_scale = "up_to_scale"
-    pose_scale = "up_to_scale"
+    depth_scale = Scale.UP_TO_SCALE
+    pose_scale = Scale.UP_TO_SCALE
 
 
 class SfMNetSeqNoMasks(_SfMNetMethod):
@@ -243,5 +244,5 @@ class SfMNetSeqNoMasks(_SfMNetMethod):
     name = "sfmnet_seq_nomasks"
     variant = Variant.SEQ_NOMASKS
     capabilities = frozenset({Capability.DEPTH, Capability.POSE, Capability.FLOW})
-    depth_scale = "up_to_scale"
-    pose_scale = "up_to_scale"
+    depth_scale = Scale.UP_TO_SCALE
+    pose_scale = Scale.UP_TO_SCALE
