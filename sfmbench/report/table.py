@@ -9,6 +9,12 @@ supervision, its scale protocol and its status; then, per test dataset (or per s
 the pose suites), our number for each column beside the paper's where the paper printed one.
 Frame-level metrics are averaged over the frames of all sequences of a dataset (the paper
 averages per image); sequence-level metrics (RPE statistics) are shown per sequence.
+
+Cells are short, as a paper prints them: the supervision cell holds the supervision alone
+(``stereo``), the status cell the status (``failed``, ``partial: 2 of 4 frames failed``); what
+the row used beyond that (its note, test-time inputs, a checkpoint) and why a row failed are
+numbered notes under the Markdown table, the cell marked ``[n]``, one number per distinct text.
+``table.csv`` carries the same text in its ``note`` and ``status detail`` columns instead.
 """
 from __future__ import annotations
 
@@ -17,7 +23,7 @@ import io
 import math
 from collections import defaultdict
 from collections.abc import Iterable, Sequence as SequenceABC
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -37,13 +43,48 @@ FAILURE_SECTIONS = {
 }
 
 
+#: The columns whose cells may carry a numbered note, and the CSV column that holds its text.
+NOTE_COLUMNS = {"supervision": "note", "status": "status detail"}
+
+
 @dataclass(frozen=True)
 class Table:
+    """One suite's table. ``rows`` hold the short cells; ``notes`` (one dict per row, or empty
+    for none) map a column of :data:`NOTE_COLUMNS` to the longer text that cell points to."""
+
     suite: str
     header: list[str]          # Markdown lines above the table
     columns: list[str]
     rows: list[list[str]]
     footer: list[str]
+    notes: list[dict[str, str]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if any(len(row) != len(self.columns) for row in self.rows):
+            raise ValueError(f"table {self.suite}: every row needs {len(self.columns)} cells")
+        if self.notes and len(self.notes) != len(self.rows):
+            raise ValueError(f"table {self.suite}: {len(self.notes)} note entries for {len(self.rows)} rows")
+        bad = sorted({c for n in self.notes for c in n if c not in NOTE_COLUMNS or c not in self.columns})
+        if bad:
+            raise ValueError(f"table {self.suite}: notes on columns {bad}; only {sorted(NOTE_COLUMNS)} take notes")
+
+    def numbered(self) -> tuple[list[list[str]], list[str]]:
+        """(rows with each noted cell marked ``[n]``, the note texts in order 1..N): numbered
+        in reading order, row by row, left to right; a text met again keeps its number."""
+        texts: list[str] = []
+        rows = []
+        for i, row in enumerate(self.rows):
+            row = list(row)
+            notes = self.notes[i] if self.notes else {}
+            for j, column in enumerate(self.columns):
+                text = notes.get(column, "")
+                if not text:
+                    continue
+                if text not in texts:
+                    texts.append(text)
+                row[j] = f"{row[j]} [{texts.index(text) + 1}]"
+            rows.append(row)
+        return rows, texts
 
     def to_markdown(self) -> str:
         def esc(cell: str) -> str:
@@ -53,10 +94,14 @@ class Table:
         for item in self.header:   # one paragraph per header item
             lines += [item, ""] if item else []
 
+        rows, notes = self.numbered()
         lines.append("| " + " | ".join(esc(c) for c in self.columns) + " |")
         lines.append("|" + "|".join("---" for _ in self.columns) + "|")
-        for row in self.rows:
+        for row in rows:
             lines.append("| " + " | ".join(esc(c) for c in row) + " |")
+        if notes:   # under the table, as a paper prints its table notes
+            lines.append("")
+            lines += [f"{k}. {text}" for k, text in enumerate(notes, 1)]
         if self.footer:
             lines.append("")
             for item in self.footer:
@@ -64,10 +109,14 @@ class Table:
         return "\n".join(lines) + "\n"
 
     def to_csv(self) -> str:
+        """The cells as in Markdown without the ``[n]`` marks, then one column per entry of
+        :data:`NOTE_COLUMNS` with the text of that cell's note (empty where none)."""
         buf = io.StringIO()
         writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(self.columns)
-        writer.writerows(self.rows)
+        writer.writerow([*self.columns, *NOTE_COLUMNS.values()])
+        for i, row in enumerate(self.rows):
+            notes = self.notes[i] if self.notes else {}
+            writer.writerow([*row, *(notes.get(column, "") for column in NOTE_COLUMNS)])
         return buf.getvalue()
 
 
@@ -181,6 +230,7 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
     by_metric = {c.metric: c for c in suite.columns}
     used_paper_keys: set[str | None] = set()
     rows = []
+    notes: list[dict[str, str]] = []   # per row: column -> the note its cell points to
     footer: list[str] = []
     for model, variant in row_keys:
         label = _label(model, variant)
@@ -194,7 +244,8 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
         inputs = facts.get((label, "", R.TEST_INPUTS))
         extras = "; ".join(x for x in (f"test-time inputs: {inputs}" if inputs else "", note,
                                        f"{checkpoint.split(' ')[0]} checkpoint" if checkpoint else "") if x)
-        line = [label, supervision + (f" ({extras})" if extras else ""), scale]
+        line = [label, supervision, scale]
+        row_notes = {"supervision": extras} if extras else {}
         for kind, fmt, seq, metric, heading in cells:
             if kind == "paper":
                 pv = suite.paper.get((paper_key, heading, metric)) if paper_key else None
@@ -217,14 +268,17 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
         err = facts.get((label, "", R.ERROR))
         failed, expected = facts.get((label, "", R.FRAMES_FAILED)), facts.get((label, "", R.FRAMES_EXPECTED))
         if status in ("failed", "skipped") and err:
-            status = err if err.startswith("skipped") else f"failed: {err}"
+            row_notes["status"] = err   # "skipped because ..." / the error of the failed row
         elif status == "partial" and failed is not None and expected is not None:
-            status = f"partial: {failed} of {expected} frames failed" + (f" (first: {err})" if err else "")
+            status = f"partial: {failed} of {expected} frames failed"
+            if err:
+                row_notes["status"] = f"first failure: {err}"
         elif status == "partial":   # a results.csv of an older sfmbench
             n_err = sum(len(v) for errs in seq_errors.values() for (rw, _), v in errs.items() if rw == label)
             status = f"partial: {n_err} sequence(s) failed"
         line.append(status)
         rows.append(line)
+        notes.append(row_notes)
     for metric, heading in FAILURE_SECTIONS.items():
         section = [f"- `{label}` on {ds}: {e}" for label in (_label(m, v) for m, v in row_keys)
                    for (rw, ds), errs in sorted(seq_errors[metric].items()) if rw == label for e in errs]
@@ -233,10 +287,11 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
     for key, what in suite.paper_rows.items():   # the paper's rows that nothing here produced
         shown = [c for c in cells if c[0] == "paper" and (key, c[4], c[3]) in suite.paper]
         if key not in used_paper_keys and shown:
-            line = [f"paper: {key}", what, MISSING]
+            line = [f"paper: {key}", MISSING, MISSING]
             for kind, _fmt, _seq, metric, heading in cells:
                 line.append(_paper_num(suite.paper.get((key, heading, metric))) if kind == "paper" else MISSING)
             rows.append([*line, "in the paper only"])
+            notes.append({"supervision": what})
     legend = ("Scale protocols: `metric` = as predicted; `median-scaled` = per image median(gt)/median(pred) "
               "before the Eigen set (SI log RMSE ignores a global scale either way); `gt-scaled per pair` = "
               "translation rescaled to the ground-truth norm per pair; `sim3-aligned` = Umeyama Sim(3). "
@@ -256,7 +311,7 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
     if seq_notes:
         footer += ([""] if footer else []) + ["Notes:", *sorted(seq_notes)]
     footer = [legend, *([""] + footer if footer else [])]
-    return Table(suite.name, header, columns, rows, footer)
+    return Table(suite.name, header, columns, rows, footer, notes)
 
 
 def suites_in(records: Iterable[Record]) -> list[str]:

@@ -10,9 +10,9 @@ Each failure has a kind, and the table keeps the kinds apart:
 * :attr:`FailureKind.SCORING`: the harness could not score what it read (a bug to report).
 
 A row's status: ``failed`` when every frame it is scored on failed, ``partial`` when some did
-(the table says ``partial: N of M frames failed (first: WHERE: reason)``), else ``ok``. A
-failed sequence counts all its frames; the frames of a sequence are those the task scores
-(:func:`expected_frames`).
+(the table says ``partial: N of M frames failed``, its note ``first failure: WHERE: reason``),
+else ``ok``. A failed sequence counts all its frames; the frames of a sequence are those the
+task scores (:func:`expected_frames`).
 """
 from __future__ import annotations
 
@@ -91,8 +91,3 @@ def row_outcome(n_expected: int, failures: SequenceABC[Failure]) -> tuple[str, s
     if n_failed >= n_expected:
         return STATUS_FAILED, first
     return STATUS_PARTIAL, first
-
-
-def partial_text(n_failed: int, n_expected: int, first: str) -> str:
-    """The status cell of a partial row."""
-    return f"partial: {n_failed} of {n_expected} frames failed (first: {first})"

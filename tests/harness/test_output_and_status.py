@@ -205,9 +205,9 @@ def test_test_data_that_cannot_be_read_or_has_no_valid_ground_truth_makes_the_ro
     assert (row.status, row.frames_failed, row.frames_expected) == ("partial", 2, 4)   # smoke: 2 sequences a dataset
     table = (out / "kitti_depth" / "table.md").read_text()
     line = next(ln for ln in table.splitlines() if ln.startswith("| const_ten"))
-    assert line.rstrip().endswith("| partial: 2 of 4 frames failed (first: kitti_stereo_2012/000000/000000: "
-                                  "000000/000000: no valid ground-truth depth (no pixel finite and within "
-                                  "0.001..80 m; an all-zero disparity map?): not scored) |"), line
+    assert line.rstrip().endswith("| partial: 2 of 4 frames failed [1] |"), line   # the row has no other note
+    assert ("\n1. first failure: kitti_stereo_2012/000000/000000: 000000/000000: no valid ground-truth depth (no "
+            "pixel finite and within 0.001..80 m; an all-zero disparity map?): not scored\n") in table
     assert "Input errors (test data that could not be read" in table
     # the frame of the zero map (named), the sequence whose image the method could not read
     assert "- `const_ten` on kitti_stereo_2012: 000000/000000: 000000/000000: no valid ground-truth depth" in table
@@ -230,5 +230,5 @@ def test_a_method_that_fails_on_a_sequence_is_its_rows_result_not_an_input_error
     assert (result.rows[0].status, result.rows[0].frames_failed, result.rows[0].frames_expected) == ("partial", 1, 4)
     table = (out / "kitti_depth" / "table.md").read_text()
     assert "Failed sequences (the method's result):" in table and "Input errors" not in table
-    assert "| partial: 1 of 4 frames failed (first: kitti_stereo_2012/000001: RuntimeError: flaky fails on 000001) |" \
-        in table
+    assert "| partial: 1 of 4 frames failed [1] |" in table
+    assert "\n1. first failure: kitti_stereo_2012/000001: RuntimeError: flaky fails on 000001\n" in table

@@ -102,7 +102,8 @@ def test_a_pose_only_user_runs_kitti_odometry_without_kitti_raw(tmp_path, capsys
     assert f"| {first.name} RPE trans. (m) |" in table and "| 11 RPE" not in table
     lines = {ln.split(" | ")[0][2:]: ln for ln in table.splitlines() if ln.startswith("| ")}
     assert lines["identity_pose"].rstrip().endswith("| ok |")
-    assert "failed: DatasetError: the training data of the rows that learn (KITTI raw)" in lines["sfmnet_seq_nomasks:seq_nomasks"]
+    assert lines["sfmnet_seq_nomasks:seq_nomasks"].rstrip().endswith("| failed [2] |")   # [1]: the row's note
+    assert "\n2. DatasetError: the training data of the rows that learn (KITTI raw)" in table
     for name in (first.name, "11"):
         path = suite_dir / "kitti_results" / "identity_pose" / f"{name}.txt"
         poses = read_poses(path)

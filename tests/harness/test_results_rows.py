@@ -73,7 +73,8 @@ def test_tum_pose_table_prints_the_papers_ten_numbers_of_each_column_pair_as_pri
         assert base[j - 1] == "–"   # no number of ours for the baseline trajectories yet
     j = table.columns.index("rgbd_dataset_freiburg1_teddy trans. (m) (paper)")
     assert (sfm[j], base[j + 2]) == ("0.0123", "1.14")  # the paper's digits, not ours
-    assert base[-1] == "in the paper only" and "Sturm et al. 2012" in base[1]
+    assert base[-1] == "in the paper only" and base[1] == "–"   # no supervision: the row's note says what it is
+    assert "Sturm et al. 2012" in table.notes[table.rows.index(base)]["supervision"]
     assert "'baseline' columns (the benchmark's baseline trajectories, Sturm et al. 2012)" in "\n".join(table.header)
     # a row with that paper key (--results tum_baseline=DIR) takes the paper's baseline values
     table = build_table("tum_pose", _pose_records({("results", "tum_baseline"): "tum_baseline"}, ["desk", "desk2"]))
@@ -114,7 +115,8 @@ def test_a_results_row_from_the_real_rgbdslam_estimate(tmp_path, capsys, tum_rgb
     assert got["rpe_trans_m_rmse"] == pytest.approx(expected.translation.rmse, rel=1e-9)
     assert got["rpe_rot_deg_rmse"] == pytest.approx(expected.rotation.rmse, rel=1e-9)
     table = (out / "tum_pose" / "table.md").read_text()
-    assert "| results:rgbdslam | unknown (read from" in table and "paper: tum_baseline" not in table
+    assert "| results:rgbdslam | unknown [2] |" in table and "paper: tum_baseline" not in table   # [1]: identity_pose
+    assert f"\n2. read from {rgbdslam_dir.resolve()}" in table
     # a frame without a pose within 0.02 s of its stamp fails that sequence, naming the file and frame
     lines = (rgbdslam_dir / "trajectories" / "freiburg1_xyz.tum").read_text().splitlines()
     kept = [ln for ln in lines if not ln.startswith(("1305031102.26", "1305031102.29", "1305031102.25"))]
@@ -151,7 +153,9 @@ def test_a_kitti_depth_runs_exports_reproduce_its_rows(tmp_path, capsys, synth_c
     assert before["__header__"] == after["__header__"]
     for label in models.split(","):
         a, b = before[label], after[f"results:{label}_again"]
-        assert b[2] == a[2] and b[3:] == a[3:], label   # scale protocol and every cell, to the last digit
+        # scale protocol, every figure to the last digit, status (the columns before the notes)
+        assert b[2:-2] == a[2:-2] and b[-1] == a[-1], label
+        assert b[-2].startswith(f"read from {pred / label}"), b[-2]   # the note says where the row came from
     recs_a = read_results_csv(first / "kitti_depth" / "results.csv")
     recs_b = read_results_csv(second / "kitti_depth" / "results.csv")
     rows_a = {(m, ""): m for m in models.split(",")}
@@ -186,7 +190,8 @@ def test_moseg_and_odometry_exports_reproduce_their_rows(tmp_path, capsys, synth
         assert rc == 0, err
         before, after = _table_rows(first / suite / "table.csv"), _table_rows(second / suite / "table.csv")
         for label in models.split(","):
-            assert after[f"results:{label}_again"][2:] == before[label][2:], (suite, label)
+            again, row = after[f"results:{label}_again"], before[label]
+            assert again[2:-2] == row[2:-2] and again[-1] == row[-1], (suite, label)   # all but the row's note
 
 
 # --- the argument and its errors ---------------------------------------------------------------

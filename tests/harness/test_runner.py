@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -70,8 +71,14 @@ def test_capability_filter_failed_import_and_bad_shapes_give_rows_and_the_rest_c
     assert status["bad_shape"].status == "failed"
     assert "depth has shape (3, 3), expected (12, 16)" in status["bad_shape"].error
     table = (tmp_path / "out" / "kitti_depth" / "table.md").read_text()
-    assert "skipped because pose_only does not predict depth" in table
-    assert "failed: PluginError: model 'broken'" in table
+    lines = {ln.split(" | ")[0][2:]: ln for ln in table.splitlines() if ln.startswith("| ")}
+    notes = dict(ln.split(". ", 1) for ln in table.splitlines() if ln[:1].isdigit())
+    # short status cells, the reason in the numbered note each points to
+    skipped = re.search(r"\| skipped \[(\d+)\] \|$", lines["pose_only"])
+    failed = re.search(r"\| failed \[(\d+)\] \|$", lines["broken"])
+    assert skipped and failed, (lines["pose_only"], lines["broken"])
+    assert notes[skipped.group(1)].startswith("skipped because pose_only does not predict depth")
+    assert notes[failed.group(1)].startswith("PluginError: model 'broken'")
 
 
 def test_every_table_row_names_its_scale_protocol_and_supervision(depth_data, tmp_path):
@@ -173,7 +180,8 @@ def test_a_shipped_checkpoint_is_named_in_the_header_and_retrain_drops_it(depth_
     run(suite, data, tmp_path / "a")
     table = (tmp_path / "a" / "kitti_depth" / "table.md").read_text()
     assert "**Shipped checkpoints**: const_ten" in table
-    assert "shipped checkpoint" in next(ln for ln in table.splitlines() if ln.startswith("| const_ten"))
+    assert next(ln for ln in table.splitlines() if ln.startswith("| const_ten")).startswith("| const_ten | none [1] |")
+    assert "\n1. shipped checkpoint\n" in table   # the row's note: it has no other
     retrained = run(suite, data, tmp_path / "b", retrain=True)
     assert "Shipped checkpoints" not in (tmp_path / "b" / "kitti_depth" / "table.md").read_text()
     assert retrained.rows[0].checkpoint is None

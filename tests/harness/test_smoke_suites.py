@@ -48,8 +48,10 @@ def test_smoke_profile_end_to_end(name, synth_cache, tmp_path, monkeypatch):
     with (suite_dir / "table.csv").open(newline="") as fh:
         rows_csv = list(csv.reader(fh))
     assert rows_csv[0][:3] == ["method", "supervision", "scale protocol"]
+    assert rows_csv[0][-3:] == ["status", "note", "status detail"]
     for line in rows_csv[1:]:   # every row run here names its protocol; the paper's own rows have none
-        assert line[2] in protocols or (line[0].startswith("paper: ") and line[-1] == "in the paper only"), line
+        assert line[2] in protocols or (line[0].startswith("paper: ") and line[-3] == "in the paper only"), line
+        assert len(line[1].split()) == 1, line   # the supervision alone; what the row used is its note
     # the paper's numbers sit in their rows, as printed: every "(paper)" column of a row with a
     # paper key holds the value of its (dataset or paper sequence, metric)
     headings = {c.heading: c.metric for c in suite.columns}

@@ -132,7 +132,9 @@ def test_table_pools_d1_counts_and_names_the_grant():
     rows = {r[0]: r for r in table.rows}
     assert rows["opencv_sgbm"][col] == "25.000"
     assert rows["opencv_vo"][col] == "–"
-    assert "test-time inputs: stereo" in rows["opencv_sgbm"][1]
+    i_sgbm = [r[0] for r in table.rows].index("opencv_sgbm")
+    assert rows["opencv_sgbm"][1] == "none" and table.notes[i_sgbm]["supervision"] == "test-time inputs: stereo"
+    assert "| opencv_sgbm | none [1] |" in table.to_markdown()
     legend = table.footer[0]
     assert "D1-all" in legend and "not counted as bad" in legend and "median-scaled rows" in legend
     # without D1 records the column and its legend are left out
