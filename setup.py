@@ -1,4 +1,4 @@
-"""Package discovery with the design card's mapping.
+"""Package discovery: two top-level folders install inside the ``sfmbench`` namespace.
 
 `metrics/` and `baselines/` sit at the top of the repository but install as
 `sfmbench.metrics` and `sfmbench.baselines`, never as generic top-level modules

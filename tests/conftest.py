@@ -1,8 +1,10 @@
 """Shared fixtures.
 
-Real data samples live in ``../shared/data`` beside the repository (see that folder's
-README); ``SFMBENCH_SHARED_DATA`` points the same tests at a user's own copy. Tests that
-need them skip with the reason when they are absent.
+Real data samples live in ``../shared/data`` beside the repository, one folder per sample (the
+fixtures below name them: ``kitti_raw_tiny``, ``tum_trajectories``, ``tum_frame``,
+``kitti_stereo_2015_sample``, ``kitti_odometry_00_poses``, ``tum_rgbd_sample``; the README's
+"Tests and real data samples" says what each holds); ``SFMBENCH_SHARED_DATA`` points the same
+tests at a user's own copy. Tests that need them skip with the reason when they are absent.
 """
 from __future__ import annotations
 

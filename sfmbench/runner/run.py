@@ -1,6 +1,6 @@
 """``sfmbench run``: fit, predict, cache, score, export; then the report stage writes tables.
 
-Per suite (DESIGN.md, "Data flow of sfmbench run"):
+The data flow, per suite:
 
 1. resolve the data (``runner.data``) and fingerprint it;
 2. per table row (a :class:`~sfmbench.suites.MethodSpec`): create the model through the
@@ -10,7 +10,9 @@ Per suite (DESIGN.md, "Data flow of sfmbench run"):
    (once on the training split, or per sequence, as the suite says) and predict, validate,
    and store atomically. A model that fails to import, fit or predict gives a failed row (or
    a failed sequence) with its error; the rest of the run goes on;
-4. score every entry from the cache only (``runner.scoring``), export trajectories and depth.
+4. score every entry from the cache only (``runner.scoring``), export trajectories and depth;
+5. the report stage (``sfmbench.report``) pivots the long-form records into the paper's layout:
+   ``table.md`` / ``table.csv``, ``results.csv``, figures and ``manifest.json``.
 
 Resuming after any interruption is rerunning the same command: finished entries are read
 back, so the tables are identical to an uninterrupted run's.

@@ -1,10 +1,13 @@
 """The suites and profiles of sfmbench, as plain data.
 
 Paper: Vijayanarasimhan et al., 2017, "SfM-Net: Learning of Structure and Motion from Video"
-(arXiv:1704.07804). Table 1 (KITTI depth) and the MoSeg number are quoted from the paper's
-text as summarised in the design notes; Table 2 (TUM RGB-D frame-to-frame relative pose error)
-as printed there, in the design notes' transcription of the table (both its column pairs: the
-benchmark's baseline trajectories and SfM-Net).
+(arXiv:1704.07804). The paper's numbers beside ours, each with its source
+(:class:`~sfmbench.suites.spec.PaperValue`): ``kitti_depth`` takes the scale-invariant log RMSE
+of the three variants on KITTI 2012 / 2015 from the paper's Table 1; ``tum_pose`` the paper's
+Table 2 (TUM RGB-D freiburg1, frame-to-frame relative pose error) as printed, both its column
+pairs: the benchmark's baseline trajectories (Sturm et al. 2012) and SfM-Net; ``moseg_iou`` the
+best-match IoU that the paper's text gives for its MoSeg experiment. ``kitti_odometry`` is not
+in the paper.
 """
 from __future__ import annotations
 
