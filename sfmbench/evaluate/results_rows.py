@@ -38,7 +38,7 @@ from ..errors import InputError, PluginError
 from ..models.base import FitContext, Method
 from ..scale import ScaleProtocol
 from ..suites.spec import TASK_SCALES, MethodSpec, Suite, Task
-from ..types import Capability, Prediction, Sequence, Supervision
+from ..types import Prediction, Sequence, Supervision
 
 MODEL = "results"
 ROW_FILE = "sfmbench_row.json"

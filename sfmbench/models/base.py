@@ -77,6 +77,8 @@ class Method(abc.ABC):
     threads_change_results: bool | None = None
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Convert the ``pose_scale`` / ``depth_scale`` a subclass sets in its body (a member or
+        its text) to the :class:`~sfmbench.scale.Scale` member; an unknown one is a ValueError."""
         super().__init_subclass__(**kwargs)
         for attr in SCALE_ATTRIBUTES:
             if attr not in cls.__dict__:
@@ -87,6 +89,7 @@ class Method(abc.ABC):
                 setattr(cls, attr, Scale.coerce(value, f"{cls.__qualname__}.{attr}"))
 
     def __setattr__(self, name: str, value: Any) -> None:
+        """Assign as usual; ``pose_scale`` / ``depth_scale`` are converted to a Scale member first."""
         if name in SCALE_ATTRIBUTES:
             value = Scale.coerce(value, f"{type(self).__qualname__}.{name}")
         super().__setattr__(name, value)

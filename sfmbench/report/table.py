@@ -60,6 +60,7 @@ class Table:
     notes: list[dict[str, str]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
+        """Check that every row has a cell per column and that notes sit on noted columns only."""
         if any(len(row) != len(self.columns) for row in self.rows):
             raise ValueError(f"table {self.suite}: every row needs {len(self.columns)} cells")
         if self.notes and len(self.notes) != len(self.rows):
