@@ -36,8 +36,9 @@ import numpy as np
 from ..data.tum_rgbd import MAX_DIFFERENCE_S
 from ..errors import InputError, PluginError
 from ..models.base import FitContext, Method
-from ..suites.spec import TASK_SCALES, MethodSpec, ScaleProtocol, Suite, Task
-from ..types import Capability, Prediction, Sequence, Supervision
+from ..scale import ScaleProtocol
+from ..suites.spec import TASK_SCALES, MethodSpec, Suite, Task
+from ..types import Prediction, Sequence, Supervision
 
 MODEL = "results"
 ROW_FILE = "sfmbench_row.json"

@@ -1,6 +1,6 @@
 """``sfmbench run``: fit, predict, cache, score, export; then the report stage writes tables.
 
-Per suite (DESIGN.md, "Data flow of sfmbench run"):
+The data flow, per suite:
 
 1. resolve the data (``runner.data``) and fingerprint it;
 2. per table row (a :class:`~sfmbench.suites.MethodSpec`): create the model through the
@@ -10,7 +10,9 @@ Per suite (DESIGN.md, "Data flow of sfmbench run"):
    (once on the training split, or per sequence, as the suite says) and predict, validate,
    and store atomically. A model that fails to import, fit or predict gives a failed row (or
    a failed sequence) with its error; the rest of the run goes on;
-4. score every entry from the cache only (``runner.scoring``), export trajectories and depth.
+4. score every entry from the cache only (``runner.scoring``), export trajectories and depth;
+5. the report stage (``sfmbench.report``) pivots the long-form records into the paper's layout:
+   ``table.md`` / ``table.csv``, ``results.csv``, figures and ``manifest.json``.
 
 Resuming after any interruption is rerunning the same command: finished entries are read
 back, so the tables are identical to an uninterrupted run's.
@@ -33,12 +35,12 @@ from typing import Any
 import numpy as np
 
 from ..errors import DatasetError, OutputError, SfmbenchError
-from ..models.base import ConfirmFn, FitContext, Method
+from ..models.base import ConfirmFn, FitContext, Method, declared_scale
 from ..registry import available_models, create_model, load_factory
 from ..report import records as R
 from ..report.records import Record
-from ..suites.spec import FitScope, MethodSpec, Profile, ScaleProtocol, Suite, Task
-from ..types import Capability, LazyFrames, Sequence, Supervision
+from ..suites.spec import FitScope, MethodSpec, Profile, Suite, Task, default_protocol
+from ..types import LazyFrames, Sequence, Supervision
 from ..evaluate.results_rows import ROW_FILE, row_file_text
 from ..io.atomic import DISK_FULL_ERRNOS, output_error, write_json, write_text
 from ..io.hashing import file_sha256
@@ -428,10 +430,7 @@ class Runner:
             row.error = f"skipped because {spec.model} does not predict {cap.value} (it predicts {have})"
             return row
         if not spec.supervision:  # a model outside the preset: grant what it declares, name it in the row
-            metric = (method.depth_scale if cap is Capability.DEPTH else method.pose_scale) == "metric"
-            scale = ScaleProtocol.NOT_APPLICABLE if cap is Capability.MASKS else (
-                ScaleProtocol.METRIC if metric else ScaleProtocol.MEDIAN if cap is Capability.DEPTH
-                else ScaleProtocol.GT_PAIR_NORM)
+            scale = default_protocol(self.suite.task, declared_scale(method, cap))
             row.spec = spec = replace(spec, supervision=frozenset(method.supervision), scale=scale)
         granted = spec.supervision
         scope = self.suite.fit_scope
