@@ -195,10 +195,12 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
     if skipped:
         header.append(f"**Datasets not run**, so their columns are absent: {', '.join(skipped)}.")
     row_keys = _row_keys(suite, recs)
-    shipped = [_label(m, v) for m, v in row_keys if "shipped" in facts.get((_label(m, v), "", R.CHECKPOINT), "")]
+    shipped = [_label(m, v) for m, v in row_keys
+               if facts.get((_label(m, v), "", R.WEIGHTS), "").startswith("shipped")]
     if shipped:
-        header.append(f"**Shipped checkpoints**: {', '.join(shipped)} used the small checkpoints shipped in the "
-                      "package (trained by `sfmbench train` on the built-in scenes); `--retrain` trains from scratch.")
+        header.append(f"**Shipped weights**: {', '.join(shipped)} evaluate weights shipped in the package, trained "
+                      "once on the built-in scenes (each row's note names the steps and the command); nothing is "
+                      "trained for them, and `--retrain` trains them from scratch.")
     if suite.paper_note:
         header.append(suite.paper_note)
 
@@ -241,10 +243,9 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
         supervision = facts.get((label, "", R.SUPERVISION), "?")
         note = facts.get((label, "", R.NOTE), "")
         scale = facts.get((label, "", R.SCALE), "?")
-        checkpoint = facts.get((label, "", R.CHECKPOINT))
+        weights = facts.get((label, "", R.WEIGHTS), "")
         inputs = facts.get((label, "", R.TEST_INPUTS))
-        extras = "; ".join(x for x in (f"test-time inputs: {inputs}" if inputs else "", note,
-                                       f"{checkpoint.split(' ')[0]} checkpoint" if checkpoint else "") if x)
+        extras = "; ".join(x for x in (f"test-time inputs: {inputs}" if inputs else "", note, weights) if x)
         line = [label, supervision, scale]
         row_notes = {"supervision": extras} if extras else {}
         for kind, fmt, seq, metric, heading in cells:

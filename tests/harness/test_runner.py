@@ -170,23 +170,6 @@ def test_presets_are_plain_data_with_unique_rows(name):
         assert key[2] in {c.metric for c in suite.columns}
 
 
-def test_a_shipped_checkpoint_is_named_in_the_header_and_retrain_drops_it(depth_data, tmp_path):
-    import sfmbench
-
-    data, gt_dir = depth_data
-    inside = str(Path(sfmbench.__file__).resolve())   # any file inside the package stands for a shipped one
-    suite = replace(SUITES["kitti_depth"], methods=(MethodSpec("const_ten", config={"checkpoint": inside},
-                                                               scale=ScaleProtocol.METRIC),))
-    run(suite, data, tmp_path / "a")
-    table = (tmp_path / "a" / "kitti_depth" / "table.md").read_text()
-    assert "**Shipped checkpoints**: const_ten" in table
-    assert next(ln for ln in table.splitlines() if ln.startswith("| const_ten")).startswith("| const_ten | none [1] |")
-    assert "\n1. shipped checkpoint\n" in table   # the row's note: it has no other
-    retrained = run(suite, data, tmp_path / "b", retrain=True)
-    assert "Shipped checkpoints" not in (tmp_path / "b" / "kitti_depth" / "table.md").read_text()
-    assert retrained.rows[0].checkpoint is None
-
-
 def test_a_damaged_cache_entry_is_computed_again_not_fatal(depth_data, tmp_path):
     # a truncated .npz or .json (a copy gone wrong, a crash) used to stop every later run
     data, gt_dir = depth_data

@@ -74,8 +74,12 @@ def test_a_matching_row_loads_the_shipped_weights_and_reads_no_training_data(tra
     assert "kitti_raw" not in run.sources   # no training data resolved (nor generated)
     assert not (tmp_path / ".cache" / "fits").exists() or not list((tmp_path / ".cache" / "fits").rglob("fit.json"))
     assert _facts(tmp_path, "@weights")[ROW].startswith("shipped weights (kitti_raw-sfmnet_stereo-stereo.pt: 5 steps")
+    table = (tmp_path / "kitti_depth" / "table.md").read_text()
+    assert f"**Shipped weights**: {ROW} evaluate weights shipped in the package" in table
+    assert "shipped weights (kitti_raw-sfmnet_stereo-stereo.pt: 5 steps, sfmbench run --suite kitti_depth" in table
     mine, theirs = _table(tmp_path)[ROW], _table(out)[ROW]
-    assert {k: v for k, v in mine.items() if k != "supervision"} == {k: v for k, v in theirs.items() if k != "supervision"}
+    same = lambda r: {k: v for k, v in r.items() if k not in ("supervision", "note")}  # noqa: E731
+    assert same(mine) == same(theirs)
 
 
 def test_a_mismatch_trains_and_says_why(trained, tmp_path, monkeypatch):
@@ -87,6 +91,7 @@ def test_a_mismatch_trains_and_says_why(trained, tmp_path, monkeypatch):
     run_suite(SUITES["kitti_depth"], PROFILES["smoke"], out=tmp_path / "retrain", models=[ROW], retrain=True,
               progress=False, log=lambda m: None)
     assert _facts(tmp_path / "retrain", "@weights")[ROW] == "trained here (--retrain)"
+    assert "Shipped weights" not in (tmp_path / "retrain" / "kitti_depth" / "table.md").read_text()
 
 
 def test_why_not_names_the_difference():
