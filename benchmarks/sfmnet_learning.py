@@ -19,15 +19,6 @@ against the ``const_depth`` and ``layout_prior`` floors:
 * ``static_log_slope`` and ``static_depth_bins`` (:func:`static_depth_bins`): the static
   pixels' error by true depth (its bias, RMS and share of the squared error per bin) and the
   slope of centred log prediction on centred log truth (below 1: the depth range is compressed).
-* ``si_log_if_right`` (:func:`si_log_if_right`): ``si_log`` with the moving objects, the far
-  static scene (>= 40 m true depth) or both set to the truth at the image's scale: how far the
-  parts that two frames leave open (a freely moving object's depth, the far scene near the
-  focus of expansion) stand between a run and the target.
-* ``moving_by_image_motion`` (:func:`moving_by_image_motion`): the moving-object pixels split by
-  their true image motion (``sfmbench_gt`` flow, pixels a frame at the recorded resolution):
-  below 2 px (little image motion, as of a vehicle driving ahead at the camera's speed, which
-  no motion cue places) and the rest (which object motions could explain); pooled bias and RMS
-  of the residual of ``si_log_moving``.
 * ``mask_any_frac`` (runs with motion masks): fraction of test pixels where some mask is above
   0.5; near 0 means the masks collapsed and the variant ran as ``seq_nomasks`` does, unless
   ``mask_mean`` (the mean mask value) is well above 0 with a small ``mask_spatial_sd`` (the
@@ -136,31 +127,20 @@ def mask_stats(masks: list[np.ndarray | None], movings: list[np.ndarray | None])
             "mask_on_static": float(np.mean([a[~mv].mean() for a, mv in on])) if on else math.nan}
 
 
-def _moving_instances(root: Path, seq_name: str, frame_name: str) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """From sfmbench_gt (Nones where the frame has no file): the frame's moving-object instance
-    ids (H, W) int32 (the generator's ``instance_mask``: k > 0 on moving body k only, 0 for static
-    surfaces, :func:`sfmbench.data.synth.gt.instance_mask`), and the magnitude of the true flow to
-    the next frame (H, W) in pixels (None where the file has no flow)."""
+def _moving_truth(root: Path, seq_name: str, frame_names: list[str]) -> list[np.ndarray | None]:
+    """Per frame, from sfmbench_gt: the moving-object pixels (H, W) bool (the generator's
+    ``instance_mask`` > 0: :func:`sfmbench.data.synth.gt.instance_mask`), None without a file."""
     from sfmbench.runner.scoring import SYNTH_GT_FOLDER
 
-    path = root / SYNTH_GT_FOLDER / seq_name / f"{frame_name}.npz"
-    if not path.is_file():
-        return None, None
-    with np.load(path) as z:
-        inst = z["instance_mask"].astype(np.int32)
-        flow = np.linalg.norm(z["flow"], axis=-1) if "flow" in z else None
-    return inst, flow
-
-
-def _moving_truth(root: Path, seq_name: str, frame_names: list[str]) -> tuple[list, list]:
-    """Per frame (None where a frame has no file): the moving-object pixels (H, W) bool, and the
-    magnitude of the true flow (:func:`_moving_instances`)."""
-    movings, flows = [], []
+    out = []
     for name in frame_names:
-        inst, flow = _moving_instances(root, seq_name, name)
-        movings.append(None if inst is None else inst > 0)
-        flows.append(flow)
-    return movings, flows
+        path = root / SYNTH_GT_FOLDER / seq_name / f"{name}.npz"
+        if not path.is_file():
+            out.append(None)
+            continue
+        with np.load(path) as z:
+            out.append(z["instance_mask"] > 0)
+    return out
 
 
 def _valid(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
@@ -203,38 +183,6 @@ def score(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarr
 
 #: edges (metres) of the true-depth bins of :func:`static_depth_bins`
 DEPTH_BINS_M = (0.0, 3.0, 5.0, 10.0, 20.0, 40.0, MAX_DEPTH_M)
-#: static pixels at least this far (true depth, metres) count as "far" in :func:`si_log_if_right`:
-#: the last depth bin's, whose bias the table rows quote as the 40-80 m bias
-FAR_M = DEPTH_BINS_M[-2]
-
-
-def si_log_if_right(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarray | None],
-                    far_m: float = FAR_M) -> dict[str, float]:
-    """What ``si_log`` would be were some pixels right: the parts no two-frame cue fixes.
-
-    preds, gts: per image (H, W) depth in metres; movings: per image (H, W) bool or None (no
-    moving pixel). Per image the prediction on a set of valid pixels is replaced by the truth
-    times the image's own scale, exp(mean log(pred / gt)) over its other valid pixels (the
-    set then has zero residual after the scale-invariant mean removal only if the rest is
-    right too), then ``si_log`` of :func:`score`. Sets: ``moving`` (the moving objects, whose
-    depth scale a free object motion leaves open), ``far`` (static pixels with true depth >=
-    ``far_m``: near the focus of expansion a forward-moving camera sees no parallax) and
-    ``moving_and_far``. An image whose valid pixels all lie in the set is scored 0.
-    """
-    if far_m <= 0:
-        raise ValueError(f"need far_m > 0, got {far_m!r}")
-    fixed: dict[str, list[np.ndarray]] = {"moving": [], "far": [], "moving_and_far": []}
-    for pred, gt, moving in zip(preds, gts, movings):
-        if pred.shape != gt.shape:
-            raise ValueError(f"prediction {pred.shape} vs ground truth {gt.shape}")
-        valid = _valid(pred, gt)
-        mv = valid & moving if moving is not None else np.zeros(gt.shape, bool)
-        far = valid & ~mv & (gt >= far_m)
-        for name, sel in (("moving", mv), ("far", far), ("moving_and_far", mv | far)):
-            rest = valid & ~sel
-            scale = np.exp(np.mean(np.log(pred[rest]) - np.log(gt[rest]))) if rest.any() else 1.0
-            fixed[name].append(np.where(sel, gt * scale, pred))
-    return {name: score(f, gts, movings)["si_log"] for name, f in fixed.items()}
 
 
 def static_depth_bins(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarray | None],
@@ -283,45 +231,6 @@ def static_depth_bins(preds: list[np.ndarray], gts: list[np.ndarray], movings: l
     y = x + r  # centred log prediction
     xx = float((x ** 2).sum())
     return {"bins": bins, "log_slope": float((x * y).sum() / xx) if xx > 0 else math.nan}
-
-
-#: moving-object pixels whose true image motion is below this (pixels a frame at the recorded
-#: resolution) barely move in the image (a vehicle driving ahead at the camera's speed): two
-#: frames say little about their depth
-SLOW_MOVER_PX = 2.0
-
-
-def moving_by_image_motion(preds: list[np.ndarray], gts: list[np.ndarray], movings: list[np.ndarray | None],
-                           flows_px: list[np.ndarray | None], limit_px: float = SLOW_MOVER_PX) -> dict:
-    """The moving-object pixels' residual, split by their true image motion.
-
-    preds, gts: per image (H, W) depth in metres; movings: per image (H, W) bool or None;
-    flows_px: per image (H, W) magnitude of the true flow to the next frame in pixels (NaN or
-    None where unknown). Per image the residual r = log pred - log gt minus its mean over the
-    image's valid pixels (as for ``si_log_moving``); pooled over the images' moving pixels with
-    a known flow: ``slow`` (flow < ``limit_px``) and ``fast`` (the rest), each with ``n``
-    (pixels), ``bias`` (mean r) and ``rms`` (NaN where empty).
-    """
-    if not limit_px > 0:
-        raise ValueError(f"limit_px must be > 0, got {limit_px}")
-    groups: dict[str, list[np.ndarray]] = {"slow": [], "fast": []}
-    for pred, gt, moving, flow in zip(preds, gts, movings, flows_px):
-        if pred.shape != gt.shape or (flow is not None and flow.shape != gt.shape):
-            raise ValueError(f"prediction {pred.shape}, flow {None if flow is None else flow.shape} vs ground truth "
-                             f"{gt.shape}")
-        valid = _valid(pred, gt)
-        if moving is None or flow is None or not valid.any():
-            continue
-        r = _log_residual(pred, gt, valid)
-        known = moving & valid & np.isfinite(flow)
-        groups["slow"].append(r[known & (flow < limit_px)])
-        groups["fast"].append(r[known & (flow >= limit_px)])
-    out: dict = {"limit_px": limit_px}
-    for name, parts in groups.items():
-        v = np.concatenate(parts) if parts else np.zeros(0)
-        out[name] = {"n": int(v.size), "bias": float(v.mean()) if v.size else math.nan,
-                     "rms": float(np.sqrt((v ** 2).mean())) if v.size else math.nan}
-    return out
 
 
 def _test_pairs(test):
@@ -435,13 +344,11 @@ def main(argv: list[str] | None = None) -> int:
     train_stereo = load_dataset("kitti_raw", root, split="train")
     train_seq = load_dataset("kitti_raw", root, split="train", with_next=True)
     test = load_dataset("kitti_raw", root, split="test")
-    gts, movings, flows = [], [], []
+    gts, movings = [], []
     for seq in test:
         frames = list(seq.frames)
         gts += [f.depth for f in frames]
-        moving, flow = _moving_truth(root, seq.name, [f.name for f in frames])
-        movings += moving
-        flows += flow
+        movings += _moving_truth(root, seq.name, [f.name for f in frames])
     print(f"data: {root} | train {sum(len(s) for s in train_stereo)} frames / {len(train_stereo)} drives, "
           f"test {len(gts)} frames, moving-object pixels marked in {sum(m is not None and m.any() for m in movings)} frames")
 
@@ -459,8 +366,6 @@ def main(argv: list[str] | None = None) -> int:
         bins = static_depth_bins([p.depth for p in outs], gts, movings)
         row = {"method": label, "uses": uses, "seed": seed, **score([p.depth for p in outs], gts, movings),
                "static_log_slope": bins["log_slope"], "static_depth_bins": bins["bins"],
-               "moving_by_image_motion": moving_by_image_motion([p.depth for p in outs], gts, movings, flows),
-               "si_log_if_right": si_log_if_right([p.depth for p in outs], gts, movings),
                **pose_diagnosis(test, per_seq), "fit_s": round(fit_s, 1)}
         row |= mask_stats([p.masks for p in outs], movings)
         rows.append(row)
@@ -502,13 +407,6 @@ def main(argv: list[str] | None = None) -> int:
                        for b in r["static_depth_bins"]] for r in rows],
                    headers=["method", "seed", "log slope"]
                    + [f"{b['lo_m']:g}-{b['hi_m']:g} m" for b in rows[0]["static_depth_bins"]], tablefmt="github"))
-    split = rows[0]["moving_by_image_motion"]
-    print(f"\nmoving-object pixels by true image motion (pooled residual bias / rms): below "
-          f"{split['limit_px']:g} px a frame ({split['slow']['n']} px: little image motion) and the rest "
-          f"({split['fast']['n']} px)")
-    print(tabulate([[r["method"], r["seed"]] + [f"{r['moving_by_image_motion'][k]['bias']:+.2f} / "
-                                               f"{r['moving_by_image_motion'][k]['rms']:.2f}" for k in ("slow", "fast")]
-                    for r in rows], headers=["method", "seed", "slow", "fast"], tablefmt="github"))
     floors = pose_floors(test)
     if floors:
         print(f"camera-motion floors (no image used): identity rotation {floors['identity_rot_err_deg']:.2f} deg, "

@@ -136,31 +136,6 @@ def test_every_run_builds_its_configuration_with_the_override_applied(bench):
                 assert (list(got) if isinstance(got, tuple) else got) == value, (name, key)
 
 
-def test_moving_pixels_split_by_their_true_image_motion(bench):
-    # five pixels at 10 m; the whole image predicted 2 x too far except the moving pixels 0-2,
-    # 8 x, 8 x and 4 x too far: log ratios (3, 3, 2, 1, 1) log 2, image mean 2 log 2, so the
-    # residuals are (+1, +1, 0, -1, -1) log 2; pixel 0 moves 0.5 px (slow), pixels 1 and 2 move
-    # 3 px (fast), pixel 3 is static, pixel 4's flow is unknown (NaN)
-    ln2 = math.log(2)
-    gt = np.full((1, 5), 10.0)
-    pred = 10.0 * np.array([[8.0, 8.0, 4.0, 2.0, 2.0]])
-    moving = np.array([[True, True, True, False, True]])
-    flow = np.array([[0.5, 3.0, 3.0, 0.1, np.nan]])
-    out = bench.moving_by_image_motion([pred], [gt], [moving], [flow])
-    assert out["slow"]["n"] == 1 and out["slow"]["bias"] == pytest.approx(ln2) and out["slow"]["rms"] == pytest.approx(ln2)
-    assert out["fast"]["n"] == 2 and out["fast"]["bias"] == pytest.approx(0.5 * ln2)
-    assert out["fast"]["rms"] == pytest.approx(math.sqrt(0.5) * ln2)
-    # a higher limit moves pixels 1 and 2 to the slow group; images without flow or masks skip
-    high = bench.moving_by_image_motion([pred, pred], [gt, gt], [moving, None], [flow, flow], limit_px=5.0)
-    assert high["slow"]["n"] == 3 and high["fast"]["n"] == 0 and math.isnan(high["fast"]["bias"])
-    assert high["slow"]["bias"] == pytest.approx(2 / 3 * ln2)
-    assert bench.moving_by_image_motion([pred], [gt], [moving], [None])["slow"]["n"] == 0
-    with pytest.raises(ValueError, match="flow"):
-        bench.moving_by_image_motion([pred], [gt], [moving], [flow[:, :3]])
-    with pytest.raises(ValueError, match="limit_px"):
-        bench.moving_by_image_motion([pred], [gt], [moving], [flow], limit_px=0.0)
-
-
 def test_mask_stats_measure_coverage_spread_and_where_the_masks_sit(bench):
     # image 1: two masks over 4 pixels, mask 0 = (0.9, 0.9, 0.1, 0.1), mask 1 = 0.2 everywhere;
     # pixels 0 and 1 move. Above 0.5: pixels 0 and 1 (both moving), none of the rest.
@@ -180,24 +155,3 @@ def test_mask_stats_measure_coverage_spread_and_where_the_masks_sit(bench):
     assert math.isnan(alone["mask_on_moving"]) and alone["mask_spatial_sd"] == pytest.approx(0.0)
 
 
-def test_si_log_if_right_scores_the_scene_with_the_open_parts_set_right(bench):
-    # four pixels: moving (pixel 0, 8 x too far), far static (pixel 1, 50 m, 2 x too near) and
-    # two static at 10 m predicted 2 x too far (the image's scale, 2)
-    gt = np.array([[10.0, 50.0, 10.0, 10.0]])
-    pred = np.array([[80.0, 25.0, 20.0, 20.0]])
-    moving = np.array([[True, False, False, False]])
-    out = bench.si_log_if_right([pred], [gt], [moving])
-    # moving set right at the scale of the rest: exp(mean(log 2 (-1, 1, 1))) = 2^(1/3) -> log
-    # ratios (1/3, -1, 1, 1) log 2, whose population SD is what si_log gives
-    lr = np.array([1 / 3, -1, 1, 1]) * math.log(2)
-    assert out["moving"] == pytest.approx(float(np.std(lr)))
-    lr_far = np.array([3, 5 / 3, 1, 1]) * math.log(2)  # far set to the scale of (3, 1, 1) log 2
-    assert out["far"] == pytest.approx(float(np.std(lr_far)))
-    assert out["moving_and_far"] == pytest.approx(0.0, abs=1e-12)  # the rest is right up to scale
-    # no moving pixels and nothing far: unchanged; an image that is all "set" scores 0
-    plain = bench.si_log_if_right([pred[:, 2:] * [[1.0, 1.5]]], [gt[:, 2:]], [None])
-    assert plain["moving"] == plain["far"] == pytest.approx(bench.score([pred[:, 2:] * [[1.0, 1.5]]], [gt[:, 2:]],
-                                                                         [None])["si_log"])
-    assert bench.si_log_if_right([pred[:, :1]], [gt[:, :1]], [moving[:, :1]])["moving"] == pytest.approx(0.0, abs=1e-12)
-    with pytest.raises(ValueError, match="far_m"):
-        bench.si_log_if_right([pred], [gt], [moving], far_m=0.0)
