@@ -10,6 +10,10 @@
 Frame sizes for predictions come from ``sequence.intrinsics`` (width, height), so the floors
 never decode a test image. Lens distortion (``Intrinsics.distortion``) is not needed: no floor
 projects a pixel.
+
+The two floors that fit (``const_depth``, ``layout_prior``) save what they fitted as
+``<work_dir>/floor.npz`` (:data:`FLOOR_FILE`) and load it instead of fitting when given
+``checkpoint=PATH``: the runner ships and finds such fits as it does SfM-Net's weights.
 """
 from __future__ import annotations
 
@@ -18,7 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import DatasetError, PluginError
+from ..errors import DatasetError, InputError, PluginError
+from ..io.atomic import atomic_path
+from ..io.hashing import file_sha256
 from ..models.base import FitContext, Method
 from ..scale import Scale
 from ..types import Capability, Prediction, Sequence, Supervision
@@ -55,6 +61,36 @@ def _training_frames(train: SequenceABC[Sequence], max_frames: int):
         yield train[si], train[si].frames[fi]
 
 
+#: the file a fitted floor is saved in, in its fit's work folder
+FLOOR_FILE = "floor.npz"
+
+
+def _save_fit(ctx: FitContext, name: str, **arrays: np.ndarray) -> str | None:
+    """Save a floor's fitted ``arrays`` to ``ctx.work_dir/floor.npz`` (atomically); its path, or
+    None without a work folder."""
+    if not ctx.work_dir:
+        return None
+    from pathlib import Path
+
+    path = Path(ctx.work_dir) / FLOOR_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, name=np.asarray(name), **arrays)
+    return str(path)
+
+
+def _load_fit(path: str, name: str, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The arrays ``keys`` of a floor's saved fit, checked to be ``name``'s."""
+    try:
+        with np.load(path) as z:
+            if str(z["name"]) != name or any(k not in z for k in keys):
+                raise InputError(f"{path}: not a fit of {name} (expected the arrays {', '.join(keys)})")
+            return {k: np.asarray(z[k]) for k in keys}
+    except (OSError, ValueError, KeyError) as exc:
+        raise InputError(f"{path}: not a readable fit of {name} ({type(exc).__name__}: {exc})") from exc
+
+
 def _pair_predictions(n: int, make_pair) -> list[Prediction]:
     """Predictions for an n-frame sequence where pair outputs exist for i < n - 1 only."""
     return [make_pair(i) if i < n - 1 else Prediction() for i in range(n)]
@@ -77,7 +113,8 @@ class ConstDepth(Method):
     threads_change_results = False   # numpy statistics of the training depth
 
     def __init__(self, value: float | None = None, min_depth: float = DEFAULT_MIN_DEPTH_M,
-                 max_depth: float | None = None, max_train_frames: int = DEFAULT_MAX_TRAIN_FRAMES):
+                 max_depth: float | None = None, max_train_frames: int = DEFAULT_MAX_TRAIN_FRAMES,
+                 checkpoint: str | None = None):
         if value is not None and not (np.isfinite(value) and value > 0):
             raise ValueError(f"const_depth: value must be a positive depth in metres, got {value}")
         if max_train_frames < 1:
@@ -88,13 +125,22 @@ class ConstDepth(Method):
         self.max_train_frames = int(max_train_frames)
         self.depth_m: float | None = self.value
         self.n_train_pixels = 0
+        self.checkpoint = checkpoint
+        self.checkpoint_path: str | None = checkpoint
 
     def config(self) -> dict[str, Any]:
-        return {"name": self.name, "value": self.value, "min_depth": self.min_depth,
-                "max_depth": self.max_depth, "max_train_frames": self.max_train_frames}
+        out = {"name": self.name, "value": self.value, "min_depth": self.min_depth,
+               "max_depth": self.max_depth, "max_train_frames": self.max_train_frames}
+        if self.checkpoint:
+            out["checkpoint_sha256"] = file_sha256(self.checkpoint)
+        return out
 
     def fit(self, train: SequenceABC[Sequence], ctx: FitContext) -> None:
         if self.value is not None:
+            return
+        if self.checkpoint:
+            fitted = _load_fit(self.checkpoint, self.name, ("depth_m", "n_train_pixels"))
+            self.depth_m, self.n_train_pixels = float(fitted["depth_m"]), int(fitted["n_train_pixels"])
             return
         chunks = []
         for _seq, frame in _training_frames(train, self.max_train_frames):
@@ -108,6 +154,8 @@ class ConstDepth(Method):
         values = np.concatenate(chunks)
         self.n_train_pixels = int(values.size)
         self.depth_m = float(np.median(values))
+        self.checkpoint_path = _save_fit(ctx, self.name, depth_m=np.float64(self.depth_m),
+                                         n_train_pixels=np.int64(self.n_train_pixels))
 
     def predict(self, sequence: Sequence, ctx: FitContext) -> list[Prediction]:
         if self.depth_m is None:
@@ -137,7 +185,8 @@ class LayoutPrior(Method):
     threads_change_results = False   # numpy statistics of the training depth
 
     def __init__(self, grid: tuple[int, int] | None = None, min_depth: float = DEFAULT_MIN_DEPTH_M,
-                 max_depth: float | None = None, max_train_frames: int = DEFAULT_MAX_TRAIN_FRAMES):
+                 max_depth: float | None = None, max_train_frames: int = DEFAULT_MAX_TRAIN_FRAMES,
+                 checkpoint: str | None = None):
         if grid is not None:
             grid = (int(grid[0]), int(grid[1]))
             if min(grid) < 1:
@@ -150,13 +199,22 @@ class LayoutPrior(Method):
         self.max_train_frames = int(max_train_frames)
         self.log_prior: np.ndarray | None = None   # HxW float64 mean log depth on the grid
         self.coverage: np.ndarray | None = None    # HxW int64 number of training samples
+        self.checkpoint = checkpoint
+        self.checkpoint_path: str | None = checkpoint
 
     def config(self) -> dict[str, Any]:
-        return {"name": self.name, "grid": None if self.grid is None else list(self.grid),
-                "min_depth": self.min_depth, "max_depth": self.max_depth,
-                "max_train_frames": self.max_train_frames}
+        out = {"name": self.name, "grid": None if self.grid is None else list(self.grid),
+               "min_depth": self.min_depth, "max_depth": self.max_depth,
+               "max_train_frames": self.max_train_frames}
+        if self.checkpoint:
+            out["checkpoint_sha256"] = file_sha256(self.checkpoint)
+        return out
 
     def fit(self, train: SequenceABC[Sequence], ctx: FitContext) -> None:
+        if self.checkpoint:
+            fitted = _load_fit(self.checkpoint, self.name, ("log_prior", "coverage"))
+            self.log_prior, self.coverage = fitted["log_prior"].astype(np.float64), fitted["coverage"].astype(np.int64)
+            return
         grid = self.grid
         total = count = None
         for _seq, frame in _training_frames(train, self.max_train_frames):
@@ -192,6 +250,7 @@ class LayoutPrior(Method):
             mean_log = mean_log[iv, iu]
         self.log_prior = mean_log
         self.coverage = count
+        self.checkpoint_path = _save_fit(ctx, self.name, log_prior=self.log_prior, coverage=self.coverage)
 
     def prior_depth(self, height: int, width: int) -> np.ndarray:
         """HxW float32 prior depth (metres) for a frame of the given size."""

@@ -198,9 +198,9 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
     shipped = [_label(m, v) for m, v in row_keys
                if facts.get((_label(m, v), "", R.WEIGHTS), "").startswith("shipped")]
     if shipped:
-        header.append(f"**Shipped weights**: {', '.join(shipped)} evaluate weights shipped in the package, trained "
-                      "once on the built-in scenes (each row's note names the steps and the command); nothing is "
-                      "trained for them, and `--retrain` trains them from scratch.")
+        header.append(f"**Shipped fits**: {', '.join(shipped)} use what was fitted once on the built-in scenes and "
+                      "ships in the package (SfM-Net's weights, the floors' statistics; each row's note names the "
+                      "command, and the steps); nothing is fitted for them, and `--retrain` fits them from scratch.")
     if suite.paper_note:
         header.append(suite.paper_note)
 

@@ -2,7 +2,8 @@
 
 A shipped checkpoint is ``sfmbench/weights/<name>.pt`` (a checkpoint of ``sfmbench train``'s
 format, the optimizer state dropped, floating tensors in half precision where the scores allow)
-with its manifest ``<name>.json`` (:data:`MANIFEST_FORMAT`):
+or ``<name>.npz`` (a floor's fit, :mod:`sfmbench.baselines.floors`) with its manifest
+``<name>.json`` (:data:`MANIFEST_FORMAT`; ``file`` names the checkpoint):
 
 * ``row``, ``model``, ``suites``, ``row_config``: the table row (``model:variant``), the suites it
   serves and the row's configuration (what the runner builds the model with);
@@ -52,7 +53,9 @@ class Shipped:
     def origin(self) -> str:
         """What the table says of the row's weights."""
         m = self.manifest
-        return f"shipped weights ({self.path.name}: {m['steps']} steps, {m['command']})"
+        if m.get("steps"):
+            return f"shipped weights ({self.path.name}: {m['steps']} steps, {m['command']})"
+        return f"shipped fit ({self.path.name}: {m['command']})"
 
 
 def fit_key(model: str, method_config: Mapping[str, Any], seed: int, fit: Mapping[str, Any]) -> str:
@@ -87,9 +90,9 @@ def load_index(folder: Path | None = None) -> list[Shipped]:
             raise InputError(f"{manifest_path}: not a readable shipped-weights manifest ({exc})") from exc
         if m.get("format") != MANIFEST_FORMAT:
             raise InputError(f"{manifest_path}: expected a manifest of format {MANIFEST_FORMAT}, got {m.get('format')!r}")
-        pt = manifest_path.with_suffix(".pt")
-        if not pt.is_file():
-            raise InputError(f"{manifest_path}: its checkpoint {pt.name} is missing")
+        pt = manifest_path.parent / str(m.get("file", ""))
+        if not m.get("file") or not pt.is_file():
+            raise InputError(f"{manifest_path}: its checkpoint {m.get('file')!r} is missing")
         out.append(Shipped(pt, m))
     return out
 
@@ -184,7 +187,7 @@ def fit_records(run_dirs) -> list[tuple[Path, dict[str, Any]]]:
 def shipped_name(record: Mapping[str, Any]) -> str:
     """The file name (no suffix) of a fit's shipped weights: its dataset(s), row and sequence."""
     fit = record["fit"]
-    parts = ["+".join(d["fmt"] for d in fit["datasets"]), record["row"].replace(":", "-")]
+    parts = ["+".join(d["fmt"] for d in fit["datasets"]), record["row"].rstrip(":").replace(":", "-")]
     if fit.get("sequence"):
         parts.append(fit["sequence"])
     return "-".join(parts)
@@ -240,21 +243,29 @@ def ship(run_dirs, command: str, dest: Path | None = None, half: bool = True,
         name = shipped_name(rec)
         if only is not None and name not in only:
             continue
-        ckpt = torch.load(rec["checkpoint"], map_location="cpu", weights_only=True)
-        slim = {k: v for k, v in ckpt.items() if k not in ("optimizer", "history")}
-        if half:
-            slim["model"] = {k: v.half() if v.is_floating_point() else v for k, v in ckpt["model"].items()}
-        pt = Path(WEIGHTS_DIR if dest is None else dest) / f"{name}.pt"
+        source = Path(rec["checkpoint"])
+        pt = Path(WEIGHTS_DIR if dest is None else dest) / f"{name}{source.suffix}"
         pt.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_path(pt) as tmp:
-            torch.save(slim, tmp)
+        steps = None
+        if source.suffix == ".pt":   # an SfM-Net checkpoint: no optimizer state, maybe half precision
+            ckpt = torch.load(source, map_location="cpu", weights_only=True)
+            slim = {k: v for k, v in ckpt.items() if k not in ("optimizer", "history")}
+            if half:
+                slim["model"] = {k: v.half() if v.is_floating_point() else v for k, v in ckpt["model"].items()}
+            steps = int(ckpt["step"])
+            with atomic_path(pt) as tmp:
+                torch.save(slim, tmp)
+        else:   # a floor's fit, as it is
+            with atomic_path(pt) as tmp:
+                Path(tmp).write_bytes(source.read_bytes())
         fit = rec["fit"]
         roots = [D.builtin_root(d["fmt"], d["preset"], d["data_seed"]) for d in fit["datasets"]]
         manifest = {
-            "format": MANIFEST_FORMAT, "key": key, "row": rec["row"], "model": rec["model"], "suites": suites,
+            "format": MANIFEST_FORMAT, "file": pt.name, "key": key, "row": rec["row"], "model": rec["model"],
+            "suites": suites,
             "row_config": rec["row_config"], "method_config": rec["method_config"], "seed": rec["seed"], "fit": fit,
-            "command": command, "steps": int(ckpt["step"]), "threads": rec["threads"],
-            "precision": "float16" if half else "float32",
+            "command": command, "steps": steps, "threads": rec["threads"],
+            "precision": ("float16" if half else "float32") if steps else None,
             "data_fingerprint": {str(d["fmt"]): D.content_fingerprint(root) for d, root in zip(fit["datasets"], roots)},
             "scores": {s: row_scores(run_dir, s, rec["row"], fit.get("sequence"))
                        for run_dir in run_dirs for s in suites if (Path(run_dir) / s / "table.csv").is_file()},

@@ -15,6 +15,7 @@ from sfmbench.runner import run_suite as _run_suite
 from sfmbench.suites import PROFILES, SUITES
 
 ROW = "sfmnet_stereo:stereo"
+FLOORS = ["const_depth", "layout_prior"]
 
 
 def run_suite(*args, **kwargs):
@@ -42,7 +43,7 @@ def trained(tmp_path_factory):
     cache = tmp_path_factory.mktemp("cache")
     mp.setenv("SFMBENCH_CACHE", str(cache))
     out = tmp_path_factory.mktemp("trained")
-    run_suite(SUITES["kitti_depth"], PROFILES["smoke"], out=out, models=[ROW, "const_depth"], retrain=True,
+    run_suite(SUITES["kitti_depth"], PROFILES["smoke"], out=out, models=[ROW, *FLOORS], retrain=True,
               progress=False, log=lambda m: None)
     weights = tmp_path_factory.mktemp("weights")
     manifests = SH.ship([out], "sfmbench run --suite kitti_depth --profile smoke --retrain", dest=weights, half=False)
@@ -52,7 +53,12 @@ def trained(tmp_path_factory):
 
 def test_the_fit_is_shipped_with_its_manifest(trained):
     out, weights, manifests = trained
-    assert [p.name for p in manifests] == ["kitti_raw-sfmnet_stereo-stereo.json"]
+    assert sorted(p.name for p in manifests) == ["kitti_raw-const_depth.json", "kitti_raw-layout_prior.json",
+                                                 "kitti_raw-sfmnet_stereo-stereo.json"]
+    floor = json.loads((weights / "kitti_raw-const_depth.json").read_text())
+    assert floor["file"] == "kitti_raw-const_depth.npz" and floor["steps"] is None and floor["precision"] is None
+    assert floor["scores"]["kitti_depth"]["KITTI 2015 SI log RMSE"] == _table(out)["const_depth"]["KITTI 2015 SI log RMSE"]
+    manifests = [weights / "kitti_raw-sfmnet_stereo-stereo.json"]
     m = json.loads(manifests[0].read_text())
     assert m["format"] == SH.MANIFEST_FORMAT and m["row"] == ROW and m["suites"] == ["kitti_depth"]
     assert m["steps"] == 5 and m["seed"] == 0 and m["precision"] == "float32"
@@ -69,13 +75,17 @@ def test_the_fit_is_shipped_with_its_manifest(trained):
 def test_a_matching_row_loads_the_shipped_weights_and_reads_no_training_data(trained, tmp_path, monkeypatch):
     out, weights, _ = trained
     monkeypatch.setattr(SH, "WEIGHTS_DIR", weights)
-    run = run_suite(SUITES["kitti_depth"], PROFILES["smoke"], out=tmp_path, models=[ROW], progress=False,
+    run = run_suite(SUITES["kitti_depth"], PROFILES["smoke"], out=tmp_path, models=[ROW, *FLOORS], progress=False,
                     log=lambda m: None)
     assert "kitti_raw" not in run.sources   # no training data resolved (nor generated)
+    assert _facts(tmp_path, "@weights")["layout_prior:"] == \
+        "shipped fit (kitti_raw-layout_prior.npz: sfmbench run --suite kitti_depth --profile smoke --retrain)"
+    for floor in FLOORS:
+        assert _table(tmp_path)[floor]["KITTI 2012 SI log RMSE"] == _table(out)[floor]["KITTI 2012 SI log RMSE"]
     assert not (tmp_path / ".cache" / "fits").exists() or not list((tmp_path / ".cache" / "fits").rglob("fit.json"))
     assert _facts(tmp_path, "@weights")[ROW].startswith("shipped weights (kitti_raw-sfmnet_stereo-stereo.pt: 5 steps")
     table = (tmp_path / "kitti_depth" / "table.md").read_text()
-    assert f"**Shipped weights**: {ROW} evaluate weights shipped in the package" in table
+    assert f"**Shipped fits**: {ROW}, const_depth, layout_prior use what was fitted once on the built-in scenes" in table
     assert "shipped weights (kitti_raw-sfmnet_stereo-stereo.pt: 5 steps, sfmbench run --suite kitti_depth" in table
     mine, theirs = _table(tmp_path)[ROW], _table(out)[ROW]
     same = lambda r: {k: v for k, v in r.items() if k not in ("supervision", "note")}  # noqa: E731
@@ -91,7 +101,7 @@ def test_a_mismatch_trains_and_says_why(trained, tmp_path, monkeypatch):
     run_suite(SUITES["kitti_depth"], PROFILES["smoke"], out=tmp_path / "retrain", models=[ROW], retrain=True,
               progress=False, log=lambda m: None)
     assert _facts(tmp_path / "retrain", "@weights")[ROW] == "trained here (--retrain)"
-    assert "Shipped weights" not in (tmp_path / "retrain" / "kitti_depth" / "table.md").read_text()
+    assert "Shipped fits" not in (tmp_path / "retrain" / "kitti_depth" / "table.md").read_text()
 
 
 def test_why_not_names_the_difference():
