@@ -6,7 +6,9 @@
 ``ship`` writes each fit on built-in data into sfmbench/weights/ in half precision, re-scores it,
 and keeps full precision for a checkpoint whose half-precision figures differ from the trained
 run's. ``check`` runs each suite with shipped weights on its full built-in test split and prints,
-per row, every table cell that differs from the manifest's ``scores`` (exit status 1 if any).
+per row, every table cell that differs from the manifest's ``scores`` (exit status 1 if any); a
+suite a checkpoint serves but was not trained in (``kitti_odometry`` shares ``kitti_depth``'s
+fits) gets its figures recorded in the manifest by the first check, as measured with the weights.
 """
 from __future__ import annotations
 
@@ -14,6 +16,19 @@ import argparse
 import sys
 import tempfile
 from pathlib import Path
+
+
+def record(shipped, suite: str, scores: dict) -> None:
+    """Add ``suite``'s figures, measured with the shipped weights, to its manifest."""
+    import json
+
+    from sfmbench.io.atomic import write_json
+
+    manifest = json.loads(shipped.path.with_suffix(".json").read_text())
+    manifest["scores"][suite] = scores
+    manifest.setdefault("scores_measured_with_shipped_weights", []).append(suite)
+    write_json(shipped.path.with_suffix(".json"), manifest)
+    print(f"{shipped.path.stem}: {suite} figures recorded from the shipped weights")
 
 
 def rescore(out: Path) -> dict[str, list[str]]:
@@ -33,7 +48,10 @@ def rescore(out: Path) -> dict[str, list[str]]:
         for x in index:
             if suite in x.manifest["suites"]:
                 got = SH.row_scores(out, suite, x.manifest["row"], x.manifest["fit"].get("sequence"))
-                want = x.manifest["scores"].get(suite, {})
+                if suite not in x.manifest["scores"]:   # a suite it serves without having been trained in
+                    record(x, suite, got)
+                    continue
+                want = x.manifest["scores"][suite]
                 diff = [f"{suite} {k}: manifest {want.get(k)}, now {got.get(k)}" for k in sorted(want.keys() | got.keys())
                         if want.get(k) != got.get(k)]
                 bad.setdefault(x.path.stem, []).extend(diff)
@@ -45,7 +63,8 @@ def main(argv=None) -> int:
     sub = p.add_subparsers(dest="cmd", required=True)
     s = sub.add_parser("ship")
     s.add_argument("runs", nargs="+", type=Path)
-    s.add_argument("--command", required=True, help="the command that trained them (for the manifests)")
+    s.add_argument("--command", required=True,
+                   help="the command that trained them, for the manifests ({suite}: the suite of the run)")
     c = sub.add_parser("check")
     c.add_argument("--out", type=Path, default=None, help="where to run the suites (default: a temporary folder)")
     args = p.parse_args(argv)

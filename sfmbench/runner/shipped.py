@@ -224,7 +224,8 @@ def serving_suites(row: str, fit: Mapping[str, Any]) -> list[str]:
 def ship(run_dirs, command: str, dest: Path | None = None, half: bool = True,
          only: set[str] | None = None) -> list[Path]:
     """Ship every fit on built-in data recorded under ``run_dirs`` (runs of ``sfmbench run
-    --retrain``; ``command`` is what produced them, for the manifest) into ``dest``: the
+    --retrain``; ``command`` is what produced them, for the manifest, with ``{suite}`` standing for
+    the suite of the run that fitted it) into ``dest``: the
     checkpoint without its optimizer state, its floating tensors in half precision with ``half``,
     and its manifest; with ``only``, the fits of those names (:func:`shipped_name`) alone.
     Returns the manifests written."""
@@ -264,11 +265,11 @@ def ship(run_dirs, command: str, dest: Path | None = None, half: bool = True,
             "format": MANIFEST_FORMAT, "file": pt.name, "key": key, "row": rec["row"], "model": rec["model"],
             "suites": suites,
             "row_config": rec["row_config"], "method_config": rec["method_config"], "seed": rec["seed"], "fit": fit,
-            "command": command, "steps": steps, "threads": rec["threads"],
+            "command": command.format(suite=rec["suite"]), "steps": steps, "threads": rec["threads"],
             "precision": ("float16" if half else "float32") if steps else None,
             "data_fingerprint": {str(d["fmt"]): D.content_fingerprint(root) for d, root in zip(fit["datasets"], roots)},
-            "scores": {s: row_scores(run_dir, s, rec["row"], fit.get("sequence"))
-                       for run_dir in run_dirs for s in suites if (Path(run_dir) / s / "table.csv").is_file()},
+            # the figures of the run that fitted it (its work folder is <run>/.cache/fits/<key>)
+            "scores": {rec["suite"]: row_scores(work.parents[2], rec["suite"], rec["row"], fit.get("sequence"))},
             "probe": probe_values(rec["model"], rec["row_config"], pt),
         }
         write_json(pt.with_suffix(".json"), manifest)

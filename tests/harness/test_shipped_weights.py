@@ -46,7 +46,7 @@ def trained(tmp_path_factory):
     run_suite(SUITES["kitti_depth"], PROFILES["smoke"], out=out, models=[ROW, *FLOORS], retrain=True,
               progress=False, log=lambda m: None)
     weights = tmp_path_factory.mktemp("weights")
-    manifests = SH.ship([out], "sfmbench run --suite kitti_depth --profile smoke --retrain", dest=weights, half=False)
+    manifests = SH.ship([out], "sfmbench run --suite {suite} --profile smoke --retrain", dest=weights, half=False)
     yield out, weights, manifests
     mp.undo()
 
