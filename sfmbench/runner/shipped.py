@@ -198,7 +198,7 @@ def row_scores(run_dir: Path, suite: str, row: str, sequence: str | None = None)
     the paper's columns; with ``sequence`` only that sequence's columns."""
     import csv
 
-    skip = {"method", "supervision", "scale protocol", "status"}
+    skip = {"method", "supervision", "scale protocol", "status", "note", "status detail"}
     with open(Path(run_dir) / suite / "table.csv", newline="") as fh:
         for r in csv.DictReader(fh):
             if r["method"] == row:
