@@ -203,7 +203,7 @@ def row_scores(run_dir: Path, suite: str, row: str, sequence: str | None = None)
         for r in csv.DictReader(fh):
             if r["method"] == row:
                 return {k: v for k, v in r.items() if k not in skip and not k.endswith("(paper)")
-                        and (sequence is None or k.startswith(sequence))}
+                        and (sequence is None or k.startswith(sequence + " "))}
     return {}
 
 

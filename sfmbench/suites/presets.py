@@ -84,8 +84,8 @@ _NO_PRIOR = frozen_map({"overrides": frozen_map({"translation_prior_m": (0.0, 0.
 #: pairs and named so; without a motion prior (the stereo term fixes the scale).
 _STEREO_LOSS = frozen_map({"overrides": frozen_map({"translation_prior_m": (0.0, 0.0, 0.0),
                                                     "weights": frozen_map({"photometric_stereo": 1.0})})})
-KITTI_DEFAULT_STEREO_STEPS = 600
-KITTI_DEFAULT_SEQ_STEPS = 300
+KITTI_DEFAULT_STEREO_STEPS = 1500
+KITTI_DEFAULT_SEQ_STEPS = 1500
 
 
 def _default_steps(steps: int):
@@ -163,7 +163,7 @@ KITTI_DEPTH = Suite(
 
 #: The paper's five freiburg1 rooms (real data); on the built-in data every room is used.
 #: Training steps of the per-sequence SfM-Net fit in the default profile (5 fits per run).
-TUM_DEFAULT_STEPS = 300
+TUM_DEFAULT_STEPS = 1500
 
 TUM_ROOMS = ("freiburg1_360", "freiburg1_plant", "freiburg1_teddy", "freiburg1_desk", "freiburg1_desk2")
 
