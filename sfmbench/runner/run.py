@@ -382,7 +382,7 @@ class Runner:
             found = SH.find(self._shipped_index, SH.fit_key(spec.model, method.config(), self.seed, fit))
             if found is not None:
                 return found, None
-        return None, SH.why_not(self._shipped_index, spec.label, method.config(), self.seed, fit)
+        return None, SH.why_not(self._shipped_index, spec.label, scope.value, method.config(), self.seed, fit)
 
     def _write_fit_record(self, work: Path, row: RowResult, method: Method, scope: FitScope,
                           fmt: str | None = None, seq: Sequence | None = None) -> None:

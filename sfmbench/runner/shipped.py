@@ -110,11 +110,11 @@ def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def why_not(index: list[Shipped], row: str, method_config: Mapping[str, Any], seed: int,
+def why_not(index: list[Shipped], row: str, scope: str, method_config: Mapping[str, Any], seed: int,
             fit: Mapping[str, Any] | None) -> str | None:
-    """Why the row ``row`` (``model:variant``) trains although weights for it are shipped, or
-    None when none is shipped for it. ``fit`` is None when its data are not the built-in scenes."""
-    mine = [s for s in index if s.manifest["row"] == row]
+    """Why the row ``row`` (``model:variant``) trains although a fit of its ``scope`` is shipped
+    for it, or None when none is. ``fit`` is None when its data are not the built-in scenes."""
+    mine = [s for s in index if s.manifest["row"] == row and s.manifest["fit"]["scope"] == scope]
     if not mine:
         return None
     if fit is None:

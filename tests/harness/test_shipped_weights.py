@@ -108,11 +108,13 @@ def test_why_not_names_the_difference():
     manifest = {"row": ROW, "seed": 0, "method_config": {"steps": 1500, "net": {"lr": 0.001, "width": 208}},
                 "fit": {"scope": "train_split"}, "key": "k"}
     index = [SH.Shipped(Path("x.pt"), manifest)]
-    assert SH.why_not(index, "other:row", {}, 0, {}) is None   # nothing shipped for that row
-    assert "not the built-in scenes" in SH.why_not(index, ROW, manifest["method_config"], 0, None)
-    assert SH.why_not(index, ROW, {"steps": 300, "net": {"lr": 0.001, "width": 208}}, 0, {"scope": "train_split"}) \
+    split = {"scope": "train_split"}
+    assert SH.why_not(index, "other:row", "train_split", {}, 0, split) is None   # nothing shipped for that row
+    assert SH.why_not(index, ROW, "test_images", {}, 0, None) is None   # nor for that scope
+    assert "not the built-in scenes" in SH.why_not(index, ROW, "train_split", manifest["method_config"], 0, None)
+    assert SH.why_not(index, ROW, "train_split", {"steps": 300, "net": {"lr": 0.001, "width": 208}}, 0, split) \
         == "its configuration differs from the shipped weights' in steps"
-    assert SH.why_not(index, ROW, {"steps": 1500, "net": {"lr": 0.01, "width": 208}}, 0, {"scope": "train_split"}) \
+    assert SH.why_not(index, ROW, "train_split", {"steps": 1500, "net": {"lr": 0.01, "width": 208}}, 0, split) \
         == "its configuration differs from the shipped weights' in net.lr"
 
 
