@@ -373,10 +373,14 @@ class Runner:
                      fmt: str | None = None, seq: Sequence | None = None) -> tuple[SH.Shipped | None, str | None]:
         """(the shipped weights of this row's fit, else None and why the row trains although
         weights for it are shipped, or None when none are)."""
-        if not method.learns or self.retrain or config.get("checkpoint"):
+        if not method.learns or config.get("checkpoint"):
             return None, None
         if self._shipped_index is None:
             self._shipped_index = SH.load_index()
+        if self.retrain:   # said only of a row that has shipped fits
+            shipped = any(s.manifest["row"] == spec.label and s.manifest["fit"]["scope"] == scope.value
+                          for s in self._shipped_index)
+            return None, "--retrain" if shipped else None
         fit = self._fit_data(scope, fmt, seq)
         if fit is not None:
             found = SH.find(self._shipped_index, SH.fit_key(spec.model, method.config(), self.seed, fit))
@@ -396,15 +400,17 @@ class Runner:
             "fit": self._fit_data(scope, fmt, seq), "threads": thread_count(),
             "checkpoint": str(getattr(method, "checkpoint_path", "") or "")})
 
-    def _weights_note(self, method: Method, config: Mapping[str, Any], why: str | None) -> str | None:
-        """The table's word on a learned row's weights that are not shipped ones."""
+    @staticmethod
+    def _weights_note(method: Method, config: Mapping[str, Any], why: str | None) -> str | None:
+        """The table's word on a learned row's weights that are not shipped ones: given, or
+        trained here although shipped fits exist for the row (and why); None otherwise."""
         if not method.learns:
             return None
         if config.get("checkpoint"):
             return f"given weights ({config['checkpoint']})"
-        if self.retrain:
+        if why == "--retrain":
             return "trained here (--retrain)"
-        return f"trained here: {why}" if why else "trained here"
+        return f"trained here: {why}" if why else None
 
     # --- one row ------------------------------------------------------------------------
     def run_row(self, spec: MethodSpec) -> RowResult:

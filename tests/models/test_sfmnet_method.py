@@ -71,7 +71,10 @@ def test_checkpoint_config_key_and_variant_check(street, tmp_path):
     from sfmbench.models.sfmnet.train import train
 
     path = train(make_config("cpu_small", "stereo", **SMALL), street, tmp_path / "s", steps=1, progress=False)
-    model = create_model("sfmnet_stereo", checkpoint=str(path))
+    misfit = create_model("sfmnet_stereo", checkpoint=str(path))   # the default resolution, not the checkpoint's
+    with pytest.raises(InputError, match="differs in height, width"):
+        misfit.fit([], FitContext())
+    model = create_model("sfmnet_stereo", checkpoint=str(path), overrides=SMALL)
     assert len(model.config()["checkpoint_sha256"]) == 64
     model.fit([], FitContext())
     assert model.predict(street[0], FitContext())[0].depth.shape == (H, W)
