@@ -53,3 +53,18 @@ def test_its_row_still_has_the_configuration_it_was_trained_with(shipped):
         if takes_profile:
             config["profile"] = "default"
         assert to_plain(config) == m["row_config"], suite
+
+
+def test_every_shipped_file_is_package_data():
+    """A non-editable install (the README's first command) copies only the package-data patterns:
+    a shipped file outside them would be missing there and every learned row would fail."""
+    import fnmatch
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    patterns = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["sfmbench"]
+    for s in INDEX:
+        rel = s.path.relative_to(root / "sfmbench").as_posix()
+        for f in (rel, s.path.with_suffix(".json").relative_to(root / "sfmbench").as_posix()):
+            assert any(fnmatch.fnmatch(f, p) or fnmatch.fnmatch(Path(f).name, p.split("/")[-1]) for p in patterns), f
