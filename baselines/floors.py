@@ -91,12 +91,29 @@ def _load_fit(path: str, name: str, keys: tuple[str, ...]) -> dict[str, np.ndarr
         raise InputError(f"{path}: not a readable fit of {name} ({type(exc).__name__}: {exc})") from exc
 
 
+class _FittedFloor(Method):
+    """A floor whose fit is saved (:func:`_save_fit`) and can be loaded from ``checkpoint``."""
+
+    def _init_checkpoint(self, checkpoint: str | None) -> None:
+        self.checkpoint = checkpoint
+        self.checkpoint_path: str | None = checkpoint
+        self._checkpoint_sha256: str | None = None   # read once, on the first config()
+
+    def _checkpoint_config(self) -> dict[str, str]:
+        """The checkpoint's content hash for ``config()`` (nothing without a checkpoint)."""
+        if not self.checkpoint:
+            return {}
+        if self._checkpoint_sha256 is None:
+            self._checkpoint_sha256 = file_sha256(self.checkpoint)
+        return {"checkpoint_sha256": self._checkpoint_sha256}
+
+
 def _pair_predictions(n: int, make_pair) -> list[Prediction]:
     """Predictions for an n-frame sequence where pair outputs exist for i < n - 1 only."""
     return [make_pair(i) if i < n - 1 else Prediction() for i in range(n)]
 
 
-class ConstDepth(Method):
+class ConstDepth(_FittedFloor):
     """Median training depth everywhere (metres).
 
     Config: ``value`` (metres) fixes the constant and makes ``fit`` a no-op; otherwise ``fit``
@@ -125,15 +142,12 @@ class ConstDepth(Method):
         self.max_train_frames = int(max_train_frames)
         self.depth_m: float | None = self.value
         self.n_train_pixels = 0
-        self.checkpoint = checkpoint
-        self.checkpoint_path: str | None = checkpoint
+        self._init_checkpoint(checkpoint)
 
     def config(self) -> dict[str, Any]:
         out = {"name": self.name, "value": self.value, "min_depth": self.min_depth,
                "max_depth": self.max_depth, "max_train_frames": self.max_train_frames}
-        if self.checkpoint:
-            out["checkpoint_sha256"] = file_sha256(self.checkpoint)
-        return out
+        return out | self._checkpoint_config()
 
     def fit(self, train: SequenceABC[Sequence], ctx: FitContext) -> None:
         if self.value is not None:
@@ -166,7 +180,7 @@ class ConstDepth(Method):
                 for _ in range(len(sequence.frames))]
 
 
-class LayoutPrior(Method):
+class LayoutPrior(_FittedFloor):
     """Per-pixel geometric mean of training depth, ``exp(mean(log d))``, on a reference grid.
 
     ``fit`` accumulates log depth on the grid of the first training frame (or ``grid=(H, W)``);
@@ -199,16 +213,13 @@ class LayoutPrior(Method):
         self.max_train_frames = int(max_train_frames)
         self.log_prior: np.ndarray | None = None   # HxW float64 mean log depth on the grid
         self.coverage: np.ndarray | None = None    # HxW int64 number of training samples
-        self.checkpoint = checkpoint
-        self.checkpoint_path: str | None = checkpoint
+        self._init_checkpoint(checkpoint)
 
     def config(self) -> dict[str, Any]:
         out = {"name": self.name, "grid": None if self.grid is None else list(self.grid),
                "min_depth": self.min_depth, "max_depth": self.max_depth,
                "max_train_frames": self.max_train_frames}
-        if self.checkpoint:
-            out["checkpoint_sha256"] = file_sha256(self.checkpoint)
-        return out
+        return out | self._checkpoint_config()
 
     def fit(self, train: SequenceABC[Sequence], ctx: FitContext) -> None:
         if self.checkpoint:

@@ -195,6 +195,20 @@ def _stop_on_output_failure(exc: BaseException, where: Path) -> None:
         raise output_error(exc.filename or where, exc) from exc
 
 
+def row_config(spec: MethodSpec, profile: str) -> dict[str, Any]:
+    """A row's model configuration in ``profile``: the suite's, then the profile's for the row; a
+    factory with a ``profile`` keyword gets the profile's name."""
+    config = {**dict(spec.config), **dict(spec.profile_config.get(profile, {}))}
+    if "profile" not in config:
+        try:
+            params = inspect.signature(load_factory(spec.model)).parameters
+        except (SfmbenchError, TypeError, ValueError):
+            return config
+        if "profile" in params:
+            config["profile"] = profile
+    return config
+
+
 class Runner:
     """Runs one suite. Use :func:`run_suite`."""
 
@@ -320,19 +334,13 @@ class Runner:
         return ident
 
     def _config(self, spec: MethodSpec) -> dict[str, Any]:
-        """The row's configuration; a factory with a ``profile`` keyword gets the run's profile."""
-        config = {**dict(spec.config), **dict(spec.profile_config.get(self.profile.name, {}))}
+        """The row's configuration (:func:`row_config`), with ``--retrain`` dropping a preset
+        checkpoint and ``--weights`` giving one."""
+        config = row_config(spec, self.profile.name)
         if self.retrain:  # --retrain: train from scratch instead of loading a shipped checkpoint
             config.pop("checkpoint", None)
         if spec.label in self.weights:   # --weights ROW=PATH
             config["checkpoint"] = self.weights[spec.label]
-        if "profile" not in config:
-            try:
-                params = inspect.signature(load_factory(spec.model)).parameters
-            except (SfmbenchError, TypeError, ValueError):
-                return config
-            if "profile" in params:
-                config["profile"] = self.profile.name
         return config
 
     def _ctx(self, work: Path | None) -> FitContext:
@@ -746,4 +754,4 @@ def _run_suite(suite: Suite, profile: Profile, *, out, data_root, seed, device, 
                     [(ref.fmt, reason) for ref, reason in runner.skipped_datasets])
 
 
-__all__ = ["run_suite", "select_rows", "SuiteRun", "RowResult", "Entry"]
+__all__ = ["run_suite", "select_rows", "row_config", "SuiteRun", "RowResult", "Entry"]

@@ -210,11 +210,12 @@ def row_scores(run_dir: Path, suite: str, row: str, sequence: str | None = None)
 def serving_suites(row: str, fit: Mapping[str, Any]) -> list[str]:
     """The suites with a row ``row`` whose fit is of ``fit``'s scope on the same datasets."""
     from ..suites import SUITES
+    from ..suites.spec import FitScope
 
     fmts = sorted(d["fmt"] for d in fit["datasets"])
     out = []
     for name, suite in SUITES.items():
-        refs = suite.train if suite.fit_scope.value == "train_split" else suite.test
+        refs = suite.train if suite.fit_scope is FitScope.TRAIN_SPLIT else suite.test
         if suite.fit_scope.value == fit["scope"] and any(m.label == row for m in suite.methods) \
                 and sorted(r.fmt for r in refs) == fmts:
             out.append(name)
@@ -235,6 +236,7 @@ def ship(run_dirs, command: str, dest: Path | None = None, half: bool = True,
     from . import data as D
 
     written = []
+    fingerprints: dict[Path, str] = {}
     records = fit_records(run_dirs)
     for work, rec in records:
         if rec.get("fit") is None or not rec.get("checkpoint"):
@@ -261,13 +263,16 @@ def ship(run_dirs, command: str, dest: Path | None = None, half: bool = True,
                 Path(tmp).write_bytes(source.read_bytes())
         fit = rec["fit"]
         roots = [D.builtin_root(d["fmt"], d["preset"], d["data_seed"]) for d in fit["datasets"]]
+        for root in roots:   # one hash of a dataset's every byte, however many fits it trained
+            if root not in fingerprints:
+                fingerprints[root] = D.content_fingerprint(root)
         manifest = {
             "format": MANIFEST_FORMAT, "file": pt.name, "key": key, "row": rec["row"], "model": rec["model"],
             "suites": suites,
             "row_config": rec["row_config"], "method_config": rec["method_config"], "seed": rec["seed"], "fit": fit,
             "command": command.format(suite=rec["suite"]), "steps": steps, "threads": rec["threads"],
             "precision": ("float16" if half else "float32") if steps else None,
-            "data_fingerprint": {str(d["fmt"]): D.content_fingerprint(root) for d, root in zip(fit["datasets"], roots)},
+            "data_fingerprint": {str(d["fmt"]): fingerprints[root] for d, root in zip(fit["datasets"], roots)},
             # the figures of the run that fitted it (its work folder is <run>/.cache/fits/<key>)
             "scores": {rec["suite"]: row_scores(work.parents[2], rec["suite"], rec["row"], fit.get("sequence"))},
             "probe": probe_values(rec["model"], rec["row_config"], pt),

@@ -41,18 +41,12 @@ def test_its_row_still_has_the_configuration_it_was_trained_with(shipped):
     m = shipped.manifest
     assert m["key"] == SH.fit_key(m["model"], m["method_config"], m["seed"], m["fit"])
     assert to_plain(create_model(m["model"], **m["row_config"]).config()) == m["method_config"]
-    import inspect
-
-    from sfmbench.registry import load_factory
+    from sfmbench.runner.run import row_config
     from sfmbench.suites import SUITES
 
-    takes_profile = "profile" in inspect.signature(load_factory(m["model"])).parameters
     for suite in m["suites"]:   # the row as the runner builds it for the default profile
         spec = next(s for s in SUITES[suite].methods if s.label == m["row"])
-        config = {**dict(spec.config), **dict(spec.profile_config.get("default", {}))}
-        if takes_profile:
-            config["profile"] = "default"
-        assert to_plain(config) == m["row_config"], suite
+        assert to_plain(row_config(spec, "default")) == m["row_config"], suite
 
 
 def test_every_shipped_file_is_package_data():

@@ -106,6 +106,8 @@ class _SfMNetMethod(Method):
         self.checkpoint = Path(checkpoint) if checkpoint else None
         if self.checkpoint is not None and not self.checkpoint.is_file():
             raise InputError(f"{self.name}: checkpoint {self.checkpoint} not found")
+        #: the checkpoint's content hash, read once (it is part of every config())
+        self._checkpoint_sha256 = file_sha256(self.checkpoint) if self.checkpoint is not None else None
         self.device, self.seed = device, seed
         self.model = None
         self.checkpoint_path: Path | None = None
@@ -123,7 +125,7 @@ class _SfMNetMethod(Method):
         out: dict[str, Any] = {"name": self.name, "code_version": SFMNET_CODE_VERSION, "profile": self.profile, "mode": self.mode, "steps": self.steps,
                                "seed": self.seed, "net": config_to_dict(self.net_config)}
         if self.checkpoint is not None:
-            out["checkpoint_sha256"] = file_sha256(self.checkpoint)
+            out["checkpoint_sha256"] = self._checkpoint_sha256
         return out
 
     # ------------------------------------------------------------------ fit
