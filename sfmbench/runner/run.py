@@ -54,6 +54,7 @@ from . import shipped as SH
 from .output import CACHE_DIRNAME, output_session
 from .scoring import moving_mask_for, score
 from .threads import thread_count, threads_change_results
+from .unit_lock import unit_lock
 from .validate import validate_predictions
 
 #: trajectories/<this>/<sequence>.tum holds the ground truth beside the methods' estimates.
@@ -104,6 +105,8 @@ class RowResult:
     #: frames the row is scored on, and those not scored because of a failure (set by collect)
     frames_expected: int = 0
     frames_failed: int = 0
+    #: why the row's one fit failed (runner.parallel hands it to the entries that needed the fit)
+    fit_kind: FailureKind | None = None
 
 
 @dataclass
@@ -128,6 +131,8 @@ class SuiteRun:
     data_options: dict[str, dict[str, Any]] = field(default_factory=dict)
     #: (format, why) of the suite's test datasets not run (--datasets)
     skipped_datasets: list[tuple[str, str]] = field(default_factory=list)
+    #: how the units ran: {"jobs": 1} serially, else runner.parallel's description (manifest)
+    execution: dict[str, Any] = field(default_factory=lambda: {"jobs": 1})
 
 
 def select_rows(suite: Suite, models: SequenceABC[str] | None) -> list[MethodSpec]:
@@ -217,8 +222,17 @@ class Runner:
                  environ: Mapping[str, str] | None, log: Callable[[str], None],
                  data_options: Mapping[str, Mapping[str, Any]] | None = None,
                  only_datasets: SequenceABC[str] | None = None, sequences: SequenceABC[str] | None = None,
-                 confirm: ConfirmFn | None = None, weights: Mapping[str, str] | None = None):
+                 confirm: ConfirmFn | None = None, weights: Mapping[str, str] | None = None,
+                 threads: int | None = None):
         self.suite, self.profile, self.out = suite, profile, Path(out)
+        #: the torch thread count the units run with, where not this process's (runner.parallel)
+        self.threads = threads
+        #: a list: rows' missing entries are planned into it (runner.parallel), not computed here
+        self.deferred: list[tuple] | None = None
+        #: False: every entry is planned as missing (a worker reads only the entry it computes)
+        self.read_cache = True
+        self.git_at_start: dict[str, Any] = {}
+        self.t_start = time.perf_counter()
         #: row label -> a checkpoint given for it (``--weights``)
         self.weights = dict(weights or {})
         self._shipped_index: list[SH.Shipped] | None = None
@@ -237,9 +251,10 @@ class Runner:
         self.options: dict[str, dict[str, Any]] = {}
 
     # --- data ---------------------------------------------------------------------------
-    def resolve(self, given: Mapping[str, SequenceABC[Sequence]] | None = None) -> None:
+    def resolve(self, given: Mapping[str, SequenceABC[Sequence]] | None = None, preflight: bool = True) -> None:
         """Resolve and load the test datasets; the training datasets wait until a row learns
-        (:meth:`resolve_training`), so a suite runs with the data of the rows it runs."""
+        (:meth:`resolve_training`), so a suite runs with the data of the rows it runs.
+        ``preflight=False`` skips the check of the test files (a worker: the client checked them)."""
         t0 = time.perf_counter()
         self._given = dict(given or {})
         self._resolve([r.fmt for r in self.test_refs])
@@ -258,7 +273,8 @@ class Runner:
                     self.sources[ref.fmt], split=ref.split, names=ref.sequences,
                     max_sequences=self.profile.max_test_sequences, max_frames=self.profile.max_frames,
                     options=self.options[ref.fmt], chosen=self.sequences)
-        D.preflight_test_sets(self.test_sets, self.sources)  # bad files refused before any row computes
+        if preflight:   # bad files refused before any row computes
+            D.preflight_test_sets(self.test_sets, self.sources)
         self.timings["data_s"] = time.perf_counter() - t0
 
     def _resolve(self, formats: SequenceABC[str]) -> None:
@@ -314,7 +330,7 @@ class Runner:
             "seed": self.seed, "device": self.device,
         }
         if threads_change_results(method):   # torch CPU results differ with the thread count
-            ident["torch_threads"] = thread_count()
+            ident["torch_threads"] = self.threads or thread_count()
         return ident
 
     def _fit_identity(self, method: Method, scope: FitScope, config: Mapping[str, Any]) -> dict[str, Any] | None:
@@ -480,22 +496,30 @@ class Runner:
                 else:
                     fit_seq = fit_ident
                 entry.key = stable_hash({"row": ident, "seq": seq_ident, "fit": fit_seq}, 24)
-                entry.loaded = self.store.load_intact(entry.key, len(seq.frames))
+                entry.loaded = self.store.load_intact(entry.key, len(seq.frames)) if self.read_cache else None
                 entry.cached = entry.loaded is not None
                 row.entries.append(entry)
         if notes:
             row.weights = "; ".join(dict.fromkeys(n for n in notes if n)) or None
         missing = [e for e in row.entries if not e.cached]
-        if missing:
+        if missing and self.deferred is not None:   # computed elsewhere (runner.parallel)
+            self.deferred.append((row, method, granted, fit_ident, missing))
+        elif missing:
             self._compute(row, method, granted, fit_ident, missing)
         return row   # its status once scored (collect): ok only when every frame was scored
+
+    def fit_work(self, row: RowResult, fit_ident) -> Path | None:
+        """The work folder of a row's one fit (train split, test images), None where it has none.
+        Keyed without the suite: suites that train the same model on the same data share the fit."""
+        if fit_ident is None or self.suite.fit_scope not in (FitScope.TRAIN_SPLIT, FitScope.TEST_IMAGES):
+            return None
+        return self.out / CACHE_DIRNAME / "fits" / stable_hash({"model": row.fit_hash, "fit": fit_ident}, 24)
 
     def _compute(self, row: RowResult, method: Method, granted, fit_ident, missing: list[Entry]) -> None:
         spec, scope = row.spec, self.suite.fit_scope
         fit_root = self.out / CACHE_DIRNAME / "fits"
-        if fit_ident is not None and scope in (FitScope.TRAIN_SPLIT, FitScope.TEST_IMAGES):
-            # Keyed without the suite: suites that train the same model on the same data share the fit.
-            work = fit_root / stable_hash({"model": row.fit_hash, "fit": fit_ident}, 24)
+        work = self.fit_work(row, fit_ident)
+        if work is not None:
             if row.config.get("checkpoint"):   # the method loads it: it gets no training data
                 train = []
             elif scope is FitScope.TRAIN_SPLIT:
@@ -507,8 +531,9 @@ class Runner:
                 _seed_everything(self.seed)
                 self.log(f"[{self.suite.name}] loading {spec.label}'s checkpoint" if row.config.get("checkpoint")
                          else f"[{self.suite.name}] fitting {spec.label} on {len(train)} sequences")
-                method.fit(train, self._ctx(work))
-                self._write_fit_record(work, row, method, scope)
+                with unit_lock(self.out / CACHE_DIRNAME, work.name, self.log):   # one fit at a time, any client
+                    method.fit(train, self._ctx(work))
+                    self._write_fit_record(work, row, method, scope)
             except Exception as exc:  # noqa: BLE001 - a plugin must not take the run down
                 _stop_on_output_failure(exc, work)
                 msg = f"fit failed: {_error_text(exc)}"
@@ -516,46 +541,57 @@ class Runner:
                     self.log(f"[{self.suite.name}] {spec.label}: {msg}\n{traceback.format_exc()}")
                 else:
                     self.log(f"[{self.suite.name}] {spec.label}: {msg}")
-                row.error = msg
+                row.error, row.fit_kind = msg, kind_of(exc)
                 for e in missing:
                     e.error, e.kind = msg, kind_of(exc)
                 return
             row.fit_s = time.perf_counter() - t0
         bar = self._bar(missing, spec.label)
         for entry in bar:
-            t0 = time.perf_counter()
-            try:
-                m = method
-                if fit_ident is not None and scope is FitScope.PER_SEQUENCE:
-                    config = row.config if entry.shipped is None else {**row.config, "checkpoint": str(entry.shipped.path)}
-                    m = create_model(spec.model, **config)  # a fresh model per sequence
-                    work = fit_root / stable_hash({"model": row.fit_hash, "entry": entry.key}, 24)
-                    _seed_everything(self.seed)
-                    m.fit([] if config.get("checkpoint") else [D.training_view(entry.sequence, granted)], self._ctx(work))
-                    self._write_fit_record(work, row, m, scope, entry.fmt, entry.sequence)
+            with unit_lock(self.out / CACHE_DIRNAME, entry.key, self.log):   # another client may compute it too
+                loaded = self.store.load_intact(entry.key, len(entry.sequence.frames))
+                if loaded is not None:   # it did, while this run waited for the lock
+                    entry.loaded, entry.cached = loaded, True
+                    continue
+                self._compute_entry(row, method, granted, fit_ident, entry)
+
+    def _compute_entry(self, row: RowResult, method: Method, granted, fit_ident, entry: Entry) -> None:
+        """Fit (per-sequence scope), predict, validate and store one entry; a failure is the entry's."""
+        spec, scope = row.spec, self.suite.fit_scope
+        fit_root = self.out / CACHE_DIRNAME / "fits"
+        t0 = time.perf_counter()
+        try:
+            m = method
+            if fit_ident is not None and scope is FitScope.PER_SEQUENCE:
+                config = row.config if entry.shipped is None else {**row.config, "checkpoint": str(entry.shipped.path)}
+                m = create_model(spec.model, **config)  # a fresh model per sequence
+                work = fit_root / stable_hash({"model": row.fit_hash, "entry": entry.key}, 24)
                 _seed_everything(self.seed)
-                preds = m.predict(D.prediction_view(entry.sequence, entry.inputs), self._ctx(None))
-                preds = validate_predictions(spec.model, entry.sequence, preds, frozenset({self.suite.task.capability}),
-                                             every_frame=getattr(m, "predicts_every_frame", False))
-            except Exception as exc:  # noqa: BLE001
-                _stop_on_output_failure(exc, self.out / CACHE_DIRNAME)
-                entry.error, entry.kind = _error_text(exc), kind_of(exc)
-                self.log(f"[{self.suite.name}] {spec.label} on {entry.sequence.name}: {entry.error}")
-                continue
-            entry.timing_s = time.perf_counter() - t0
-            checkpoint = next((str(p.info["checkpoint"]) for p in preds if "checkpoint" in p.info), None)
-            meta = {"suite": self.suite.name, "model": spec.model, "variant": spec.variant, "dataset": entry.fmt,
-                    "sequence": entry.sequence.name, "predict_s": entry.timing_s, "fit_s": row.fit_s,
-                    "checkpoint": checkpoint, "row_config_hash": row.config_hash}
-            try:
-                self.store.save(entry.key, preds, meta)
-            except OutputError:   # a full disk, a read-only cache: no other entry could be stored either
-                raise
-            except Exception as exc:  # noqa: BLE001 - what the method returned cannot be stored (its info)
-                entry.error = f"could not cache the predictions: {_error_text(exc)}"
-                entry.kind = FailureKind.METHOD
-                self.log(f"[{self.suite.name}] {spec.label} on {entry.sequence.name}: {entry.error}")
-                continue
+                m.fit([] if config.get("checkpoint") else [D.training_view(entry.sequence, granted)], self._ctx(work))
+                self._write_fit_record(work, row, m, scope, entry.fmt, entry.sequence)
+            _seed_everything(self.seed)
+            preds = m.predict(D.prediction_view(entry.sequence, entry.inputs), self._ctx(None))
+            preds = validate_predictions(spec.model, entry.sequence, preds, frozenset({self.suite.task.capability}),
+                                         every_frame=getattr(m, "predicts_every_frame", False))
+        except Exception as exc:  # noqa: BLE001
+            _stop_on_output_failure(exc, self.out / CACHE_DIRNAME)
+            entry.error, entry.kind = _error_text(exc), kind_of(exc)
+            self.log(f"[{self.suite.name}] {spec.label} on {entry.sequence.name}: {entry.error}")
+            return
+        entry.timing_s = time.perf_counter() - t0
+        checkpoint = next((str(p.info["checkpoint"]) for p in preds if "checkpoint" in p.info), None)
+        meta = {"suite": self.suite.name, "model": spec.model, "variant": spec.variant, "dataset": entry.fmt,
+                "sequence": entry.sequence.name, "predict_s": entry.timing_s, "fit_s": row.fit_s,
+                "checkpoint": checkpoint, "row_config_hash": row.config_hash}
+        try:
+            self.store.save(entry.key, preds, meta)
+        except OutputError:   # a full disk, a read-only cache: no other entry could be stored either
+            raise
+        except Exception as exc:  # noqa: BLE001 - what the method returned cannot be stored (its info)
+            entry.error = f"could not cache the predictions: {_error_text(exc)}"
+            entry.kind = FailureKind.METHOD
+            self.log(f"[{self.suite.name}] {spec.label} on {entry.sequence.name}: {entry.error}")
+            return
 
     def _bar(self, items: list, label: str):
         if not self.progress:
@@ -692,6 +728,26 @@ class Runner:
             else:
                 write_masks(suite_dir / "masks" / label_dir / e.fmt, preds, e.sequence.name, keys[e.fmt])
 
+    # --- a suite's run -----------------------------------------------------------------
+    def run_rows(self, specs: SequenceABC[MethodSpec]) -> list[RowResult]:
+        """Every row in turn (planned only where ``deferred`` is set), timed."""
+        rows = []
+        for spec in specs:
+            t0 = time.perf_counter()
+            rows.append(self.run_row(spec))
+            self.timings[f"row:{spec.label}_s"] = time.perf_counter() - t0
+        return rows
+
+    def finish(self, rows: list[RowResult]) -> SuiteRun:
+        """Score the rows' entries (every one computed or failed by now) into the :class:`SuiteRun`."""
+        t0 = time.perf_counter()
+        records, preds = self.collect(rows)
+        self.timings["score_s"] = time.perf_counter() - t0
+        self.timings["total_s"] = time.perf_counter() - self.t_start
+        return SuiteRun(self.suite, self.profile, self.out, self.seed, self.device, self.sources, self.fingerprints, rows,
+                        records, self.timings, self.test_sets, preds, self.git_at_start, self.options,
+                        [(ref.fmt, reason) for ref, reason in self.skipped_datasets])
+
 
 def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str | Path | None = None,
               seed: int = 0, device: str = "cpu", retrain: bool = False, models: SequenceABC[str] | None = None,
@@ -732,26 +788,31 @@ def run_suite(suite: Suite, profile: Profile, *, out: str | Path, data_root: str
 
 def _run_suite(suite: Suite, profile: Profile, *, out, data_root, seed, device, retrain, models, progress, environ,
                log, datasets, data_options, only_datasets, sequences, results, confirm, weights) -> SuiteRun:
+    runner, specs = prepare_suite(suite, profile, out=out, data_root=data_root, seed=seed, device=device,
+                                  retrain=retrain, models=models, progress=progress, environ=environ, log=log,
+                                  datasets=datasets, data_options=data_options, only_datasets=only_datasets,
+                                  sequences=sequences, confirm=confirm, weights=weights)
+    rows = runner.run_rows([*specs, *results])
+    return runner.finish(rows)
+
+
+def prepare_suite(suite: Suite, profile: Profile, *, out, data_root, seed, device, retrain, models, progress, environ,
+                  log, datasets, data_options, only_datasets, sequences, confirm, weights,
+                  threads: int | None = None) -> tuple[Runner, list[MethodSpec]]:
+    """A suite's :class:`Runner` with its test data resolved (and checked), and the suite's rows
+    (``models``); :meth:`Runner.run_rows` then :meth:`Runner.finish` give the :class:`SuiteRun`.
+    ``runner.parallel`` plans the rows with ``runner.deferred`` set and computes them elsewhere."""
     from ..report.manifest import git_state
 
     git_at_start = git_state(output=out)
     t_start = time.perf_counter()
     runner = Runner(suite, profile, out=Path(out), data_root=data_root, seed=seed, device=device, retrain=retrain,
                     models=models, progress=progress, environ=environ, log=log, data_options=data_options,
-                    only_datasets=only_datasets, sequences=sequences, confirm=confirm, weights=weights)
+                    only_datasets=only_datasets, sequences=sequences, confirm=confirm, weights=weights,
+                    threads=threads)
+    runner.git_at_start, runner.t_start = git_at_start, t_start
     runner.resolve(datasets)
-    rows = []
-    for spec in [*select_rows(suite, models), *results]:
-        t0 = time.perf_counter()
-        rows.append(runner.run_row(spec))
-        runner.timings[f"row:{spec.label}_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    records, preds = runner.collect(rows)
-    runner.timings["score_s"] = time.perf_counter() - t0
-    runner.timings["total_s"] = time.perf_counter() - t_start
-    return SuiteRun(suite, profile, Path(out), seed, device, runner.sources, runner.fingerprints, rows, records,
-                    runner.timings, runner.test_sets, preds, git_at_start, runner.options,
-                    [(ref.fmt, reason) for ref, reason in runner.skipped_datasets])
+    return runner, select_rows(suite, models)
 
 
-__all__ = ["run_suite", "select_rows", "row_config", "SuiteRun", "RowResult", "Entry"]
+__all__ = ["run_suite", "prepare_suite", "select_rows", "row_config", "SuiteRun", "RowResult", "Entry"]
