@@ -64,6 +64,20 @@ def register(subparsers) -> None:
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bars (nor, where stderr is not a terminal, the progress lines of long fits)")
     p.add_argument("--no-figures", action="store_true", help="skip figures/*.png")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="run the fits and (row, sequence) predictions in N worker processes on this machine (a "
+                        "Dask LocalCluster); the tables are byte-identical to --jobs 1 with the same --threads "
+                        "(default 1: in this process)")
+    p.add_argument("--threads", type=int, default=None, metavar="T",
+                   help="CPU threads of each worker for torch, OpenCV and BLAS (default with --jobs N: the cores "
+                        f"divided by N, here {_default_threads_text()}; with --scheduler: the smallest of each "
+                        "worker host's cores divided by its worker processes; with neither: torch's default). The "
+                        "SfM-Net rows' results depend on it (it is in their cache key and the manifest); the "
+                        "classical rows' and the floors' do not")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="send the units to the Dask scheduler at ADDRESS (e.g. tcp://10.0.0.5:8786); its workers "
+                        "write the cache entries into --out, which must be the same folder for them (a shared file "
+                        "system), and this process writes the tables")
     p.set_defaults(func=main)
 
 
@@ -96,9 +110,39 @@ def main(args: argparse.Namespace) -> int:
                              f"(test datasets: {', '.join(sorted({r.fmt for s in suites for r in s.test}))})")
         suites = [s for s in suites if any(n in (r.fmt, r.label) for r in s.test for n in datasets)]
     weights = parse_weights(args.weights, [m.label for s in suites for m in s.methods])
+    execution = _execution(args)
     confirm = Confirmation(assume_yes=args.yes)   # one answer for the whole command
     with output_session(args.out, [s.name for s in suites], lambda msg: print(msg, file=sys.stderr)):
-        return _run_suites(args, suites, profile, models, datasets, data_options, results, confirm, weights)
+        if execution is None:
+            runs = _serial_runs(args, suites, profile, models, datasets, data_options, results, confirm, weights)
+        else:
+            runs = _parallel_runs(args, execution, suites, profile, models, datasets, data_options, results, weights)
+        return _report(args, suites, runs)
+
+
+def _default_threads_text() -> str:
+    from ..runner.threads import cpu_cores
+
+    return f"{cpu_cores()} cores / N"
+
+
+def _execution(args):
+    """The runner.parallel Execution of --jobs / --threads / --scheduler, None for a serial run."""
+    if args.jobs < 1:
+        raise InputError(f"--jobs must be at least 1, got {args.jobs}")
+    if args.threads is not None and args.threads < 1:
+        raise InputError(f"--threads must be at least 1, got {args.threads}")
+    if args.scheduler is not None and args.jobs != 1:
+        raise InputError("--jobs and --scheduler exclude each other: the scheduler's workers are the jobs")
+    if args.jobs == 1 and args.scheduler is None:
+        if args.threads is not None:
+            from ..runner.threads import apply_threads
+
+            apply_threads(args.threads)
+        return None
+    from ..runner.parallel import Execution   # imports no Dask (that waits until the workers start)
+
+    return Execution(jobs=args.jobs, scheduler=args.scheduler, threads=args.threads)
 
 
 def _checkpoint_file(path: Path, what: str) -> str:
@@ -134,30 +178,56 @@ def parse_weights(items: list[str], rows: list[str]) -> dict[str, str]:
     return out
 
 
-def _run_suites(args, suites, profile, models, datasets, data_options, results, confirm, weights) -> int:
-    from ..evaluate.results_rows import results_spec
-    from ..report import write_suite_outputs
-    from ..runner import run_suite
-    from ..runner.outcome import NOT_OK
+def _only(suite, datasets):
+    return [d for d in datasets if any(d in (r.fmt, r.label) for r in suite.test)] if datasets else None
 
-    failed_suites, rows_not_ok = [], []
+
+def _serial_runs(args, suites, profile, models, datasets, data_options, results, confirm, weights):
+    """(suite, its SuiteRun or the SfmbenchError that stopped it), one suite after the other."""
+    from ..evaluate.results_rows import results_spec
+    from ..runner import run_suite
+
     for suite in suites:
-        t0 = time.perf_counter()
-        only = [d for d in datasets if any(d in (r.fmt, r.label) for r in suite.test)] if datasets else None
         rows = [results_spec(suite, name, folder, scale) for name, folder, scale in results]
         try:
-            run = run_suite(suite, profile, out=args.out, data_root=args.data_root, seed=args.seed,
-                            device=args.device, retrain=args.retrain, models=models, progress=not args.no_progress,
-                            data_options=data_options, only_datasets=only, sequences=_names(args.sequences),
-                            results=rows, confirm=confirm, weights=weights)
+            yield suite, run_suite(suite, profile, out=args.out, data_root=args.data_root, seed=args.seed,
+                                   device=args.device, retrain=args.retrain, models=models,
+                                   progress=not args.no_progress, data_options=data_options,
+                                   only_datasets=_only(suite, datasets), sequences=_names(args.sequences),
+                                   results=rows, confirm=confirm, weights=weights)
         except OutputError:   # the output cannot be written: no other suite could be either
             raise
         except SfmbenchError as exc:
+            yield suite, exc
+
+
+def _parallel_runs(args, execution, suites, profile, models, datasets, data_options, results, weights):
+    """The same, every suite's units at once on the workers of ``execution``."""
+    from ..runner.parallel import SuiteJob, run_suites
+
+    only = {s.name: _only(s, datasets) for s in suites}
+    jobs = [SuiteJob(s, tuple(only[s.name]) if only[s.name] else None, tuple(results)) for s in suites]
+    return run_suites(jobs, profile, execution=execution, out=args.out, data_root=args.data_root, seed=args.seed,
+                      device=args.device, retrain=args.retrain, models=models, progress=not args.no_progress,
+                      data_options=data_options, sequences=_names(args.sequences), assume_yes=args.yes,
+                      weights=weights)
+
+
+def _report(args, suites, runs) -> int:
+    """Write each suite's tables as its run arrives; the exit status of them all."""
+    from ..report import write_suite_outputs
+    from ..runner.outcome import NOT_OK
+
+    failed_suites, rows_not_ok = [], []
+    t0 = time.perf_counter()
+    for suite, run in runs:
+        if isinstance(run, SfmbenchError):
             if len(suites) == 1:
-                raise
+                raise run
             # One suite's missing data must not stop the others (`--suite all`).
-            print(f"{suite.name}: failed: {exc}", file=sys.stderr)
+            print(f"{suite.name}: failed: {run}", file=sys.stderr)
             failed_suites.append(suite.name)
+            t0 = time.perf_counter()
             continue
         suite_dir = write_suite_outputs(run, figures=not args.no_figures)
         for row in run.rows:
@@ -169,6 +239,7 @@ def _run_suites(args, suites, profile, models, datasets, data_options, results, 
             if row.status in NOT_OK:
                 rows_not_ok.append(f"{suite.name}:{row.spec.label}")
         print(f"{suite.name}: {suite_dir / 'table.md'} ({time.perf_counter() - t0:.1f} s)")
+        t0 = time.perf_counter()
     if failed_suites:
         print(f"sfmbench: error: suites without results: {', '.join(failed_suites)}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -57,14 +57,20 @@ def git_state(path: Path | None = None, output: str | Path | None = None) -> dic
     return {"commit": commit, "dirty": bool(status)}
 
 
-def _threads() -> dict[str, Any]:
-    """CPU threads in effect (torch CPU results can depend on them)."""
+def _threads(run=None) -> dict[str, Any]:
+    """CPU threads in effect (torch CPU results can depend on them): this process's, and how the
+    units ran (``jobs``: 1 here, N worker processes, or None on a cluster; ``scheduler``;
+    ``threads_per_worker``: the torch, OpenCV and BLAS threads of each worker's units)."""
     import os
     import sys
 
     torch = sys.modules.get("torch")
-    return {"OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"), "cpu_count": os.cpu_count(),
-            "torch_threads": torch.get_num_threads() if torch is not None else None}
+    out = {"OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"), "cpu_count": os.cpu_count(),
+           "torch_threads": torch.get_num_threads() if torch is not None else None}
+    execution = dict(getattr(run, "execution", None) or {"jobs": 1})
+    if execution.get("jobs") == 1 and "threads_per_worker" not in execution:
+        execution["threads_per_worker"] = out["torch_threads"]   # the units ran in this process
+    return {**out, **execution}
 
 
 def _git(run) -> dict[str, Any]:
@@ -103,7 +109,7 @@ def build_manifest(run) -> dict[str, Any]:
         "seed": run.seed,
         "device": run.device,
         "python": platform.python_version(),
-        "threads": _threads(),
+        "threads": _threads(run),
         "platform": platform.platform(),
         "packages": package_versions(),
         "git": _git(run),
