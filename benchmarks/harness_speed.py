@@ -4,6 +4,7 @@
     OMP_NUM_THREADS=1 python benchmarks/harness_speed.py synth [--presets tiny default] [--formats ...] [--stats]
     python benchmarks/harness_speed.py preflight DIR        # DIR from `sfmbench data synth --out DIR`
     python benchmarks/harness_speed.py preflight ROOT --format tum_rgbd [--option KEY=VALUE ...]
+    python benchmarks/harness_speed.py parallel [--suite all] [--profile default] [--kills 5]
 
 ``metrics``: depth metrics over 700 frames of 375x1242 and RPE over 5,000 poses, in frames (or
 poses) per second. Ground truth is KITTI-like: sparse (about 4 % of pixels valid, as projected
@@ -21,6 +22,15 @@ SIFT keypoints per image.
 (``sfmbench.data.preflight``: layout, index files, every frame's headers; MoSeg also decodes its
 marked frames) and per file the header read, a full ``PIL.Image.verify()`` (every PNG chunk's
 CRC) and a full decode. Nothing is asserted.
+
+``parallel``: ``sfmbench run`` (fresh OUT, no figures) with ``--jobs 1``, ``--jobs 2``, ``--jobs 1
+--threads T`` (T: the workers' threads) and ``--scheduler`` on a LocalCluster of 2 workers: wall
+seconds, speed-up over ``--jobs 1``, whether the classical rows' results.csv lines and all the
+tables are byte-identical to the ``--threads T`` run's (SfM-Net's depend on the thread count), and
+the scheduling overhead a unit, (wall of the units x workers - their compute) / units, which counts
+idle workers at the end too. Then ``--kills`` runs through the cluster, each with one worker
+killed at a random moment: tables against the clean cluster run's, and entries finished before
+the kill rewritten afterwards (none should be).
 """
 from __future__ import annotations
 
@@ -244,6 +254,88 @@ def preflight_speed(args) -> None:
             preflight_report(fmt, args.root / fmt, {})
 
 
+# --- parallel --------------------------------------------------------------------------------------
+CLASSICAL = ("opencv_vo", "colmap", "opencv_rgbd", "opencv_sgbm", "motion_seg_classical", "const_depth",
+             "layout_prior", "identity_pose", "full_mask")
+
+
+def _run(args, out: Path, *extra: str, wait: bool = True):
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "sfmbench", "run", "--suite", args.suite, "--profile", args.profile, "--out",
+           str(out), "--no-progress", "--no-figures", *extra]
+    return subprocess.run(cmd, capture_output=True) if wait else subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
+                                                                                   stderr=subprocess.DEVNULL)
+
+
+def _tables(out: Path, classical: bool = False) -> dict[str, bytes]:
+    files = {p.relative_to(out).as_posix(): p.read_bytes() for p in sorted(out.glob("*/*")) if p.name in
+             ("results.csv", "table.csv", "table.md") and (not classical or p.name == "results.csv")}
+    if classical:   # the lines of the classical rows (results.csv: suite,dataset,method,...)
+        files = {k: b"".join(x for x in v.splitlines(True) if x.split(b",")[2].decode() in CLASSICAL)
+                 for k, v in files.items()}
+    return files
+
+
+def _entries(out: Path) -> dict[str, int]:
+    return {p.name: p.stat().st_mtime_ns for p in (out / ".cache" / "predictions").glob("*.json")}
+
+
+def parallel(args) -> None:
+    import json
+    import os
+    import random
+    import signal
+
+    from distributed import Client, LocalCluster
+
+    from sfmbench.runner.data import builtin_root
+    from sfmbench.runner.threads import threads_per_worker
+    from sfmbench.suites import get_profile, get_suites
+
+    for suite in get_suites(args.suite):   # the built-in scenes first: not timed
+        for ref in (*suite.train, *suite.test):
+            builtin_root(ref.fmt, get_profile(args.profile).synth_preset)
+    work = Path(tempfile.mkdtemp(prefix="sfmbench-parallel-"))
+    t = threads_per_worker(2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster, Client(cluster) as client:
+        runs = {"--jobs 1": (), "--jobs 2": ("--jobs", "2"), f"--jobs 1 --threads {t}": ("--threads", str(t)),
+                "--scheduler (LocalCluster, 2 workers)": ("--scheduler", cluster.scheduler_address)}
+        walls, outs = {}, {}
+        for name, extra in runs.items():
+            outs[name] = work / f"run{len(outs)}"
+            t0 = time.perf_counter()
+            rc = _run(args, outs[name], *extra).returncode
+            walls[name] = time.perf_counter() - t0
+            print(f"{name:<40} exit {rc}  {walls[name]:7.1f} s  x{walls['--jobs 1'] / walls[name]:.2f} over --jobs 1")
+        ref = outs[f"--jobs 1 --threads {t}"]
+        for name, out in outs.items():
+            ex = [json.loads(m.read_text())["threads"] for m in out.glob("*/manifest.json")]
+            overhead = ""
+            if ex and "units" in ex[0]:
+                busy, n = sum(e["suite_units"] for e in ex), max(ex[0]["units"], 1)
+                overhead = f"; overhead {1e3 * (ex[0]['units_wall_s'] * 2 - busy) / n:.0f} ms a unit at most ({n} units)"
+            print(f"{name:<40} classical rows {'identical' if _tables(out, True) == _tables(ref, True) else 'DIFFER'}, "
+                  f"all tables {'identical' if _tables(out) == _tables(ref) else 'differ'} to --threads {t}{overhead}")
+        clean, rng = outs["--scheduler (LocalCluster, 2 workers)"], random.Random(args.seed)
+        for i in range(args.kills):
+            out, at = work / f"kill{i}", rng.uniform(0, walls["--scheduler (LocalCluster, 2 workers)"])
+            proc = _run(args, out, "--scheduler", cluster.scheduler_address, wait=False)
+            time.sleep(at)
+            busy = {w: len(k) for w, k in client.processing().items()}
+            victim, pid = rng.choice(sorted(client.run(os.getpid).items()))
+            before = _entries(out) if (out / ".cache" / "predictions").is_dir() else {}
+            os.kill(pid, signal.SIGKILL)
+            rc = proc.wait()
+            rewritten = sum(_entries(out).get(k) != v for k, v in before.items())
+            print(f"kill {i}: worker pid {pid} ({busy.get(victim, 0)} unit(s) on it) at {at:5.1f} s: exit {rc}, "
+                  f"tables {'identical' if _tables(out) == _tables(clean) else 'DIFFER'}, {len(before)} entries "
+                  f"finished before, {rewritten} rewritten")
+            client.wait_for_workers(2, timeout=120)
+    shutil.rmtree(work, ignore_errors=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     from sfmbench.data.synth import FORMAT_NAMES, PRESETS
 
@@ -265,6 +357,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--format", default=None, help="one format at ROOT (default: ROOT/<format> for each)")
     p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE")
     p.set_defaults(fn=preflight_speed)
+    p = sub.add_parser("parallel", help="sfmbench run --jobs 1 / 2 / --scheduler: speed, identity, killed workers")
+    p.add_argument("--suite", default="all")
+    p.add_argument("--profile", default="default")
+    p.add_argument("--kills", type=int, default=5)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(fn=parallel)
     args = ap.parse_args(argv)
     args.fn(args)
     return 0
