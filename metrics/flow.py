@@ -1,22 +1,38 @@
-"""Optical flow: end-point error (EPE) and KITTI 2015 Fl (outlier percentage).
+"""Optical flow: end-point error (EPE) and KITTI 2015's Fl outlier rate, as the KITTI devkits compute them.
 
 Flow fields are HxWx2 (u, v) in pixels, from frame t to t+1. For a pixel with ground-truth
-flow g and prediction p, ``epe = |p - g|`` (Euclidean) and the pixel is a KITTI 2015
-*outlier* when ``epe > 3 px AND epe > 0.05 |g|`` (the devkit's ``f_err > ABS_THRESH &&
-f_err / f_mag > REL_THRESH``, written without the division so that |g| = 0 is defined: any
-error above 3 px is then an outlier, as the devkit's division by zero gives inf).
+flow g and prediction p, ``epe = |p - g|`` (Euclidean) and the pixel is an *outlier* when
+``epe > 3 px AND epe > 0.05 |g|`` (the 2015 devkit's ``f_dist > ABS_THRESH && f_dist / f_mag
+> REL_THRESH``, written without the division so that |g| = 0 is defined: any error above 3 px
+is then an outlier, as the devkit's division by zero gives inf).
 
-Regions, from the two KITTI validity masks (``flow_occ`` valid = all pixels with ground
-truth, ``flow_noc`` valid = its non-occluded subset):
+Regions of an image, from the ground truth's two validity masks (``flow_occ`` valid = every
+pixel with ground truth, ``flow_noc`` valid = its non-occluded subset) and the object map
+(``obj_map``: 0 = background, k > 0 = object k; the 2015 devkit's ``O_map``):
 
-* ``all``: ``valid_occ`` (KITTI "Fl-all" when the ground truth is flow_occ);
-* ``noc``: ``valid_noc``;
-* ``occ``: ``valid_occ & ~valid_noc`` (only the occluded pixels).
+* ``all``, ``bg``, ``fg``: the ``flow_occ`` pixels; all of them, those with obj_map 0, those
+  with obj_map > 0 (KITTI's "Fl-all", "Fl-bg", "Fl-fg" over *all* pixels, its leaderboard's
+  default);
+* ``noc``, ``noc_bg``, ``noc_fg``: the same over the ``flow_noc`` pixels (the values are
+  ``flow_occ``'s, which equal ``flow_noc``'s there);
+* ``occ``: the occluded pixels only, ``flow_occ & ~flow_noc``.
 
-Aggregation over images is pooled as the devkit does: ``fl = 100 * sum(outliers) /
-sum(valid)`` and ``epe = sum(epe) / sum(valid)``; per-image values are kept as well. A region
-with no valid pixel gives NaN with ``n_valid = 0``. A NaN/inf prediction at a valid pixel is an
-error (the devkit fills missing predictions by interpolation; we do not guess).
+Without ``valid_noc`` only ``all`` (and ``bg``/``fg``) are reported; without an object map,
+no ``bg``/``fg`` regions.
+
+Aggregation over images, each as its devkit does:
+
+* **Fl** is *pooled*: ``100 * sum(outliers) / sum(valid)`` over every image (the 2015 devkit
+  accumulates the counts of its 200 images before dividing);
+* **EPE** is the *mean over images of the per-image mean* EPE (the 2012 devkit's
+  ``flowErrorsAverage`` per image, then the mean over images of ``stats_*_avg.txt``; the 2015
+  devkit reports no EPE). An image with no pixel in a region is left out of that region's mean.
+  :meth:`FlowEvaluation.epe_pooled` gives ``sum(epe) / sum(valid)`` for comparison.
+
+Missing predictions: a prediction must be finite at every pixel it is scored on (else
+InputError: we never guess silently). A file format that marks pixels as missing (a KITTI flow
+PNG's blue channel 0, Middlebury's unknown flag) is filled first with :func:`fill_missing`,
+the devkit's ``FlowImage::interpolateBackground``, and its density reported.
 """
 from __future__ import annotations
 
@@ -31,116 +47,207 @@ from sfmbench.errors import InputError
 
 FL_ABS_THRESHOLD_PX = 3.0
 FL_REL_THRESHOLD = 0.05
-REGIONS = ("all", "noc", "occ")
+#: Every region name, in table order.
+REGIONS = ("all", "bg", "fg", "noc", "noc_bg", "noc_fg", "occ")
 
 
 @dataclass(frozen=True)
 class FlowRegionResult:
+    """Counts of one region: valid pixels, outliers, and the sum of their end-point errors (px)."""
+
     n_valid: int
     n_outliers: int
     epe_sum: float
 
     @property
     def epe(self) -> float:
+        """Mean end-point error (px) over the region's pixels; NaN when it has none."""
         return self.epe_sum / self.n_valid if self.n_valid else math.nan
 
     @property
     def fl(self) -> float:
-        """Outlier percentage (0..100)."""
+        """Outlier percentage (0..100); NaN when the region has no pixel."""
         return 100.0 * self.n_outliers / self.n_valid if self.n_valid else math.nan
 
     def __add__(self, other: "FlowRegionResult") -> "FlowRegionResult":
         return FlowRegionResult(self.n_valid + other.n_valid, self.n_outliers + other.n_outliers,
                                 self.epe_sum + other.epe_sum)
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"epe": None if math.isnan(self.epe) else self.epe, "fl": None if math.isnan(self.fl) else self.fl,
-                "n_valid": self.n_valid, "n_outliers": self.n_outliers}
+
+EMPTY = FlowRegionResult(0, 0, 0.0)
+
+
+def _none_if_nan(x: float) -> float | None:
+    return None if math.isnan(x) else x
 
 
 @dataclass(frozen=True)
 class FlowEvaluation:
-    """Pooled results per region, and per image."""
+    """Per-image region counts (``per_image[i][region]``) and their aggregates over images."""
 
-    regions: dict[str, FlowRegionResult]
     per_image: tuple[dict[str, FlowRegionResult], ...] = field(repr=False)
     names: tuple[str, ...] = ()
 
+    @property
+    def regions(self) -> tuple[str, ...]:
+        present = {k for r in self.per_image for k in r}
+        return tuple(k for k in REGIONS if k in present)
+
+    def pooled(self, region: str) -> FlowRegionResult:
+        """The region's counts summed over every image."""
+        return sum((r.get(region, EMPTY) for r in self.per_image), EMPTY)
+
+    def fl(self, region: str) -> float:
+        """Fl (%) of the region, pooled over images (the 2015 devkit's accumulation)."""
+        return self.pooled(region).fl
+
+    def images_with(self, region: str) -> list[dict[str, FlowRegionResult]]:
+        """The per-image results that have a pixel in ``region``."""
+        return [r for r in self.per_image if region in r and r[region].n_valid]
+
+    def epe(self, region: str) -> float:
+        """Mean over images (with a pixel in the region) of each image's mean EPE (px)."""
+        values = [r[region].epe for r in self.images_with(region)]
+        return float(np.mean(values)) if values else math.nan
+
+    def epe_pooled(self, region: str) -> float:
+        """``sum(epe) / sum(valid)`` over every image (px)."""
+        return self.pooled(region).epe
+
     def to_dict(self) -> dict[str, Any]:
-        return {"n_images": len(self.per_image), **{k: v.to_dict() for k, v in self.regions.items()}}
+        out: dict[str, Any] = {"n_images": len(self.per_image)}
+        for k in self.regions:
+            p = self.pooled(k)
+            out[k] = {"epe": _none_if_nan(self.epe(k)), "epe_pooled": _none_if_nan(p.epe),
+                      "fl": _none_if_nan(p.fl), "n_valid": p.n_valid, "n_outliers": p.n_outliers,
+                      "n_images": len(self.images_with(k))}
+        return out
 
 
 def _as_flow(name: str, f: Any) -> np.ndarray:
-    a = np.asarray(f, dtype=np.float64)
+    a = np.asarray(f)
     if a.ndim != 3 or a.shape[-1] != 2:
         raise InputError(f"{name}: expected an HxWx2 flow field, got shape {a.shape}")
     return a
 
 
+def _shaped(name: str, m: Any, shape: tuple[int, int]) -> np.ndarray:
+    a = np.asarray(m)
+    if a.shape != shape:
+        raise InputError(f"{name}: expected an HxW array of {shape}, got shape {a.shape}")
+    return a
+
+
+def _as_mask(name: str, m: Any, shape: tuple[int, int]) -> np.ndarray:
+    return _shaped(name, m, shape).astype(bool, copy=False)
+
+
 def end_point_error(pred: Any, gt: Any) -> np.ndarray:
-    """HxW per-pixel |pred - gt| of two HxWx2 flow fields (pixels)."""
+    """HxW per-pixel |pred - gt| (px) of two HxWx2 flow fields (px)."""
     p, g = _as_flow("pred", pred), _as_flow("gt", gt)
     if p.shape != g.shape:
         raise InputError(f"prediction flow {p.shape} and ground truth {g.shape} differ in shape")
-    return np.sqrt(np.sum((p - g) ** 2, axis=-1))
+    d = p.astype(np.float64) - g
+    return np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
 
 
 def outliers(epe: np.ndarray, gt: Any) -> np.ndarray:
-    """HxW bool KITTI 2015 outliers: epe > 3 px and epe > 5 % of |gt|."""
-    mag = np.sqrt(np.sum(_as_flow("gt", gt) ** 2, axis=-1))
+    """HxW bool KITTI 2015 outliers: ``epe`` (HxW px) > 3 px and > 5 % of |gt| (gt HxWx2 px)."""
+    g = _as_flow("gt", gt).astype(np.float64)
+    mag = np.sqrt(g[..., 0] ** 2 + g[..., 1] ** 2)
     return (epe > FL_ABS_THRESHOLD_PX) & (epe > FL_REL_THRESHOLD * mag)
 
 
-def flow_region(pred: Any, gt: Any, valid: Any, *, name: str = "image") -> FlowRegionResult:
-    """EPE sum, outlier count and valid count over the pixels where ``valid`` (HxW bool) is True.
+def flow_image_errors(pred: Any, gt: Any, valid_occ: Any | None = None, valid_noc: Any | None = None,
+                      obj_map: Any | None = None, *, name: str = "image") -> dict[str, FlowRegionResult]:
+    """Region counts of one image (see the module doc for the regions).
 
-    Ground truth at valid pixels must be finite; so must the prediction (else InputError).
+    pred, gt: HxWx2 px. valid_occ: HxW bool, the pixels with ground truth (default: gt finite in
+    both channels). valid_noc: HxW bool or None (then no ``noc*``/``occ`` regions). obj_map:
+    HxW int (0 background, > 0 objects) or None (then no ``bg``/``fg`` regions). The ground truth
+    must be finite at its valid pixels and the prediction at every scored pixel (else InputError
+    naming ``name``).
     """
-    p, g = _as_flow(f"{name}: prediction", pred), _as_flow(f"{name}: ground truth", gt)
-    v = np.asarray(valid, dtype=bool)
-    if v.shape != g.shape[:2] or p.shape != g.shape:
-        raise InputError(f"{name}: shapes differ: prediction {p.shape}, ground truth {g.shape}, valid {v.shape}")
-    if not np.all(np.isfinite(g[v])):
+    g = _as_flow(f"{name}: ground truth", gt)
+    p = _as_flow(f"{name}: prediction", pred)
+    hw = g.shape[:2]
+    if p.shape != g.shape:
+        raise InputError(f"{name}: prediction flow {p.shape[1]}x{p.shape[0]} differs from the ground truth's "
+                         f"{g.shape[1]}x{g.shape[0]}")
+    g_finite = np.isfinite(g).all(axis=-1)
+    vo = g_finite if valid_occ is None else _as_mask(f"{name}: occ validity", valid_occ, hw)
+    if not g_finite[vo].all():
         raise InputError(f"{name}: ground-truth flow is NaN/inf at pixels marked valid")
-    bad = int(np.count_nonzero(~np.all(np.isfinite(p[v]), axis=-1)))
+    bad = int(np.count_nonzero(vo & ~np.isfinite(p).all(axis=-1)))
     if bad:
-        raise InputError(f"{name}: {bad} of {int(v.sum())} valid pixels have a NaN/inf predicted flow")
-    pv, gv = p[v], g[v]
-    epe = np.sqrt(np.sum((pv - gv) ** 2, axis=-1))
-    mag = np.sqrt(np.sum(gv**2, axis=-1))
-    out = (epe > FL_ABS_THRESHOLD_PX) & (epe > FL_REL_THRESHOLD * mag)
-    return FlowRegionResult(int(v.sum()), int(out.sum()), float(epe.sum()))
+        raise InputError(f"{name}: {bad} of {int(vo.sum())} pixels with ground truth have a NaN/inf predicted flow")
+    g0 = np.where(vo[..., None], g, 0.0)
+    epe = np.where(vo, end_point_error(np.where(vo[..., None], p, 0.0), g0), 0.0)
+    out = outliers(epe, g0) & vo
+
+    def counts(mask: np.ndarray) -> FlowRegionResult:
+        return FlowRegionResult(int(np.count_nonzero(mask)), int(np.count_nonzero(out & mask)), float(epe[mask].sum()))
+
+    sets = {"all": vo}
+    if valid_noc is not None:
+        vn = _as_mask(f"{name}: noc validity", valid_noc, hw) & vo
+        sets.update(noc=vn, occ=vo & ~vn)
+    res = {k: counts(m) for k, m in sets.items()}
+    if obj_map is not None:
+        fg = _shaped(f"{name}: object map", obj_map, hw) > 0
+        for prefix, base in (("", vo), ("noc_", sets.get("noc"))):
+            if base is not None:
+                res[prefix + "bg"] = counts(base & ~fg)
+                res[prefix + "fg"] = counts(base & fg)
+    return {k: res[k] for k in REGIONS if k in res}
 
 
-def evaluate_flow(
-    preds: Sequence[Any],
-    gts: Sequence[Any],
-    valid_occ: Sequence[Any] | None = None,
-    valid_noc: Sequence[Any] | None = None,
-    *,
-    names: Sequence[str] | None = None,
-) -> FlowEvaluation:
-    """EPE and Fl over images, per region (see module doc).
-
-    preds, gts: N HxWx2 fields. valid_occ: N HxW bool (default: ground truth finite in both
-    channels). valid_noc: N HxW bool or None (then only the ``all`` region is reported).
-    """
+def evaluate_flow(preds: Sequence[Any], gts: Sequence[Any], valid_occ: Sequence[Any] | None = None,
+                  valid_noc: Sequence[Any] | None = None, obj_maps: Sequence[Any] | None = None, *,
+                  names: Sequence[str] | None = None) -> FlowEvaluation:
+    """:func:`flow_image_errors` of N images (lists of the same per-image arguments; None = not given)."""
     n = len(preds)
-    if len(gts) != n:
-        raise InputError(f"{n} predicted flows but {len(gts)} ground-truth flows")
-    names = [str(x) for x in names] if names is not None else [f"{i:06d}" for i in range(n)]
-    per_image = []
-    for i in range(n):
-        g = _as_flow(f"{names[i]}: ground truth", gts[i])
-        vo = np.all(np.isfinite(g), axis=-1) if valid_occ is None else np.asarray(valid_occ[i], dtype=bool)
-        res = {"all": flow_region(preds[i], g, vo, name=names[i])}
-        if valid_noc is not None:
-            vn = np.asarray(valid_noc[i], dtype=bool)
-            if vn.shape != vo.shape:
-                raise InputError(f"{names[i]}: noc mask {vn.shape} differs from occ mask {vo.shape}")
-            res["noc"] = flow_region(preds[i], g, vn & vo, name=names[i])
-            res["occ"] = flow_region(preds[i], g, vo & ~vn, name=names[i])
-        per_image.append(res)
-    keys = REGIONS if valid_noc is not None else ("all",)
-    pooled = {k: sum((r[k] for r in per_image), FlowRegionResult(0, 0, 0.0)) for k in keys}
-    return FlowEvaluation(pooled, tuple(per_image), tuple(names))
+    for what, seq in (("ground-truth flows", gts), ("occ masks", valid_occ), ("noc masks", valid_noc),
+                      ("object maps", obj_maps), ("names", names)):
+        if seq is not None and len(seq) != n:
+            raise InputError(f"{n} predicted flows but {len(seq)} {what}")
+    labels = [str(x) for x in names] if names is not None else [f"{i:06d}" for i in range(n)]
+    per_image = tuple(
+        flow_image_errors(preds[i], gts[i], None if valid_occ is None else valid_occ[i],
+                          None if valid_noc is None else valid_noc[i], None if obj_maps is None else obj_maps[i],
+                          name=labels[i])
+        for i in range(n))
+    return FlowEvaluation(per_image, tuple(labels))
+
+
+def fill_missing(flow: Any, valid: Any) -> np.ndarray:
+    """The 2015 devkit's ``FlowImage::interpolateBackground``: HxWx2 flow (px) with HxW ``valid``
+    -> HxWx2 float32 flow valid everywhere (where any pixel was valid).
+
+    Per row: an invalid run with a valid pixel on both sides takes, per component, the smaller of
+    the two neighbours' values; the invalid pixels before the row's first valid pixel take its
+    value, those after the last take the last's. Then per column: rows left fully invalid take the
+    nearest filled value above or below (first upwards from the top, then downwards from the
+    bottom), as the devkit's column passes do; a fully invalid row *between* valid rows keeps
+    the devkit's value of a missing pixel, zero flow. An image with no valid pixel is zeros.
+    """
+    f = _as_flow("flow", flow).astype(np.float32, copy=True)
+    v = _as_mask("flow validity", valid, f.shape[:2]).copy()
+    f[~v] = 0.0            # the devkit reads a missing pixel as (0, 0)
+    for r in range(v.shape[0]):
+        idx = np.flatnonzero(v[r])
+        if idx.size == 0:
+            continue
+        row = f[r]
+        for gi in np.flatnonzero(np.diff(idx) > 1):
+            a, b = idx[gi], idx[gi + 1]            # the valid neighbours of the run a+1 .. b-1
+            row[a + 1:b] = np.minimum(row[a], row[b])
+        row[:idx[0]] = row[idx[0]]
+        row[idx[-1] + 1:] = row[idx[-1]]
+        v[r] = True
+    rows = np.flatnonzero(v.any(axis=1))
+    if rows.size == 0:
+        return f
+    f[:rows[0]] = f[rows[0]]
+    f[rows[-1] + 1:] = f[rows[-1]]
+    return f
