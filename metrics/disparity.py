@@ -59,6 +59,8 @@ import numpy as np
 
 from sfmbench.errors import InputError
 
+from . import devkit_fill
+
 #: KITTI 2015 outlier thresholds (devkit ``ABS_THRESH`` pixels, ``REL_THRESH`` fraction).
 D1_ABS_THRESHOLD_PX = 3.0
 D1_REL_THRESHOLD = 0.05
@@ -123,65 +125,18 @@ def depth_to_disparity(depth: Any, focal_baseline: float) -> np.ndarray:
     return out
 
 
-def _fill_rows(disp: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """The devkit's row pass (see :func:`interpolate_background`); float32 in and out."""
-    h, w = disp.shape
-    cols = np.broadcast_to(np.arange(w), (h, w))
-    # index of the nearest valid pixel at or left of / at or right of each pixel (-1 / w: none)
-    left = np.maximum.accumulate(np.where(valid, cols, -1), axis=1)
-    right = np.minimum.accumulate(np.where(valid, cols, w)[:, ::-1], axis=1)[:, ::-1]
-    rows = np.broadcast_to(np.arange(h)[:, None], (h, w))
-    has_left, has_right = left >= 0, right < w
-    d_left = disp[rows, np.clip(left, 0, w - 1)]
-    d_right = disp[rows, np.clip(right, 0, w - 1)]
-    out = disp.copy()
-    hole = ~valid
-    inner = hole & has_left & has_right
-    out[inner] = np.minimum(d_left, d_right)[inner]          # the farther (smaller) neighbour
-    lead = hole & ~has_left & has_right
-    out[lead] = d_right[lead]                                # extrapolate to the left
-    trail = hole & has_left & ~has_right
-    out[trail] = d_left[trail]                               # extrapolate to the right
-    return out
-
-
 def interpolate_background(disparity: Any) -> np.ndarray:
     """The KITTI devkit's fill of missing disparities (``io_disp.h``, ``interpolateBackground``).
 
     ``disparity``: HxW, pixels; an estimate where >= 0, none where NaN or < 0.
     Returns HxW float32: the filled map, with NaN where the fill leaves no value.
 
-    The devkit's passes, in order:
-
-    1. each row, each maximal run of missing pixels with an estimate on both sides gets the
-       *smaller* (farther) of those two neighbouring disparities;
-    2. each row, the missing pixels left of the row's first estimate get that estimate, those
-       right of its last estimate get that one (after pass 1 a row is either complete or has
-       no estimate at all);
-    3. each column, the missing pixels above the column's first value get that value, those
-       below its last value get that one. A row without any estimate that has complete rows
-       both above and below it stays empty (the devkit does not interpolate vertically), as
-       does everything when the map has no estimate at all.
+    The passes are :mod:`sfmbench.metrics.devkit_fill`'s: a run of holes inside a row takes the
+    smaller (farther) of its two neighbouring disparities, the row's ends are extrapolated,
+    then the columns' ends; a row with no estimate between complete rows stays empty.
     """
     d = _as_map("disparity", disparity).astype(np.float32)
-    valid = ~np.isnan(d) & (d >= 0)
-    d = np.where(valid, d, np.float32(np.nan))
-    if valid.all() or not valid.any():
-        return d
-    rows_filled = _fill_rows(d, valid)
-    # the column pass, top and bottom extrapolation only
-    filled = ~np.isnan(rows_filled)
-    h = d.shape[0]
-    idx = np.broadcast_to(np.arange(h)[:, None], d.shape)
-    above = np.maximum.accumulate(np.where(filled, idx, -1), axis=0)   # last value at or above
-    below = np.minimum.accumulate(np.where(filled, idx, h)[::-1], axis=0)[::-1]  # first value at or below
-    cols = np.broadcast_to(np.arange(d.shape[1]), d.shape)
-    out = rows_filled.copy()
-    top = ~filled & (above < 0) & (below < h)
-    out[top] = rows_filled[below[top], cols[top]]
-    bottom = ~filled & (below >= h) & (above >= 0)
-    out[bottom] = rows_filled[above[bottom], cols[bottom]]
-    return out
+    return devkit_fill.interpolate_background(d, ~np.isnan(d) & (d >= 0))
 
 
 def d1_outliers(pred_disparity: Any, gt_disparity: Any) -> np.ndarray:

@@ -45,6 +45,8 @@ import numpy as np
 
 from sfmbench.errors import InputError
 
+from . import devkit_fill
+
 FL_ABS_THRESHOLD_PX = 3.0
 FL_REL_THRESHOLD = 0.05
 #: Every region name, in table order.
@@ -221,33 +223,15 @@ def evaluate_flow(preds: Sequence[Any], gts: Sequence[Any], valid_occ: Sequence[
 
 
 def fill_missing(flow: Any, valid: Any) -> np.ndarray:
-    """The 2015 devkit's ``FlowImage::interpolateBackground``: HxWx2 flow (px) with HxW ``valid``
-    -> HxWx2 float32 flow valid everywhere (where any pixel was valid).
+    """The 2015 devkit's ``FlowImage::interpolateBackground``: HxWx2 flow (px) with HxW bool
+    ``valid`` (the estimates; a non-finite value is missing too) -> HxWx2 float32 flow with a value at every pixel.
 
-    Per row: an invalid run with a valid pixel on both sides takes, per component, the smaller of
-    the two neighbours' values; the invalid pixels before the row's first valid pixel take its
-    value, those after the last take the last's. Then per column: rows left fully invalid take the
-    nearest filled value above or below (first upwards from the top, then downwards from the
-    bottom), as the devkit's column passes do; a fully invalid row *between* valid rows keeps
-    the devkit's value of a missing pixel, zero flow. An image with no valid pixel is zeros.
+    Each component is filled alone by :func:`sfmbench.metrics.devkit_fill.interpolate_background`
+    (a run of holes inside a row takes the smaller of its two neighbours' values, the row's
+    ends are extrapolated, then the columns' ends); a fully missing row *between* filled rows,
+    and an image with no estimate at all, keep the devkit's value of a missing pixel: zero flow.
     """
-    f = _as_flow("flow", flow).astype(np.float32, copy=True)
-    v = _as_mask("flow validity", valid, f.shape[:2]).copy()
-    f[~v] = 0.0            # the devkit reads a missing pixel as (0, 0)
-    for r in range(v.shape[0]):
-        idx = np.flatnonzero(v[r])
-        if idx.size == 0:
-            continue
-        row = f[r]
-        for gi in np.flatnonzero(np.diff(idx) > 1):
-            a, b = idx[gi], idx[gi + 1]            # the valid neighbours of the run a+1 .. b-1
-            row[a + 1:b] = np.minimum(row[a], row[b])
-        row[:idx[0]] = row[idx[0]]
-        row[idx[-1] + 1:] = row[idx[-1]]
-        v[r] = True
-    rows = np.flatnonzero(v.any(axis=1))
-    if rows.size == 0:
-        return f
-    f[:rows[0]] = f[rows[0]]
-    f[rows[-1] + 1:] = f[rows[-1]]
-    return f
+    f = _as_flow("flow", flow)
+    v = _as_mask("flow validity", valid, f.shape[:2]) & np.isfinite(f).all(axis=-1)
+    out = np.stack([devkit_fill.interpolate_background(f[..., c], v) for c in range(2)], axis=-1)
+    return np.nan_to_num(out, nan=0.0).astype(np.float32, copy=False)
