@@ -6,6 +6,7 @@
   image: on street scenes (road below, sky above) it is far stronger than a constant.
 * :class:`IdentityPose` (``identity_pose``): no motion, ``cam1_from_cam0 = I``.
 * :class:`FullMask` (``full_mask``): one motion mask covering the whole frame.
+* :class:`ZeroFlow` (``zero_flow``): zero optical flow for every pair.
 
 Frame sizes for predictions come from ``sequence.intrinsics`` (width, height), so the floors
 never decode a test image. Lens distortion (``Intrinsics.distortion``) is not needed: no floor
@@ -313,3 +314,21 @@ class FullMask(Method):
         h, w = sequence.intrinsics.height, sequence.intrinsics.width
         return _pair_predictions(len(sequence.frames),
                                  lambda i: Prediction(masks=np.ones((1, h, w), dtype=np.float32)))
+
+
+class ZeroFlow(Method):
+    """No motion: zero optical flow (HxWx2 float32) for every pair, the flow floor."""
+
+    name = "zero_flow"
+    capabilities = frozenset({Capability.FLOW})
+    supervision = frozenset({Supervision.NONE})
+    pose_scale = Scale.NONE
+    depth_scale = Scale.NONE
+
+    def config(self) -> dict[str, Any]:
+        return {"name": self.name}
+
+    def predict(self, sequence: Sequence, ctx: FitContext) -> list[Prediction]:
+        h, w = sequence.intrinsics.height, sequence.intrinsics.width
+        return _pair_predictions(len(sequence.frames),
+                                 lambda i: Prediction(flow=np.zeros((h, w, 2), dtype=np.float32)))

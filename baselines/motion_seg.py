@@ -34,10 +34,11 @@ import numpy as np
 from ..models.base import FitContext, Method
 from ..scale import Scale
 from ..types import Capability, Prediction, Sequence, Supervision
+from .dense_flow import ALGORITHMS, dense_flow
 from .features import to_gray_u8
 
 DEFAULT_NUM_MASKS = 3                 # the paper's K
-FLOW_METHODS = ("dis", "farneback")
+FLOW_METHODS = ALGORITHMS
 MOTION_MODELS = ("auto", "homography", "fundamental")
 GROUPINGS = ("components", "kmeans")
 #: Grid spacing (pixels) of the correspondences the camera motion is fitted on.
@@ -58,7 +59,6 @@ DEFAULT_MIN_MOVING_FRACTION = 0.002
 DEFAULT_POSITION_WEIGHT = 0.5
 KMEANS_ITERS = 30
 KMEANS_MAX_POINTS = 20000
-DIS_PRESET = "medium"
 
 
 @dataclass(frozen=True)
@@ -89,18 +89,6 @@ class MotionSegConfig:
             raise ValueError(f"motion_seg_classical: median_ksize must be odd and >= 1, got {self.median_ksize}")
         if not (self.softness_px > 0 and self.residual_threshold_px > 0 and self.fit_threshold_px > 0):
             raise ValueError("motion_seg_classical: thresholds and softness must be > 0")
-
-
-def dense_flow(gray0: np.ndarray, gray1: np.ndarray, method: str = "dis") -> np.ndarray:
-    """HxWx2 float32 flow (pixels) from HxW uint8 ``gray0`` to ``gray1``."""
-    import cv2
-
-    if gray0.shape != gray1.shape:
-        raise ValueError(f"frames differ in size: {gray0.shape} vs {gray1.shape}")
-    if method == "dis":
-        dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
-        return dis.calc(gray0, gray1, None).astype(np.float32)
-    return cv2.calcOpticalFlowFarneback(gray0, gray1, None, 0.5, 4, 15, 3, 5, 1.2, 0).astype(np.float32)
 
 
 def homography_residual(flow: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

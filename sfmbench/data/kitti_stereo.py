@@ -11,7 +11,9 @@ Frame ``_10`` carries ``depth = fx * B / (disp / 256)`` (0 = invalid) from ``dis
 ``flow_occ`` (``flow="occ"|"noc"``, NaN = invalid) and, for 2015, ``instance_mask`` from
 ``obj_map`` (0 background, k > 0 object k). Frame ``_11`` has no ground truth (2015's
 ``disp_occ_1`` is frame t+1's disparity seen at frame t's pixels, not a depth map of _11).
-The raw disparity is in ``Frame.meta["disparity"]``.
+The raw disparity is in ``Frame.meta["disparity"]``; with ``flow="occ"``, the non-occluded
+subset of the flow's ground truth (``flow_noc``'s valid pixels, HxW bool) is in
+``Frame.meta["flow_noc_valid"]`` where the file exists.
 
 ``split`` picks the subset folder: ``"training"`` (default; our test data, KITTI's name) or
 ``"testing"`` (no ground truth). An image id without its ``_11`` frames (a copy of the ``_10``
@@ -51,6 +53,8 @@ FRAME_SUFFIXES = ("10", "11")
 DEFAULT_SUBSET = "training"
 #: ``Frame.meta`` key of a frame's raw ground-truth disparity (HxW float32 pixels, 0 = none).
 DISPARITY_META_KEY = "disparity"
+#: ``Frame.meta`` key of the non-occluded pixels of the flow ground truth (HxW bool, ``flow_noc``).
+FLOW_NOC_META_KEY = "flow_noc_valid"
 CALIBRATION_FILES = "files"
 CALIBRATION_MONODEPTH = "monodepth"
 
@@ -192,6 +196,7 @@ class StereoFormat:
         K = Intrinsics.from_matrix(rig.P_left, width, height)
         disp_path = base / self.disp[disparity] / f"{image_id}_10.png"
         flow_path = base / self.flow[flow] / f"{image_id}_10.png"
+        noc_path = base / self.flow["noc"] / f"{image_id}_10.png" if flow == "occ" else None
         obj_path = base / self.obj_map / f"{image_id}_10.png" if self.obj_map else None
         suffixes = FRAME_SUFFIXES if self.has_next(base, image_id) else FRAME_SUFFIXES[:1]
         def left_loader(suffix: str) -> Callable[[], Frame]:
@@ -210,6 +215,9 @@ class StereoFormat:
                     if flow_path.is_file():
                         f, _valid = read_flow_png(flow_path)
                         extra["flow"] = _checked(flow_path, f, shape)
+                        meta["flow_path"] = str(flow_path)
+                        if noc_path is not None and noc_path.is_file():
+                            meta[FLOW_NOC_META_KEY] = _checked(noc_path, read_flow_png(noc_path)[1], shape)
                     if obj_path is not None and obj_path.is_file():
                         extra["instance_mask"] = _checked(obj_path, read_label_png(obj_path), shape)
                 return Frame(image=image, name=f"{image_id}_{suffix}", **extra, meta=meta)
@@ -235,7 +243,8 @@ class StereoFormat:
             right_frames=LazyFrames([right_loader(s) for s in suffixes], names, right_files),
             meta={"image_id": image_id, "source": str(base), "disparity": disparity, "flow": flow,
                   "calibration": rig.source, "notes": notes,
-                  "frames_with_depth": (names[0],) if disp_path.is_file() else ()},
+                  "frames_with_depth": (names[0],) if disp_path.is_file() else (),
+                  "frames_with_flow": (names[0],) if flow_path.is_file() and len(names) > 1 else ()},
         )
 
 

@@ -294,13 +294,16 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
                 line.append(_paper_num(suite.paper.get((key, heading, metric))) if kind == "paper" else MISSING)
             rows.append([*line, "in the paper only"])
             notes.append({"supervision": what})
-    legend = ("Scale protocols: `metric` = as predicted; `median-scaled` = per image median(gt)/median(pred) "
-              "before the Eigen set (SI log RMSE ignores a global scale either way); `gt-scaled per pair` = "
-              "translation rescaled to the ground-truth norm per pair; `sim3-aligned` = Umeyama Sim(3). "
-              "Coverage = fraction of valid ground-truth pixels with an estimate (sparse methods). "
-              "`moving px` = SI log RMSE over the moving-object pixels alone, where the data marks them: "
-              "its log offset is taken over those pixels, so a constant prediction is charged only for the "
-              "depth variation inside the objects.")
+    legend = ""
+    if suite.task in (Task.DEPTH, Task.POSE):   # masks and flow have no scale to fix
+        legend = ("Scale protocols: `metric` = as predicted; `median-scaled` = per image median(gt)/median(pred) "
+                  "before the Eigen set (SI log RMSE ignores a global scale either way); `gt-scaled per pair` = "
+                  "translation rescaled to the ground-truth norm per pair; `sim3-aligned` = Umeyama Sim(3).")
+    if suite.task is Task.DEPTH:
+        legend += (" Coverage = fraction of valid ground-truth pixels with an estimate (sparse methods). "
+                   "`moving px` = SI log RMSE over the moving-object pixels alone, where the data marks them: "
+                   "its log offset is taken over those pixels, so a constant prediction is charged only for the "
+                   "depth variation inside the objects.")
     shown = {metric for kind, _, _, metric, _ in cells if kind == "ours"}
     for col in suite.columns:
         if col.legend and col.metric in shown:
@@ -312,7 +315,8 @@ def build_table(suite_name: str, records: SequenceABC[Record]) -> Table:
                    f"estimated motion of the pair, each pair's error {form} computes it.")
     if seq_notes:
         footer += ([""] if footer else []) + ["Notes:", *sorted(seq_notes)]
-    footer = [legend, *([""] + footer if footer else [])]
+    legend = legend.strip()
+    footer = [*([legend] if legend else []), *([""] if legend and footer else []), *footer]
     return Table(suite.name, header, columns, rows, footer, notes)
 
 

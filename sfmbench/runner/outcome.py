@@ -68,7 +68,8 @@ def expected_frames(task: Task, seq: Sequence) -> list[str]:
     """The names of the frames of ``seq`` a row of ``task`` is scored on, without decoding a frame
     the loader can answer for: for depth those with ground-truth depth (the loaders'
     ``meta["frames_with_depth"]``, else the frames held in memory that have depth, else all),
-    for pose and masks every frame (a sequence is scored as a whole)."""
+    for flow every frame that starts a pair (one frame of a sequence that should have been a pair:
+    it fails, with the reason), for pose and masks every frame (a sequence is scored as a whole)."""
     names = seq.frames.names if isinstance(seq.frames, LazyFrames) else None
     if task is Task.DEPTH:
         with_depth = seq.meta.get("frames_with_depth")
@@ -79,6 +80,8 @@ def expected_frames(task: Task, seq: Sequence) -> list[str]:
     if names is None:
         names = [f.name for f in seq.frames] if not isinstance(seq.frames, LazyFrames) else \
             [str(i) for i in range(len(seq.frames))]
+    if task is Task.FLOW:
+        return list(names[:max(1, len(names) - 1)])
     return list(names)
 
 

@@ -1,7 +1,7 @@
 """From cached predictions and ground truth to long-form records, through sfmbench.metrics only.
 
 The harness computes no metric itself: every number comes from a function of
-``sfmbench.metrics`` (depth, pose, segmentation). This module only picks the frames, builds
+``sfmbench.metrics`` (depth, pose, segmentation, flow). This module only picks the frames, builds
 the protocol objects from the suite preset, and names the records.
 """
 from __future__ import annotations
@@ -11,7 +11,7 @@ from collections.abc import Sequence as SequenceABC
 
 import numpy as np
 
-from ..data.kitti_stereo import DISPARITY_META_KEY
+from ..data.kitti_stereo import DISPARITY_META_KEY, FLOW_NOC_META_KEY
 from ..errors import DatasetError
 from ..report import records as R
 from ..report.records import Record
@@ -29,6 +29,12 @@ D1_ALL = "d1_all"
 D1_BAD_PX = "d1_bad_px"
 D1_GT_PX = "d1_gt_px"
 D1_DENSITY = "d1_density"
+# Flow (sfmbench.metrics.flow) per frame: ``flow_epe_<region>`` (px) and, for the pooled Fl,
+# ``fl_<region>_bad_px`` / ``fl_<region>_gt_px`` with ``fl_<region>`` (percent) beside them.
+FLOW_EPE = "flow_epe_{}"
+FL = "fl_{}"
+FL_BAD_PX = "fl_{}_bad_px"
+FL_GT_PX = "fl_{}_gt_px"
 
 #: A function giving the moving-object pixel mask (HxW bool) of frame i, or None where the
 #: data does not mark moving objects.
@@ -178,6 +184,8 @@ def score(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence, preds: Se
         return score_pose(suite, spec, dataset, seq, preds)
     if suite.task is Task.MASKS:
         return score_masks(suite, spec, dataset, seq, preds)
+    if suite.task is Task.FLOW:
+        return score_flow(suite, spec, dataset, seq, preds)
     raise ValueError(f"unknown task {suite.task}")
 
 
@@ -300,4 +308,67 @@ def score_masks(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence,
         rec(f"{m.frame}:{m.object_id}", "best_match_iou", m.iou)
     rec("", "best_match_iou_sequence", res.mean_iou)
     rec("", "n_objects", res.n_objects)
+    return out
+
+
+def score_flow(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence,
+               preds: SequenceABC[Prediction]) -> list[Record]:
+    """Per-frame optical-flow records (``sfmbench.metrics.flow``) of every frame that starts a pair.
+
+    The ground truth is the frame's ``flow`` (NaN = no ground truth: KITTI's ``flow_occ``), its
+    non-occluded pixels ``meta["flow_noc_valid"]`` (``flow_noc``) and its ``instance_mask``
+    (``obj_map``: 0 background, > 0 objects) where the loader gives them. For each region the
+    metric defines for that ground truth, with a pixel in it: ``flow_epe_<region>`` (the frame's
+    mean end-point error, px; the table averages frames, as the KITTI 2012 devkit averages
+    images) and ``fl_<region>`` (%) with the counts ``fl_<region>_bad_px`` / ``fl_<region>_gt_px``
+    that the table pools (as the 2015 devkit pools its images). A prediction must give a finite
+    flow at every pixel with ground truth (``sfmbench.runner.validate``).
+
+    Not scored, and named: a frame whose data cannot be read or that has no ground-truth flow or
+    no valid pixel in it, a sequence of one frame (``@input_error``); a pair the method gave no
+    flow for (``@error``: the row has the flow capability)."""
+    from ..metrics import flow as mflow
+
+    out: list[Record] = []
+
+    def rec(frame: str, metric: str, value) -> None:
+        out.append(Record(suite.name, dataset, spec.model, spec.variant, seq.name, frame, metric,
+                          value if isinstance(value, str) else float(value)))
+
+    names = getattr(seq.frames, "names", None)
+    n = len(seq.frames)
+    for i in range(max(1, n - 1)):
+        try:
+            frame = seq.frames[i]
+        except DatasetError as exc:
+            rec(names[i] if names else str(i), R.INPUT_ERROR, " ".join(str(exc).split()))
+            continue
+        where = str(frame.meta.get("flow_path") or frame.meta.get("path") or f"{seq.name}/{frame.name}")
+        if n < 2:
+            rec(frame.name, R.INPUT_ERROR, f"{where}: no next frame to pair with (a KITTI image id needs its _10 "
+                                           "and _11 images): not scored")
+            continue
+        if frame.flow is None:
+            rec(frame.name, R.INPUT_ERROR, f"{where}: no ground-truth flow for this frame (KITTI: flow_occ/"
+                                           f"{frame.name}.png): not scored")
+            continue
+        gt = np.asarray(frame.flow, dtype=np.float64)
+        valid_occ = np.isfinite(gt).all(axis=-1)
+        if not valid_occ.any():
+            rec(frame.name, R.INPUT_ERROR, f"{where}: no valid ground-truth flow (every pixel marked invalid): "
+                                           "not scored")
+            continue
+        if preds[i].flow is None:
+            rec(frame.name, R.ERROR, f"no flow predicted for the pair {frame.name} -> "
+                                     f"{names[i + 1] if names else i + 1}")
+            continue
+        res = mflow.flow_image_errors(preds[i].flow, gt, valid_occ, frame.meta.get(FLOW_NOC_META_KEY),
+                                      frame.instance_mask, name=f"{seq.name}/{frame.name}")
+        for region, r in res.items():
+            if not r.n_valid:
+                continue
+            rec(frame.name, FLOW_EPE.format(region), r.epe)
+            rec(frame.name, FL.format(region), r.fl)
+            rec(frame.name, FL_BAD_PX.format(region), r.n_outliers)
+            rec(frame.name, FL_GT_PX.format(region), r.n_valid)
     return out

@@ -6,8 +6,8 @@ Paper: Vijayanarasimhan et al., 2017, "SfM-Net: Learning of Structure and Motion
 of the three variants on KITTI 2012 / 2015 from the paper's Table 1; ``tum_pose`` the paper's
 Table 2 (TUM RGB-D freiburg1, frame-to-frame relative pose error) as printed, both its column
 pairs: the benchmark's baseline trajectories (Sturm et al. 2012) and SfM-Net; ``moseg_iou`` the
-best-match IoU that the paper's text gives for its MoSeg experiment. ``kitti_odometry`` is not
-in the paper.
+best-match IoU that the paper's text gives for its MoSeg experiment. ``kitti_odometry`` and
+``kitti_flow`` are not in the paper.
 """
 from __future__ import annotations
 
@@ -51,6 +51,8 @@ RPE_R = "rpe_rot_deg_rmse"
 KITTI_T = "kitti_t_err_pct"
 KITTI_R = "kitti_r_err_deg_per_100m"
 IOU = "best_match_iou"
+# optical flow (sfmbench.runner.scoring.score_flow): per-frame EPE (px) and the pooled Fl counts
+EPE_ALL, EPE_NOC, EPE_FG = "flow_epe_all", "flow_epe_noc", "flow_epe_fg"
 
 KITTI_2012 = "KITTI 2012"
 KITTI_2015 = "KITTI 2015"
@@ -283,7 +285,61 @@ KITTI_ODOMETRY = Suite(
     paper_note="Not in the paper. KITTI devkit errors need segments of 100..800 m (blank on short sequences).",
 )
 
-SUITES: dict[str, Suite] = {s.name: s for s in (KITTI_DEPTH, TUM_POSE, MOSEG_IOU, KITTI_ODOMETRY)}
+# --- kitti_flow (beyond the paper) ----------------------------------------------------------
+
+
+def _fl_column(region: str, heading: str, legend: str = "") -> TableColumn:
+    return TableColumn(f"fl_{region}", heading, aggregate="pooled",
+                       ratio_of=(f"fl_{region}_bad_px", f"fl_{region}_gt_px"), ratio_scale=100.0, legend=legend)
+
+
+_FLOW_LEGEND = (
+    "Flow (`sfmbench.metrics.flow`, the KITTI devkits' definitions) over the pixels with ground-truth flow "
+    "(`flow_occ`, occluded ones included; `noc` = `flow_noc`'s non-occluded pixels), background and foreground "
+    "split by `obj_map` (0 = background, the moving objects > 0). EPE = end-point error |prediction - truth| "
+    "(px), the mean over each image's pixels, then over the images (the 2012 devkit's average error). Fl = "
+    "the percentage of outliers, pixels with an error > 3 px and > 5 % of the true flow's length, the counts "
+    "pooled over every image (the 2015 devkit's Fl-bg, Fl-fg, Fl-all). A method must give a finite flow at "
+    "every pixel with ground truth.")
+
+KITTI_FLOW = Suite(
+    name="kitti_flow",
+    title="Optical flow on KITTI 2015 training pairs (beyond the paper)",
+    task=Task.FLOW,
+    train=(DataRef("kitti_raw", "KITTI raw", split="train"),),
+    test=(DataRef("kitti_stereo_2015", KITTI_2015),),
+    fit_scope=FitScope.TRAIN_SPLIT,
+    methods=(
+        MethodSpec("sfmnet_seq_masks", "seq_masks", config=_NO_PRIOR, supervision=NONE,
+                   scale=ScaleProtocol.NOT_APPLICABLE, profile_config=_default_steps(KITTI_DEFAULT_SEQ_STEPS),
+                   note=("the flow its depth, camera motion and K=3 masked object motions compose (the kitti_depth "
+                         "fit, fully self-supervised)")),
+        MethodSpec("sfmnet_seq_nomasks", "seq_nomasks", config=_NO_PRIOR, supervision=NONE,
+                   scale=ScaleProtocol.NOT_APPLICABLE, profile_config=_default_steps(KITTI_DEFAULT_SEQ_STEPS),
+                   note="the flow of its depth and camera motion alone (the kitti_depth fit, fully self-supervised)"),
+        MethodSpec("opencv_flow", "dis", config=frozen_map({"algorithm": "dis"}), supervision=NONE,
+                   scale=ScaleProtocol.NOT_APPLICABLE,
+                   note="classical dense flow: DIS (Kroeger et al. 2016), OpenCV's medium preset"),
+        MethodSpec("opencv_flow", "farneback", config=frozen_map({"algorithm": "farneback"}), supervision=NONE,
+                   scale=ScaleProtocol.NOT_APPLICABLE, note="classical dense flow: Farneback (2003), OpenCV"),
+        MethodSpec("rigid_flow", supervision=NONE, scale=ScaleProtocol.NOT_APPLICABLE, inputs=_STEREO_AT_TEST,
+                   note=("static-world flow: opencv_sgbm's stereo depth moved by opencv_vo's camera motion (PnP on "
+                         "that depth); sees the right image; no model of moving objects")),
+        MethodSpec("zero_flow", supervision=NONE, scale=ScaleProtocol.NOT_APPLICABLE, note="floor: no motion"),
+    ),
+    columns=(
+        TableColumn(EPE_ALL, "EPE-all (px)"),
+        TableColumn(EPE_NOC, "EPE-noc (px)"),
+        TableColumn(EPE_FG, "EPE-fg (px)"),
+        _fl_column("bg", "Fl-bg (%)"),
+        _fl_column("fg", "Fl-fg (%)"),
+        _fl_column("all", "Fl-all (%)", legend=_FLOW_LEGEND),
+    ),
+    paper_note=("Not in the paper: its KITTI 2015 figure shows SfM-Net's masks and flow beside the ground truth "
+                "without a score."),
+)
+
+SUITES: dict[str, Suite] = {s.name: s for s in (KITTI_DEPTH, TUM_POSE, MOSEG_IOU, KITTI_ODOMETRY, KITTI_FLOW)}
 #: Meta-suites: a name that runs several suites in order.
 GROUPS: dict[str, tuple[str, ...]] = {"all": tuple(SUITES)}
 

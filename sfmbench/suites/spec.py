@@ -28,10 +28,12 @@ class Task(str, enum.Enum):
     DEPTH = "depth"
     POSE = "pose"
     MASKS = "masks"
+    FLOW = "flow"
 
     @property
     def capability(self) -> Capability:
-        return {Task.DEPTH: Capability.DEPTH, Task.POSE: Capability.POSE, Task.MASKS: Capability.MASKS}[self]
+        return {Task.DEPTH: Capability.DEPTH, Task.POSE: Capability.POSE, Task.MASKS: Capability.MASKS,
+                Task.FLOW: Capability.FLOW}[self]
 
 
 class FitScope(str, enum.Enum):
@@ -161,6 +163,7 @@ TASK_SCALES: dict[Task, tuple[ScaleProtocol, ...]] = {
     Task.DEPTH: (ScaleProtocol.METRIC, ScaleProtocol.MEDIAN, ScaleProtocol.SCALE_INVARIANT),
     Task.POSE: (ScaleProtocol.METRIC, ScaleProtocol.GT_PAIR_NORM, ScaleProtocol.SIM3),
     Task.MASKS: (ScaleProtocol.NOT_APPLICABLE,),
+    Task.FLOW: (ScaleProtocol.NOT_APPLICABLE,),
 }
 
 
@@ -169,11 +172,12 @@ def default_protocol(task: Task, declared: Scale) -> ScaleProtocol:
     from the :class:`~sfmbench.scale.Scale` its method declares for the task's output
     (``declared``, a member or its value): masks have no scale; a metric estimate is scored as
     predicted; any other depth is median-scaled per image, any other pose rescaled to the
-    ground-truth norm per pair (the one protocol that also fixes unit-norm pair translations)."""
+    ground-truth norm per pair (the one protocol that also fixes unit-norm pair translations);
+    optical flow is in pixels, which have no scale to fix."""
     if not isinstance(task, Task):
         raise TypeError(f"default_protocol: task must be a Task, got {task!r}")
     declared = Scale.coerce(declared, f"default_protocol({task.value}): declared")
-    if task is Task.MASKS:
+    if task in (Task.MASKS, Task.FLOW):
         return ScaleProtocol.NOT_APPLICABLE
     if declared is Scale.METRIC:
         return ScaleProtocol.METRIC
