@@ -359,8 +359,8 @@ def score_flow(suite: Suite, spec: MethodSpec, dataset: str, seq: Sequence,
                                            "not scored")
             continue
         if preds[i].flow is None:
-            rec(frame.name, R.ERROR, f"no flow predicted for the pair {frame.name} -> "
-                                     f"{names[i + 1] if names else i + 1}")
+            nxt = names[i + 1] if names else seq.frames[i + 1].name   # (a lazy sequence has its names)
+            rec(frame.name, R.ERROR, f"no flow predicted for the pair {frame.name} -> {nxt}")
             continue
         res = mflow.flow_image_errors(preds[i].flow, gt, valid_occ, frame.meta.get(FLOW_NOC_META_KEY),
                                       frame.instance_mask, name=f"{seq.name}/{frame.name}")

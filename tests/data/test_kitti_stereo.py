@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from sfmbench.data import check_dataset, load_dataset
+from sfmbench.data.kitti_stereo import FLOW_NOC_META_KEY
 from sfmbench.errors import DatasetError
 
 import sfmbench_test_data_fixtures as fx  # registered by tests/conftest.py
@@ -64,6 +65,16 @@ def test_flow_and_obj_map_2015(tmp_path):
     assert np.all(np.abs(frame.flow[ok] - flow[ok]) <= 1 / 128 + 1e-6)
     assert np.all(np.isnan(frame.flow[~ok]))
     np.testing.assert_array_equal(frame.instance_mask, obj.astype(np.int32))
+    assert FLOW_NOC_META_KEY not in frame.meta          # no flow_noc file: no non-occluded subset
+    # with flow_noc (its valid pixels a subset of flow_occ's) the loader gives that subset
+    from sfmbench.data.kitti_flow import write_flow_png
+
+    noc = ok.copy()
+    noc[:, :4] = False
+    write_flow_png(tmp_path / "training" / "flow_noc" / "000007_10.png", flow, noc)
+    frame = load_dataset("kitti_stereo_2015", tmp_path)[0].frames[0]
+    np.testing.assert_array_equal(frame.meta[FLOW_NOC_META_KEY], noc)
+    assert load_dataset("kitti_stereo_2015", tmp_path, flow="noc")[0].frames[0].meta.get(FLOW_NOC_META_KEY) is None
 
 
 def test_subset_folder_as_root_and_testing_split(tmp_path):

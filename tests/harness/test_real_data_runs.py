@@ -157,3 +157,31 @@ def test_calibration_environment_variable_and_option_precedence():
     assert effective_options(ref, None, {}) == {}
     assert effective_options(ref, None, env) == {"calibration": "/calib/calib_cam_to_cam.txt"}
     assert effective_options(ref, {"calibration": "monodepth"}, env) == {"calibration": "monodepth"}
+
+
+@pytest.mark.slow
+def test_kitti_flow_on_the_real_2015_frame_names_what_it_lacks(tmp_path, capsys, kitti_raw_tiny,
+                                                                kitti_stereo_2015_sample):
+    """The real sample has frame 000046_10 without its _11 partner and without flow files: each
+    row fails on that frame with the reason and the file (nothing is scored as if it were there)."""
+    root = _real_depth_root(tmp_path, kitti_raw_tiny, kitti_stereo_2015_sample)
+    out = tmp_path / "out"
+    base = ["--suite", "kitti_flow", "--data-root", str(root), "--models", "zero_flow,opencv_flow", "--out", str(out),
+            "--data-option", "kitti_stereo_2015.calibration=monodepth"]
+    rc, _, err = _run(base, capsys)
+    assert rc == 3, err
+    table = (out / "kitti_flow" / "table.md").read_text()
+    assert "Real data: KITTI 2015 (--data-root)." in table
+    assert "no next frame to pair with" in table and "000046_10.png" in table
+    # with a _11 frame (the _10 image copied) the pair exists, and the missing ground truth is named
+    copy = tmp_path / "kitti_2015_with_11"
+    shutil.copytree(kitti_stereo_2015_sample, copy)
+    for cam in ("image_2", "image_3"):
+        shutil.copy(copy / "training" / cam / "000046_10.png", copy / "training" / cam / "000046_11.png")
+    (root / "kitti_stereo_2015").unlink()
+    (root / "kitti_stereo_2015").symlink_to(copy, target_is_directory=True)
+    rc, _, err = _run([*base, "--out", str(tmp_path / "out2")], capsys)
+    assert rc == 3, err
+    table = (tmp_path / "out2" / "kitti_flow" / "table.md").read_text()
+    assert "no ground-truth flow for this frame (KITTI: flow_occ/000046_10.png)" in table
+    assert "| zero_flow |" in table and "failed" in table

@@ -18,7 +18,7 @@ from sfmbench.report.records import read_results_csv
 from sfmbench.runner import run_suite
 from sfmbench.suites import PROFILES, SUITES, ScaleProtocol
 
-FLOORS = {"const_depth", "layout_prior", "identity_pose", "full_mask"}
+FLOORS = {"const_depth", "layout_prior", "identity_pose", "full_mask", "zero_flow"}
 
 
 @pytest.mark.slow

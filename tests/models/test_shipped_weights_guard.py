@@ -44,6 +44,8 @@ def test_its_row_still_has_the_configuration_it_was_trained_with(shipped):
     from sfmbench.runner.run import row_config
     from sfmbench.suites import SUITES
 
+    # every suite with this row on this fit's data is named, so a suite added later is checked too
+    assert m["suites"] == SH.serving_suites(m["row"], m["fit"])
     for suite in m["suites"]:   # the row as the runner builds it for the default profile
         spec = next(s for s in SUITES[suite].methods if s.label == m["row"])
         assert to_plain(row_config(spec, "default")) == m["row_config"], suite
