@@ -5,8 +5,9 @@
                             [--as-evaluate-rpe] [--allow-partial] [--json]
     sfmbench evaluate depth --gt DIR --pred DIR [--protocol kitti|kitti_metric|none] [--any-size] [--json]
     sfmbench evaluate masks --gt MOSEG_SEQ_DIR --pred DIR [--json]
+    sfmbench evaluate flow  --gt KITTI_TRAINING_DIR --pred DIR [--workers N] [--json]
 
-The metric definitions are in ``sfmbench.metrics`` (pose, depth, segmentation); this module
+The metric definitions are in ``sfmbench.metrics`` (pose, depth, segmentation, flow); this module
 only parses arguments, calls ``sfmbench.evaluate`` and prints.
 """
 from __future__ import annotations
@@ -24,7 +25,7 @@ MAX_LISTED_FRAMES = 5
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser("evaluate", help="score prediction files against ground truth",
-                                   description="Score trajectories, depth maps or motion masks from files.")
+                                   description="Score trajectories, depth maps, motion masks or optical flow from files.")
     sub = parser.add_subparsers(dest="evaluate_command", metavar="KIND")
 
     pose = sub.add_parser("pose", help="relative pose error of a trajectory file")
@@ -77,6 +78,18 @@ def register(subparsers) -> None:
     masks.add_argument("--pred", required=True, help="folder with <frame>.npy (KxHxW) or <frame>_<k>.png masks")
     masks.add_argument("--json", action="store_true", help="print one JSON object")
     masks.set_defaults(func=run_masks)
+
+    flow = sub.add_parser("flow", help="KITTI flow end-point error and Fl of predicted flow files")
+    flow.add_argument("--gt", required=True,
+                      help="KITTI flow 2015/2012 training folder (or its parent) with flow_occ/ [flow_noc/, obj_map/], "
+                           "or a folder of KITTI 16-bit flow PNGs (then only the 'all' region)")
+    flow.add_argument("--pred", required=True,
+                      help="folder (or a KITTI submission with flow/) of <name>.png (KITTI 16-bit), .flo (Middlebury) "
+                           "or .npy (HxWx2) files, one per ground-truth image")
+    flow.add_argument("--workers", type=int, default=None,
+                      help="threads that read and score images (default: the CPUs available)")
+    flow.add_argument("--json", action="store_true", help="print one JSON object")
+    flow.set_defaults(func=run_flow)
 
     parser.set_defaults(func=lambda args: (parser.print_help(), 0)[1])
 
@@ -180,4 +193,37 @@ def run_masks(args: argparse.Namespace) -> int:
           f"{out['n_empty_objects']} empty objects)")
     for name, seq in out.get("per_sequence", {}).items():
         print(f"  {name:<24} {fmt(seq['mean_iou'])}  ({seq['n_objects']} objects)")
+    return 0
+
+
+#: Row labels of ``evaluate flow``'s table: which ground-truth pixels each region holds.
+FLOW_REGION_LABELS = {"all": "all (flow_occ)", "bg": "bg (obj_map 0)", "fg": "fg (obj_map > 0)", "noc": "noc (flow_noc)",
+                      "noc_bg": "noc_bg", "noc_fg": "noc_fg", "occ": "occ (occluded only)"}
+
+
+def run_flow(args: argparse.Namespace) -> int:
+    from ..evaluate import evaluate_flow_folders
+
+    result = evaluate_flow_folders(args.gt, args.pred, workers=args.workers)
+    out = result.to_dict()
+    ignored = out["ignored_predictions"]
+    if ignored:
+        print(f"sfmbench: note: {len(ignored)} prediction file(s) without ground truth ignored: "
+              f"{', '.join(ignored[:MAX_LISTED_FRAMES])}" + (" ..." if len(ignored) > MAX_LISTED_FRAMES else ""),
+              file=sys.stderr)
+    if args.json:
+        _print_json(out)
+        return 0
+    filled = out["n_images_filled"]
+    print(f"flow ({out['layout']} ground truth {out['gt']}; predictions {out['pred']}): {out['n_images']} images, "
+          f"density {100 * out['density']:.2f} % of {out['n_gt_pixels']} ground-truth pixels"
+          + (f" ({filled} images with missing pixels, filled as the KITTI devkit does)" if filled else ""))
+    print(f"  {'region':<20} {'EPE (px)':>9} {'Fl (%)':>8} {'pixels':>11} {'images':>7}")
+    fmt = lambda v, spec: "nan" if v is None else format(v, spec)  # noqa: E731
+    for region in result.evaluation.regions:
+        r = out[region]
+        print(f"  {FLOW_REGION_LABELS.get(region, region):<20} {fmt(r['epe'], '.4f'):>9} {fmt(r['fl'], '.4f'):>8} "
+              f"{r['n_valid']:>11} {r['n_images']:>7}")
+    print("  Fl: outliers (EPE > 3 px and > 5 % of |gt|), pooled over images (KITTI 2015 devkit); "
+          "EPE: mean over images of each image's mean (KITTI 2012 devkit)")
     return 0

@@ -371,3 +371,136 @@ def test_depth_prediction_shapes_must_have_an_integer_factor(capsys, tmp_path):
     half = _json(capsys, ["evaluate", "depth", "--gt", gt_dir, "--pred", pred_dir, "--protocol", "none", "--json"])
     ref = D.evaluate_depth([preds[0][::2, ::2], *preds[1:]], gts, D.NO_PROTOCOL)
     assert half["si_log"] == pytest.approx(ref.summary["si_log"], rel=1e-6) and "resized_any_size" not in half
+
+
+# ---- flow -----------------------------------------------------------------------------------
+
+def _flow_tree(root: Path, gts, occ, noc, objs, names):
+    """A KITTI flow training folder: flow_occ / flow_noc (16-bit flow PNGs), obj_map (8-bit)."""
+    from sfmbench.io.flow_files import write_flow
+
+    for sub in ("flow_occ", "flow_noc", "obj_map"):
+        (root / "training" / sub).mkdir(parents=True, exist_ok=True)
+    for g, vo, vn, obj, name in zip(gts, occ, noc, objs, names):
+        write_flow(root / "training" / "flow_occ" / f"{name}.png", g, vo)
+        write_flow(root / "training" / "flow_noc" / f"{name}.png", g, vn & vo)
+        Image.fromarray(obj.astype(np.uint8)).save(root / "training" / "obj_map" / f"{name}.png")
+
+
+def test_flow_hand_computed_regions_and_devkit_fill(capsys, tmp_path):
+    """Two 1x4 images; every number below is worked out by hand.
+
+    A: gt (10, 0) at px 0..2 (px 3 no ground truth), noc = px 0, 1, px 1 an object;
+       pred (10, 0), (14, 0), (11, 0): EPE 0, 4 (> 3 px and > 5 % of 10: an outlier), 1.
+    B: gt (0, 0) everywhere, all noc, background; pred (0, 2), missing, (0, 1), (0, 2): the hole
+       takes the smaller neighbour per component, (0, 1): EPE 2, 1, 1, 2 (no outlier).
+    """
+    from sfmbench.io.flow_files import write_flow
+
+    gt_a = np.zeros((1, 4, 2), np.float32)
+    gt_a[0, :3, 0] = 10.0
+    gt_b = np.zeros((1, 4, 2), np.float32)
+    occ = [np.array([[1, 1, 1, 0]], bool), np.ones((1, 4), bool)]
+    noc = [np.array([[1, 1, 0, 0]], bool), np.ones((1, 4), bool)]
+    objs = [np.array([[0, 3, 0, 0]]), np.zeros((1, 4))]
+    _flow_tree(tmp_path / "kitti", [gt_a, gt_b], occ, noc, objs, ["000000_10", "000001_10"])
+    pred = tmp_path / "pred"
+    pred_a = np.array([[[10, 0], [14, 0], [11, 0], [99, 99]]], np.float32)
+    pred_b = np.array([[[0, 2], [np.nan, np.nan], [0, 1], [0, 2]]], np.float32)
+    write_flow(pred / "000000_10.flo", pred_a)
+    write_flow(pred / "000001_10.npy", pred_b)
+    out = _json(capsys, ["evaluate", "flow", "--gt", str(tmp_path / "kitti"), "--pred", str(pred), "--json"])
+    expected = {  # region: (EPE mean of per-image means, Fl % pooled, pixels, images)
+        "all": ((5 / 3 + 1.5) / 2, 100 / 7, 7, 2), "bg": ((0.5 + 1.5) / 2, 0.0, 6, 2), "fg": (4.0, 100.0, 1, 1),
+        "noc": ((2.0 + 1.5) / 2, 100 / 6, 6, 2), "noc_bg": ((0.0 + 1.5) / 2, 0.0, 5, 2),
+        "noc_fg": (4.0, 100.0, 1, 1), "occ": (1.0, 0.0, 1, 1)}
+    for region, (epe, fl, pixels, images) in expected.items():
+        r = out[region]
+        assert (r["epe"], r["fl"], r["n_valid"], r["n_images"]) == (pytest.approx(epe), pytest.approx(fl),
+                                                                   pixels, images), region
+    assert out["n_images"] == 2 and out["layout"] == "kitti" and out["gt"] == str(tmp_path / "kitti" / "training")
+    assert out["n_gt_pixels"] == 7 and out["n_predicted_pixels"] == 6 and out["density"] == pytest.approx(6 / 7)
+    assert out["filled_images"] == ["000001_10"] and out["ignored_predictions"] == []
+    rc, text, _ = _run(capsys, ["evaluate", "flow", "--gt", str(tmp_path / "kitti" / "training"), "--pred", str(pred)])
+    assert rc == 0 and "density 85.71 % of 7 ground-truth pixels (1 images with missing pixels" in text
+    row = next(line for line in text.splitlines() if line.strip().startswith("all"))
+    assert row.split()[-4:] == [f"{19 / 12:.4f}", f"{100 / 7:.4f}", "7", "2"]
+    assert [line.split()[0] for line in text.splitlines()[2:9]] == ["all", "bg", "fg", "noc", "noc_bg", "noc_fg", "occ"]
+
+
+def _random_flow_case(tmp_path: Path, n=3, h=12, w=16):
+    rng = np.random.default_rng(7)
+    names = [f"{i:06d}_10" for i in range(n)]
+    gts = [np.round(rng.uniform(-30, 30, (h, w, 2)) * 64).astype(np.float32) / 64 for _ in names]
+    occ = [rng.random((h, w)) < 0.8 for _ in names]
+    noc = [o & (rng.random((h, w)) < 0.7) for o in occ]
+    objs = [np.where(rng.random((h, w)) < 0.3, rng.integers(1, 4, (h, w)), 0) for _ in names]
+    _flow_tree(tmp_path / "kitti", gts, occ, noc, objs, names)
+    preds = [g + rng.normal(0, 4, g.shape).astype(np.float32) for g in gts]
+    preds[0] = np.round(preds[0] * 64) / 64                     # a PNG holds 1/64 px steps
+    valid = [np.ones((h, w), bool) for _ in names]
+    valid[1][3, 5:9] = valid[1][0, :4] = False                  # .flo unknown pixels
+    valid[2][:, 0] = False                                      # .npy NaN
+    return names, gts, occ, noc, objs, preds, valid
+
+
+def test_flow_json_equals_the_metric_on_each_format(capsys, tmp_path):
+    from sfmbench.io.flow_files import write_flow
+    from sfmbench.metrics import flow as F
+
+    names, gts, occ, noc, objs, preds, valid = _random_flow_case(tmp_path)
+    pred = tmp_path / "sub" / "flow"                            # a KITTI submission's layout
+    for name, p, v, suffix in zip(names, preds, valid, (".png", ".flo", ".npy")):
+        write_flow(pred / f"{name}{suffix}", p, v)
+    write_flow(pred / "000009_10.npy", preds[0])                # no ground truth: ignored with a note
+    filled = [F.fill_missing(p, v) for p, v in zip(preds, valid)]
+    ref = F.evaluate_flow(filled, gts, occ, noc, objs, names=names)
+    for workers in ("1", "3"):
+        out = _json(capsys, ["evaluate", "flow", "--gt", str(tmp_path / "kitti"), "--pred", str(tmp_path / "sub"),
+                             "--workers", workers, "--json"])
+        assert out["pred"] == str(pred) and out["ignored_predictions"] == ["000009_10"]
+        for region in F.REGIONS:
+            assert out[region]["epe"] == pytest.approx(ref.epe(region), rel=1e-6), region
+            assert out[region]["fl"] == pytest.approx(ref.fl(region), rel=1e-12), region
+            assert out[region]["n_valid"] == ref.pooled(region).n_valid
+        n_gt = sum(int(o.sum()) for o in occ)
+        assert out["n_gt_pixels"] == n_gt
+        assert out["n_predicted_pixels"] == sum(int((o & v).sum()) for o, v in zip(occ, valid))
+        assert out["filled_images"] == names[1:]
+    rc, _, err = _run(capsys, ["evaluate", "flow", "--gt", str(tmp_path / "kitti"), "--pred", str(tmp_path / "sub")])
+    assert rc == 0 and "1 prediction file(s) without ground truth ignored: 000009_10" in err
+    # a flat folder of flow PNGs: only the 'all' region
+    out = _json(capsys, ["evaluate", "flow", "--gt", str(tmp_path / "kitti" / "training" / "flow_occ"),
+                         "--pred", str(pred), "--json"])
+    assert out["layout"] == "folder" and "noc" not in out and "bg" not in out
+    assert out["all"]["epe"] == pytest.approx(ref.epe("all"), rel=1e-6)
+
+
+def test_flow_errors_are_clear(capsys, tmp_path):
+    from sfmbench.io.flow_files import write_flow
+
+    names, gts, occ, noc, objs, preds, valid = _random_flow_case(tmp_path)
+    gt, pred = str(tmp_path / "kitti"), tmp_path / "pred"
+    for name, p in zip(names, preds):
+        write_flow(pred / f"{name}.npy", p)
+    (pred / "000001_10.npy").unlink()
+    rc, _, err = _run(capsys, ["evaluate", "flow", "--gt", gt, "--pred", str(pred)])
+    assert rc == 2 and "no prediction for 1 of the 3 ground-truth images: 000001_10" in err
+    write_flow(pred / "000001_10.flo", preds[1][:, :-2])                    # 14 wide instead of 16
+    rc, _, err = _run(capsys, ["evaluate", "flow", "--gt", gt, "--pred", str(pred)])
+    assert rc == 2 and "000001_10.flo is 14x12 (WxH) but the ground truth" in err
+    assert "flow_occ/000001_10.png is 16x12" in err and "Traceback" not in err
+    write_flow(pred / "000001_10.npy", preds[1])
+    rc, _, err = _run(capsys, ["evaluate", "flow", "--gt", gt, "--pred", str(pred)])
+    assert rc == 2 and "two prediction files for '000001_10'" in err
+    (pred / "000001_10.flo").unlink()
+    (pred / "000002_10.npy").write_bytes(b"garbage")
+    rc, _, err = _run(capsys, ["evaluate", "flow", "--gt", gt, "--pred", str(pred)])
+    assert rc == 2 and "000002_10.npy: cannot read the .npy file" in err
+    write_flow(pred / "000002_10.npy", preds[2])
+    (tmp_path / "kitti" / "training" / "obj_map" / "000002_10.png").unlink()
+    rc, _, err = _run(capsys, ["evaluate", "flow", "--gt", gt, "--pred", str(pred)])
+    assert rc == 2 and "obj_map: no file for 1 of the 3 images of flow_occ/: 000002_10.png" in err
+    (tmp_path / "empty").mkdir()
+    rc, _, err = _run(capsys, ["evaluate", "flow", "--gt", str(tmp_path / "empty"), "--pred", str(pred)])
+    assert rc == 2 and "no ground-truth flow" in err
