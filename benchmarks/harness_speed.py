@@ -4,6 +4,7 @@
     OMP_NUM_THREADS=1 python benchmarks/harness_speed.py synth [--presets tiny default] [--formats ...] [--stats]
     python benchmarks/harness_speed.py preflight DIR        # DIR from `sfmbench data synth --out DIR`
     python benchmarks/harness_speed.py preflight ROOT --format tum_rgbd [--option KEY=VALUE ...]
+    python benchmarks/harness_speed.py flow-eval [--pairs 200] [--pred-format png|flo|npy] [--workers N]
 
 ``metrics``: depth metrics over 700 frames of 375x1242 and RPE over 5,000 poses, in frames (or
 poses) per second. Ground truth is KITTI-like: sparse (about 4 % of pixels valid, as projected
@@ -21,11 +22,20 @@ SIFT keypoints per image.
 (``sfmbench.data.preflight``: layout, index files, every frame's headers; MoSeg also decodes its
 marked frames) and per file the header read, a full ``PIL.Image.verify()`` (every PNG chunk's
 CRC) and a full decode. Nothing is asserted.
+
+``flow-eval``: ``sfmbench evaluate flow`` from files (issue target: 200 KITTI-size pairs at 20
+pairs/s or more on 2 cores). Writes a KITTI 2015 training folder (flow_occ, flow_noc, obj_map;
+a pool of 8 distinct sets copied under 200 names) and one prediction a pair, then times the
+library call the CLI makes (one thread, then ``--workers`` threads) and once the CLI itself
+(a new process: interpreter start-up and imports included), in pairs/s, wall and CPU.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Sequence
@@ -244,6 +254,66 @@ def preflight_speed(args) -> None:
             preflight_report(fmt, args.root / fmt, {})
 
 
+# --- flow-eval ----------------------------------------------------------------------------------
+FLOW_VALID_ROWS = 0.45       # KITTI 2015's flow ground truth covers about the lower half of the image
+FLOW_OCCLUDED_FRACTION = 0.1
+FLOW_OBJECT_FRACTION = 0.15  # of the width, in the lower half
+FLOW_PRED_ERROR_PX = 2.0     # a smooth error field (a network's errors are spatially correlated) ...
+FLOW_PRED_NOISE_PX = 0.25    # ... plus pixel noise, which sets how well the prediction PNGs compress
+
+
+def _write_flow_set(pool: Path, k: int, suffix: str, rng: np.random.Generator) -> None:
+    """Synthetic KITTI-size ground truth (a driving camera's smooth flow, one object) and a prediction."""
+    from PIL import Image
+
+    from sfmbench.io.flow_files import write_flow
+
+    y, x = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float32)
+    gt = np.stack([(x - WIDTH / 2) * rng.uniform(0.02, 0.08), (y - HEIGHT / 3) * rng.uniform(0.02, 0.08)], -1)
+    obj = np.zeros((HEIGHT, WIDTH), np.uint8)
+    x0 = int(rng.integers(0, int(WIDTH * (1 - FLOW_OBJECT_FRACTION))))
+    obj[HEIGHT // 2:, x0:x0 + int(WIDTH * FLOW_OBJECT_FRACTION)] = 1
+    gt[obj > 0] += rng.uniform(-20, 20, 2).astype(np.float32)
+    occ = (y >= HEIGHT * (1 - FLOW_VALID_ROWS)) & (rng.random((HEIGHT, WIDTH)) > 0.05)
+    phase = rng.uniform(0, 2 * np.pi, 2)
+    error = FLOW_PRED_ERROR_PX * np.stack([np.sin(x / 97 + phase[0]), np.cos(y / 41 + phase[1])], -1)
+    write_flow(pool / f"flow_occ{k}.png", gt, occ)
+    write_flow(pool / f"flow_noc{k}.png", gt, occ & (rng.random((HEIGHT, WIDTH)) > FLOW_OCCLUDED_FRACTION))
+    Image.fromarray(obj).save(pool / f"obj_map{k}.png")
+    write_flow(pool / f"pred{k}{suffix}", gt + error + rng.normal(0, FLOW_PRED_NOISE_PX, gt.shape))
+
+
+def flow_eval(args) -> None:
+    from sfmbench.evaluate import evaluate_flow_folders
+
+    tmp, suffix, rng = Path(tempfile.mkdtemp(prefix="flow_speed_")), "." + args.pred_format, np.random.default_rng(0)
+    try:
+        gt = tmp / "training"
+        for k in range(POOL):
+            _write_flow_set(tmp, k, suffix, rng)
+        for sub in ("flow_occ", "flow_noc", "obj_map", "pred"):
+            (gt / sub).mkdir(parents=True)
+            for i in range(args.pairs):   # the pool's sets under 200 names: only the reading is timed
+                ext = suffix if sub == "pred" else ".png"
+                shutil.copyfile(tmp / f"{sub}{i % POOL}{ext}", gt / sub / f"{i:06d}_10{ext}")
+        print(f"flow-eval: {args.pairs} pairs of {WIDTH}x{HEIGHT}, predictions {suffix}, {os.cpu_count()} CPUs, "
+              f"load average {os.getloadavg()[0]:.2f}")
+        for workers in sorted({1, args.workers}):
+            t, cpu = time.perf_counter(), time.process_time()
+            res = evaluate_flow_folders(gt, gt / "pred", workers=workers)
+            dt, dcpu = time.perf_counter() - t, time.process_time() - cpu
+            print(f"  library, {workers} thread(s): {dt:6.2f} s wall {dcpu:6.2f} s cpu  {args.pairs / dt:6.1f} pairs/s  "
+                  f"(Fl-all {res.evaluation.fl('all'):.2f} %)")
+        t, before = time.perf_counter(), os.times()
+        subprocess.run([sys.executable, "-m", "sfmbench", "evaluate", "flow", "--gt", str(gt), "--pred",
+                        str(gt / "pred"), "--json"], check=True, stdout=subprocess.DEVNULL)
+        dt, after = time.perf_counter() - t, os.times()
+        dcpu = after.children_user + after.children_system - before.children_user - before.children_system
+        print(f"  CLI (new process):   {dt:6.2f} s wall {dcpu:6.2f} s cpu  {args.pairs / dt:6.1f} pairs/s")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     from sfmbench.data.synth import FORMAT_NAMES, PRESETS
 
@@ -265,6 +335,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--format", default=None, help="one format at ROOT (default: ROOT/<format> for each)")
     p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE")
     p.set_defaults(fn=preflight_speed)
+    p = sub.add_parser("flow-eval", help="sfmbench evaluate flow on KITTI-size files, pairs/s")
+    p.add_argument("--pairs", type=int, default=200)
+    p.add_argument("--pred-format", default="png", choices=("png", "flo", "npy"))
+    p.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
+    p.set_defaults(fn=flow_eval)
     args = ap.parse_args(argv)
     args.fn(args)
     return 0

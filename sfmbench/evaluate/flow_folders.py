@@ -31,8 +31,11 @@ from typing import Any
 
 import numpy as np
 
+from ..data.kitti_flow import decode_flow
+from ..data.kitti_stereo import read_label_png
 from ..errors import InputError
-from ..io.flow_files import FLOW_SUFFIXES, PNG_SUFFIX, read_flow, read_kitti_flow, read_kitti_flow_valid
+from ..io.flow_files import (BGR_BLUE, FLOW_SUFFIXES, PNG_SUFFIX, read_flow, read_kitti_flow_valid,
+                              read_png16_bgr)
 from ..metrics import flow as fm
 
 KITTI_LAYOUT, FOLDER_LAYOUT = "kitti", "folder"
@@ -140,26 +143,41 @@ def _shape_check(what: Path, shape: tuple[int, ...], ref: Path, ref_shape: tuple
                          f"{ref_shape[1]}x{ref_shape[0]}: expected the ground truth's size")
 
 
+def ground_truth_box(valid: np.ndarray) -> tuple[slice, slice]:
+    """The rows and columns (slices) of HxW bool ``valid``'s bounding box, the whole image when
+    nothing is valid. Every region lies inside it, and a crop keeps the pixels' row-major order,
+    so the metric's counts and sums on the crop are those of the whole image, bit for bit, at a
+    fraction of the work (KITTI's ground truth leaves the upper rows empty)."""
+    rows, cols = np.flatnonzero(valid.any(axis=1)), np.flatnonzero(valid.any(axis=0))
+    if rows.size == 0:
+        return slice(None), slice(None)
+    return slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1)
+
+
 def score_image(gt: FlowGroundTruth, pred_path: str | Path) -> FlowImageScore:
     """Read one ground-truth image and its prediction, fill the prediction's missing pixels
     (devkit rule) and count its regions with :func:`sfmbench.metrics.flow.flow_image_errors`."""
-    from ..data.kitti_stereo import read_label_png
-
     pred_path = Path(pred_path)
-    gt_flow, gt_valid = read_kitti_flow(gt.occ)
+    occ = read_png16_bgr(gt.occ)
+    shape = occ.shape[:2]
+    gt_valid = occ[:, :, BGR_BLUE] > 0
+    box = ground_truth_box(gt_valid)
+    gt_flow, _ = decode_flow(occ[box][:, :, ::-1])        # only the box is decoded: the metric sees no more
     noc = obj = None
     if gt.noc is not None:
         noc = read_kitti_flow_valid(gt.noc)
-        _shape_check(gt.noc, noc.shape, gt.occ, gt_flow.shape)
+        _shape_check(gt.noc, noc.shape, gt.occ, shape)
+        noc = noc[box]
     if gt.obj is not None:
         obj = read_label_png(gt.obj)
-        _shape_check(gt.obj, obj.shape, gt.occ, gt_flow.shape)
+        _shape_check(gt.obj, obj.shape, gt.occ, shape)
+        obj = obj[box]
     pred, pred_valid = read_flow(pred_path)
-    _shape_check(pred_path, pred.shape, gt.occ, gt_flow.shape)
+    _shape_check(pred_path, pred.shape, gt.occ, shape)
     filled = not pred_valid.all()
-    if filled:
+    if filled:          # on the whole image: the devkit's fill runs along whole rows and columns
         pred = fm.fill_missing(pred, pred_valid)
-    regions = fm.flow_image_errors(pred, gt_flow, gt_valid, noc, obj, name=gt.name)
+    regions = fm.flow_image_errors(pred[box], gt_flow, gt_valid[box], noc, obj, name=gt.name)
     return FlowImageScore(regions, int(np.count_nonzero(gt_valid)),
                           int(np.count_nonzero(gt_valid & pred_valid)), filled)
 

@@ -44,7 +44,7 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 PNG_IEND = b"IEND\xaeB`\x82"     # the last 8 bytes of every complete PNG
 FLOW_CHANNELS = 2
 PNG_FLOW_CHANNELS = 3
-_BGR_BLUE = 0                    # OpenCV's channel order: B, G, R
+BGR_BLUE = 0                     # OpenCV's channel order: B, G, R
 
 
 def _suffix(path: Path) -> str:
@@ -137,7 +137,7 @@ def read_kitti_flow(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 def read_kitti_flow_valid(path: str | Path) -> np.ndarray:
     """Only the validity (B > 0) of a KITTI flow PNG, HxW bool (e.g. ``flow_noc``'s)."""
-    return read_png16_bgr(path)[:, :, _BGR_BLUE] > 0
+    return read_png16_bgr(path)[:, :, BGR_BLUE] > 0
 
 
 # --- Middlebury .flo ----------------------------------------------------------------------------

@@ -439,8 +439,9 @@ def _random_flow_case(tmp_path: Path, n=3, h=12, w=16):
     preds = [g + rng.normal(0, 4, g.shape).astype(np.float32) for g in gts]
     preds[0] = np.round(preds[0] * 64) / 64                     # a PNG holds 1/64 px steps
     valid = [np.ones((h, w), bool) for _ in names]
-    valid[1][3, 5:9] = valid[1][0, :4] = False                  # .flo unknown pixels
-    valid[2][:, 0] = False                                      # .npy NaN
+    if n >= 3:
+        valid[1][3, 5:9] = valid[1][0, :4] = False              # .flo unknown pixels
+        valid[2][:, 0] = False                                  # .npy NaN
     return names, gts, occ, noc, objs, preds, valid
 
 
@@ -504,3 +505,27 @@ def test_flow_errors_are_clear(capsys, tmp_path):
     (tmp_path / "empty").mkdir()
     rc, _, err = _run(capsys, ["evaluate", "flow", "--gt", str(tmp_path / "empty"), "--pred", str(pred)])
     assert rc == 2 and "no ground-truth flow" in err
+
+
+def test_flow_crop_to_the_ground_truth_box_changes_no_bit(tmp_path):
+    """score_image scores only the ground truth's bounding box: the counts and EPE sums must equal
+    the metric's on the whole image exactly, the density and hole fill use the whole image."""
+    from sfmbench.evaluate.flow_folders import FlowGroundTruth, score_image
+    from sfmbench.io.flow_files import read_flow, write_flow
+    from sfmbench.metrics import flow as F
+
+    names, gts, occ, noc, objs, preds, valid = _random_flow_case(tmp_path, n=1, h=20, w=24)
+    occ[0][:7] = False
+    occ[0][:, :3] = occ[0][:, 21:] = False               # the box: rows 7.., columns 3..20
+    _flow_tree(tmp_path / "kitti", gts, occ, noc, objs, names)
+    holes = valid[0].copy()
+    holes[:9, :] = False                                  # whole rows without prediction above the box
+    write_flow(tmp_path / "p.flo", preds[0], holes)
+    base = tmp_path / "kitti" / "training"
+    got = score_image(FlowGroundTruth(names[0], base / "flow_occ" / f"{names[0]}.png",
+                                      base / "flow_noc" / f"{names[0]}.png", base / "obj_map" / f"{names[0]}.png"),
+                      tmp_path / "p.flo")
+    pred, pred_valid = read_flow(tmp_path / "p.flo")
+    ref = F.flow_image_errors(F.fill_missing(pred, pred_valid), gts[0], occ[0], noc[0], objs[0])
+    assert got.regions == ref
+    assert got.n_gt_pixels == int(occ[0].sum()) and got.n_predicted_pixels == int((occ[0] & holes).sum())
