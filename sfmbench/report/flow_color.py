@@ -23,9 +23,10 @@ def flow_to_color(flow: Any, valid: Any | None = None, max_flow: float | None = 
     """HxWx2 flow (u, v, px) -> HxWx3 uint8 RGB Middlebury colour coding (see the module doc).
 
     valid: HxW bool, the pixels that have flow (default: finite in both components; a pixel not
-    finite is never valid); the others are black. max_flow: the length (px, > 0) drawn fully
-    saturated; default the longest valid flow of the image (plus 1e-5 px), so that images are
-    not comparable unless they share a ``max_flow``.
+    finite is never valid); the others are black. max_flow: the length (px, >= 0) drawn fully
+    saturated; default the longest valid flow of the image; 1e-5 px is added when it is 0 or
+    left to the default (the reference normalisation), so an all-zero field is white. Images are
+    comparable only where they share a ``max_flow``.
     """
     import flow_vis
 
@@ -47,8 +48,9 @@ def flow_to_color(flow: Any, valid: Any | None = None, max_flow: float | None = 
         scale = (float(radius[ok].max()) if ok.any() else 0.0) + NORMALISATION_EPS_PX
     else:
         scale = float(max_flow)
-        if not (np.isfinite(scale) and scale > 0):
-            raise ValueError(f"max_flow must be a positive number of pixels, got {max_flow!r}")
+        if not (np.isfinite(scale) and scale >= 0):
+            raise ValueError(f"max_flow must be a non-negative number of pixels, got {max_flow!r}")
+        scale = scale or NORMALISATION_EPS_PX
     image = flow_vis.flow_uv_to_colors(u / scale, w / scale, convert_to_bgr=False)
     image[~ok] = 0
     return image

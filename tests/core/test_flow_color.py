@@ -54,4 +54,9 @@ def test_input_checks():
     with pytest.raises(ValueError, match="valid must be HxW"):
         flow_to_color(np.zeros((4, 5, 2)), np.ones((5, 4), bool))
     with pytest.raises(ValueError, match="max_flow"):
-        flow_to_color(np.zeros((4, 5, 2)), max_flow=0.0)
+        flow_to_color(np.zeros((4, 5, 2)), max_flow=-1.0)
+    with pytest.raises(ValueError, match="max_flow"):
+        flow_to_color(np.zeros((4, 5, 2)), max_flow=float("nan"))
+    # the longest flow of an all-zero ground truth is 0: white, and any motion beyond it darkened
+    assert (flow_to_color(np.zeros((2, 2, 2)), max_flow=0.0) == 255).all()
+    assert _colour(1.0, 0.0, max_flow=0.0) == (191, 0, 0)
