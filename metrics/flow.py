@@ -1,10 +1,10 @@
 """Optical flow: end-point error (EPE) and KITTI 2015's Fl outlier rate, as the KITTI devkits compute them.
 
 Flow fields are HxWx2 (u, v) in pixels, from frame t to t+1. For a pixel with ground-truth
-flow g and prediction p, ``epe = |p - g|`` (Euclidean) and the pixel is an *outlier* when
-``epe > 3 px AND epe > 0.05 |g|`` (the 2015 devkit's ``f_dist > ABS_THRESH && f_dist / f_mag
-> REL_THRESH``, written without the division so that |g| = 0 is defined: any error above 3 px
-is then an outlier, as the devkit's division by zero gives inf).
+flow g and prediction p, ``epe = |p - g|`` (Euclidean, float64) and the pixel is an *outlier*
+when ``|g - p| > 3 px AND |g - p| / |g| > 0.05``, in the 2015 devkit's float32 arithmetic
+(``f_dist > ABS_THRESH && f_dist / f_mag > REL_THRESH``, see :func:`outliers`): |g| = 0 gives
+inf, so any error above 3 px is then an outlier.
 
 Regions of an image, from the ground truth's two validity masks (``flow_occ`` valid = every
 pixel with ground truth, ``flow_noc`` valid = its non-occluded subset) and the object map
@@ -153,11 +153,23 @@ def end_point_error(pred: Any, gt: Any) -> np.ndarray:
     return np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
 
 
-def outliers(epe: np.ndarray, gt: Any) -> np.ndarray:
-    """HxW bool KITTI 2015 outliers: ``epe`` (HxW px) > 3 px and > 5 % of |gt| (gt HxWx2 px)."""
-    g = _as_flow("gt", gt).astype(np.float64)
-    mag = np.sqrt(g[..., 0] ** 2 + g[..., 1] ** 2)
-    return (epe > FL_ABS_THRESHOLD_PX) & (epe > FL_REL_THRESHOLD * mag)
+def outliers(pred: Any, gt: Any) -> np.ndarray:
+    """HxW bool KITTI 2015 outliers of HxWx2 ``pred`` against ``gt`` (px), as the devkit's C++
+    computes them: ``f_dist = |g - p|`` and ``f_mag = |g|`` in float32, the quotient
+    ``f_dist / f_mag`` in float32, each compared with the double constants 3.0 and 0.05 (a
+    ``float`` promoted to ``double``). On the boundary this matters: g = (80, 0), p = (84, 0)
+    gives the quotient 0.05f = 0.0500000007 > 0.05, an outlier in the devkit and here. |g| = 0
+    gives inf (an outlier whenever the error exceeds 3 px). NaN anywhere is not an outlier."""
+    p = _as_flow("pred", pred).astype(np.float32)
+    g = _as_flow("gt", gt).astype(np.float32)
+    d = g - p
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        f_dist = np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1])          # float32
+        f_mag = np.sqrt(g[..., 0] * g[..., 0] + g[..., 1] * g[..., 1])           # float32
+        rel = f_dist / f_mag                                                      # float32 quotient
+    # compared in float64, as C++ promotes the float to the double constants (numpy would
+    # otherwise round the Python constants to float32)
+    return (f_dist.astype(np.float64) > FL_ABS_THRESHOLD_PX) & (rel.astype(np.float64) > FL_REL_THRESHOLD)
 
 
 def flow_image_errors(pred: Any, gt: Any, valid_occ: Any | None = None, valid_noc: Any | None = None,
@@ -184,8 +196,9 @@ def flow_image_errors(pred: Any, gt: Any, valid_occ: Any | None = None, valid_no
     if bad:
         raise InputError(f"{name}: {bad} of {int(vo.sum())} pixels with ground truth have a NaN/inf predicted flow")
     g0 = np.where(vo[..., None], g, 0.0)
-    epe = np.where(vo, end_point_error(np.where(vo[..., None], p, 0.0), g0), 0.0)
-    out = outliers(epe, g0) & vo
+    p0 = np.where(vo[..., None], p, 0.0)
+    epe = np.where(vo, end_point_error(p0, g0), 0.0)
+    out = outliers(p0, g0) & vo
 
     def counts(mask: np.ndarray) -> FlowRegionResult:
         return FlowRegionResult(int(np.count_nonzero(mask)), int(np.count_nonzero(out & mask)), float(epe[mask].sum()))

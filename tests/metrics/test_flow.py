@@ -32,6 +32,14 @@ def test_outlier_needs_both_thresholds():
     assert r3.n_outliers == 0
 
 
+def test_the_5_percent_boundary_in_the_devkits_float32():
+    # |g - p| / |g| = 4 / 80 and 5 / 100 are 0.05f = 0.0500000007 in float32, above the double
+    # 0.05: outliers in the devkit, so here; 3.9 / 80 is below
+    gt = np.array([[[80.0, 0.0], [60.0, 80.0], [80.0, 0.0]]])
+    pred = np.array([[[84.0, 0.0], [63.0, 84.0], [83.9, 0.0]]])
+    np.testing.assert_array_equal(F.outliers(pred, gt), [[True, True, False]])
+
+
 def test_regions_bg_fg_occ_noc_by_hand():
     gt = np.zeros((2, 3, 2))
     pred = np.zeros((2, 3, 2))
@@ -188,7 +196,8 @@ def _devkit_outliers(gt_u, gt_v, gt_valid, ip_u, ip_v, obj):
             f_dist = np.sqrt(f32(fu * fu + fv * fv))
             f_mag = np.sqrt(f32(f32(gt_u[v, u]) ** 2 + f32(gt_v[v, u]) ** 2))
             with np.errstate(divide="ignore", invalid="ignore"):
-                f_err = bool(f_dist > 3.0 and f32(f_dist / f_mag) > 0.05)
+                # C++ promotes the floats to the double constants: compare as Python floats
+                f_err = float(f_dist) > 3.0 and float(f32(f_dist / f_mag)) > 0.05
             k = 0 if obj[v, u] == 0 else 2
             counts[k] += f_err
             counts[k + 1] += 1
@@ -217,7 +226,11 @@ def _random_image(rng, h=9, w=13):
     noc = occ & (rng.random((h, w)) > 0.2)
     obj = np.where(rng.random((h, w)) > 0.6, rng.integers(1, 4, (h, w)), 0)
     pred = (gt + rng.normal(0, 4, gt.shape)).astype(np.float32)
+    gt, pred = np.round(gt * 64) / 64, np.round(pred * 64) / 64     # KITTI PNG's 1/64 px grid
+    gt[0, :2], pred[0, :2] = (80.0, 0.0), (84.0, 0.0)               # on the 5 % boundary (float32)
+    occ[0, :2] = noc[0, :2] = True
     pred_valid = rng.random((h, w)) > 0.25
+    pred_valid[0, :2] = True
     pred_valid[4] = False                                     # an empty row
     return gt, occ, noc, obj, pred, pred_valid
 
