@@ -15,6 +15,9 @@
   tables score, keyed as ``sfmbench evaluate depth`` names ground-truth frames (see
   :func:`frame_keys`), so that command scores the same frames again; masks likewise
   (:func:`write_masks`, KxHxW).
+* Flow: ``<dir>/<key>.png`` in KITTI's 16-bit flow encoding (:func:`write_flow`), the KITTI
+  flow server's submission format (``flow/<image id>_10.png``), for every pair the tables score;
+  the encoding keeps 1/64 px (a read-back is exact to 1/128 px within +-512 px).
 
 Each row's folder also gets ``sfmbench_row.json`` (its scale protocol, supervision and note), so
 that ``sfmbench run --results NAME=DIR`` reads a row's exports back as a row of its own.
@@ -148,6 +151,21 @@ def write_masks(directory: Path, preds: SequenceABC[Prediction], seq_name: str,
         if p.masks is None:
             continue
         write_npy(directory / f"{keys[(seq_name, i)]}.npy", np.asarray(p.masks, dtype=np.float32))
+        count += 1
+    return count
+
+
+def write_flow(directory: Path, preds: SequenceABC[Prediction], seq_name: str,
+               keys: dict[tuple[str, int], str], skip: Collection[int] = ()) -> int:
+    """Write ``<directory>/<key>.png`` (KITTI flow PNG) for every pair with a flow estimate, except
+    the frames of ``skip``. Returns how many files were written."""
+    from ..data.kitti_flow import write_flow_png
+
+    count = 0
+    for i, p in enumerate(preds):
+        if p.flow is None or i in skip:
+            continue
+        write_flow_png(directory / f"{keys[(seq_name, i)]}.png", np.asarray(p.flow, dtype=np.float32))
         count += 1
     return count
 

@@ -46,8 +46,8 @@ from ..io.atomic import DISK_FULL_ERRNOS, output_error, write_json, write_text
 from ..io.hashing import file_sha256
 from . import data as D
 from .cache import HARNESS_CACHE_VERSION, ResultStore, code_version, stable_hash, to_plain
-from .exports import (frame_keys, write_depth, write_ground_truth_trajectory, write_kitti_results, write_masks,
-                      write_trajectory)
+from .exports import (frame_keys, write_depth, write_flow, write_ground_truth_trajectory, write_kitti_results,
+                      write_masks, write_trajectory)
 from .outcome import (KIND_OF_RECORD, RECORD_OF_KIND, STATUS_FAILED, STATUS_SKIPPED, Failure, FailureKind,
                       expected_frames, kind_of, row_outcome)
 from . import shipped as SH
@@ -61,7 +61,7 @@ GROUND_TRUTH_DIR = "groundtruth"
 #: OUT/<suite>/<this>/<row>/<NN>.txt: KITTI odometry trajectories in the server's format.
 KITTI_RESULTS_DIR = "kitti_results"
 #: The folders of OUT/<suite>/ that hold one subfolder of exports per row.
-EXPORT_DIRS = ("predictions", "trajectories", "masks", KITTI_RESULTS_DIR)
+EXPORT_DIRS = ("predictions", "trajectories", "masks", "flow", KITTI_RESULTS_DIR)
 
 
 @dataclass
@@ -682,13 +682,15 @@ class Runner:
                 records.append(Record(s, e.fmt, spec.model, spec.variant, e.sequence.name, "", R.NOTE,
                                       f"no {KITTI_RESULTS_DIR}/ file: a pair has no estimate, and the "
                                       "KITTI server needs every frame"))
-        if self.suite.task in (Task.DEPTH, Task.MASKS):
+        if self.suite.task in (Task.DEPTH, Task.MASKS, Task.FLOW):
             if e.fmt not in keys:
                 keys[e.fmt] = frame_keys(self.test_sets[e.fmt])
             names = getattr(e.sequence.frames, "names", None) or [f.name for f in e.sequence.frames]
             skip = frozenset(i for i, n in enumerate(names) if n in failed_frames)
             if self.suite.task is Task.DEPTH:
                 write_depth(suite_dir / "predictions" / label_dir / e.fmt, e.sequence, preds, keys[e.fmt], skip)
+            elif self.suite.task is Task.FLOW:
+                write_flow(suite_dir / "flow" / label_dir / e.fmt, preds, e.sequence.name, keys[e.fmt], skip)
             else:
                 write_masks(suite_dir / "masks" / label_dir / e.fmt, preds, e.sequence.name, keys[e.fmt])
 
