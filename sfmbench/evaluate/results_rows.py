@@ -16,6 +16,10 @@ that reads, per test sequence (``<base>`` is ``DIR/<kind>/`` where that folder e
   (``sfmbench.evaluate.prediction_io.read_depth_file``; metres).
 * masks: ``<base>/<dataset>/[<sequence>/]<frame>.npy`` (KxHxW) or ``<frame>_<k>.png``
   (``read_mask_set``).
+* flow: ``<base>/<dataset>/[<sequence>/]<frame>.png|.flo|.npy`` (KITTI 16-bit PNG, Middlebury,
+  HxWx2; ``sfmbench.io.flow_files.read_flow``) for the first frame of each pair; pixels the file
+  marks as missing are filled as the KITTI devkit fills a submission
+  (``sfmbench.metrics.flow.fill_missing``), with ``info["density"]``.
 
 A missing sequence is an error of that sequence; a frame the suite scores without a file is an
 error naming the file looked for (``Method.predicts_every_frame``: the harness checks it).
@@ -44,9 +48,10 @@ MODEL = "results"
 ROW_FILE = "sfmbench_row.json"
 #: The TUM tools' association radius (associate.py's default max difference, seconds).
 MAX_STAMP_DIFFERENCE_S = MAX_DIFFERENCE_S
-KIND_FOLDER = {Task.POSE: "trajectories", Task.DEPTH: "predictions", Task.MASKS: "masks"}
+KIND_FOLDER = {Task.POSE: "trajectories", Task.DEPTH: "predictions", Task.MASKS: "masks", Task.FLOW: "flow"}
 KITTI_FORMATS = ("kitti_raw", "kitti_stereo_2012", "kitti_stereo_2015", "kitti_odometry")
 DEPTH_SUFFIXES = (".npy", ".npz", ".png")
+FLOW_SUFFIXES = (".png", ".flo", ".npy")
 NAME_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
 SCALE_ALIASES = {"metric": ScaleProtocol.METRIC, "median": ScaleProtocol.MEDIAN,
                  "scale-invariant": ScaleProtocol.SCALE_INVARIANT, "gt_pair": ScaleProtocol.GT_PAIR_NORM,
@@ -110,7 +115,7 @@ def results_spec(suite: Suite, name: str, folder: Path, scale: ScaleProtocol | N
     where = f"--results {name}={folder}"
     if scale is None:
         scale = parse_scale(str(info["scale"]), f"{folder / ROW_FILE}") if "scale" in info else (
-            ScaleProtocol.NOT_APPLICABLE if suite.task is Task.MASKS else ScaleProtocol.METRIC)
+            ScaleProtocol.NOT_APPLICABLE if suite.task in (Task.MASKS, Task.FLOW) else ScaleProtocol.METRIC)
     if scale not in TASK_SCALES[suite.task]:
         raise InputError(f"{where}: suite {suite.name} scores {suite.task.value}, whose rows take the scale "
                          f"protocols {', '.join(s.value for s in TASK_SCALES[suite.task])}; not {scale.value}")
@@ -180,6 +185,8 @@ class ResultsFolder(Method):
         names = sequence.frames.names or [f.name for f in sequence.frames]
         if self.task is Task.DEPTH:
             return [self._depth(folder, sequence.name, n) for n in names]
+        if self.task is Task.FLOW:
+            return [*(self._flow(folder, sequence.name, n) for n in names[:-1]), Prediction()]
         return [self._masks(folder, sequence.name, n) for n in names]
 
     # --- per kind ------------------------------------------------------------------------------
@@ -197,6 +204,24 @@ class ResultsFolder(Method):
                 except InputError as exc:
                     raise PluginError(str(exc)) from exc
         return Prediction(info={"missing": f"{folder / frame}.npy (or .npz, .png; or under {seq}/)"})
+
+    @staticmethod
+    def _flow(folder: Path, seq: str, frame: str) -> Prediction:
+        from ..io.flow_files import read_flow
+        from ..metrics.flow import fill_missing
+
+        for stem in (folder / seq / frame, folder / frame):
+            found = [stem.with_name(stem.name + s) for s in FLOW_SUFFIXES if stem.with_name(stem.name + s).is_file()]
+            if len(found) > 1:
+                raise PluginError(f"{stem.parent}: two files for frame {frame}: {', '.join(p.name for p in found)}")
+            if found:
+                try:
+                    flow, valid = read_flow(found[0])
+                except InputError as exc:
+                    raise PluginError(str(exc)) from exc
+                return Prediction(flow=fill_missing(flow, valid),
+                                  info={"file": str(found[0]), "density": float(valid.mean())})
+        return Prediction(info={"missing": f"{folder / frame}.png (or .flo, .npy; or under {seq}/)"})
 
     @staticmethod
     def _masks(folder: Path, seq: str, frame: str) -> Prediction:

@@ -75,6 +75,8 @@ def validate_predictions(method: str, sequence: Sequence, predictions: Any,
         raise PluginError(f"{where}: the suite scores camera motion but no pair has cam1_from_cam0")
     if Capability.MASKS in required and n > 1 and not any(p.masks is not None for p in preds):
         raise PluginError(f"{where}: the suite scores motion masks but no prediction has masks")
+    if Capability.FLOW in required and n > 1 and not any(p.flow is not None for p in preds):
+        raise PluginError(f"{where}: the suite scores optical flow but no pair has flow")
     return preds
 
 
@@ -105,6 +107,8 @@ def _check_every_frame(where: str, sequence: Sequence, preds: list[Prediction], 
             gaps.append("masks (the frame is labelled)")
         if Capability.POSE in required and i < n - 1 and p.cam1_from_cam0 is None:
             gaps.append("the motion to the next frame")
+        if Capability.FLOW in required and i < n - 1 and p.flow is None:
+            gaps.append("flow to the next frame")
         if gaps:
             looked = f"; looked for {p.info['missing']}" if p.info.get("missing") else ""
             raise PluginError(f"{where}, frame {i} ({names[i]}): no {' and no '.join(gaps)}{looked}")
