@@ -1,7 +1,18 @@
 """Shared sparse features for the classical baselines: SIFT / ORB detection and ratio-test matching.
 
 Keypoints are returned as float64 Nx2 pixel coordinates (u = column, v = row) with integer
-pixel centres (OpenCV's convention, the one sfmbench uses). OpenCV is imported lazily.
+pixel centres (OpenCV's convention, the one sfmbench uses) of the image passed in. OpenCV is
+imported lazily.
+
+Working resolution: ``detect(..., max_width=W)`` detects on the grey image shrunk (area
+averaging) to at most W pixels wide and maps the keypoints back to the full image's pixels
+(``u_full = (u + 0.5) * width / W' - 0.5``, the same for v with the heights), so callers never
+see the working size; images no wider than W are used as they are (bit-identical results).
+
+SIFT matching computes all squared L2 distances with one float32 matrix product per block of
+query rows (:func:`match_ratio`) instead of two brute-force k-NN searches; it gives the same
+mutual ratio-test matches as OpenCV's brute-force matcher up to float32 rounding of exact ties
+(a test checks it against ``cv2.BFMatcher`` on real frames).
 """
 from __future__ import annotations
 
@@ -17,6 +28,8 @@ DEFAULT_RATIO = 0.8
 DEFAULT_MAX_FEATURES = 4000
 #: A motion-mask value above this marks a pixel as moving (excluded from matching).
 DEFAULT_MASK_THRESHOLD = 0.5
+#: Query rows per distance block in SIFT matching (bounds the block to rows x N float32 values).
+MATCH_BLOCK_ROWS = 2048
 
 
 class FeatureType(str, enum.Enum):
@@ -66,15 +79,42 @@ def static_pixels(moving_masks: np.ndarray | None, shape: tuple[int, int],
     return np.where(moving, 0, 255).astype(np.uint8)
 
 
+def working_size(shape: tuple[int, int], max_width: int | None) -> tuple[int, int]:
+    """(height, width) of the working image for an image of ``shape`` = (H, W) under ``max_width``.
+
+    The image itself when ``max_width`` is None or W <= max_width; else width ``max_width`` and
+    the height scaled by the same factor (rounded, at least 1).
+    """
+    h, w = int(shape[0]), int(shape[1])
+    if max_width is None or w <= max_width:
+        return h, w
+    if max_width < 1:
+        raise ValueError(f"max_width must be >= 1 or None, got {max_width}")
+    return max(1, int(round(h * max_width / w))), int(max_width)
+
+
 def detect(gray: np.ndarray, feature: FeatureType | str = FeatureType.SIFT,
-           max_features: int = DEFAULT_MAX_FEATURES, mask: np.ndarray | None = None) -> Features:
-    """Detect and describe keypoints in an HxW uint8 image; ``mask`` (HxW uint8, 0 = skip) limits them."""
+           max_features: int = DEFAULT_MAX_FEATURES, mask: np.ndarray | None = None,
+           max_width: int | None = None) -> Features:
+    """Detect and describe keypoints in an HxW uint8 image; ``mask`` (HxW uint8, 0 = skip) limits them.
+
+    ``max_width``: detect on the image shrunk to at most this width (see the module docstring);
+    the keypoints are returned in the pixels of ``gray``. None = full resolution.
+    """
     import cv2
 
     feature = FeatureType(feature)
     gray = np.asarray(gray)
     if gray.ndim != 2 or gray.dtype != np.uint8:
         raise ValueError(f"detect expects an HxW uint8 image, got {gray.dtype} {gray.shape}")
+    if mask is not None and np.shape(mask) != gray.shape:
+        raise ValueError(f"detect: mask shape {np.shape(mask)} differs from the image's {gray.shape}")
+    h, w = gray.shape
+    wh, ww = working_size(gray.shape, max_width)
+    if (wh, ww) != (h, w):
+        gray = cv2.resize(gray, (ww, wh), interpolation=cv2.INTER_AREA)
+        if mask is not None:   # a working pixel is usable where its whole footprint is (to uint8 rounding)
+            mask = np.where(cv2.resize(mask, (ww, wh), interpolation=cv2.INTER_AREA) == 255, 255, 0).astype(np.uint8)
     if feature is FeatureType.SIFT:
         detector = cv2.SIFT_create(nfeatures=int(max_features))
     else:
@@ -83,6 +123,8 @@ def detect(gray: np.ndarray, feature: FeatureType | str = FeatureType.SIFT,
     if not kps or desc is None:
         return Features(np.zeros((0, 2)), None)
     xy = np.array([kp.pt for kp in kps], dtype=np.float64)
+    if (wh, ww) != (h, w):
+        xy = (xy + 0.5) * np.array([w / ww, h / wh]) - 0.5
     return Features(xy, desc)
 
 
@@ -90,14 +132,16 @@ def match_ratio(f0: Features, f1: Features, ratio: float = DEFAULT_RATIO,
                 feature: FeatureType | str = FeatureType.SIFT) -> np.ndarray:
     """Mx2 int indices (i0, i1) of mutual-nearest matches that pass Lowe's ratio test.
 
-    Brute force (deterministic): L2 for SIFT, Hamming for ORB.
+    Exhaustive (deterministic): L2 for SIFT (:func:`mutual_ratio_matches_l2`), Hamming for ORB
+    (OpenCV's brute-force matcher). Rows sorted by i0.
     """
-    import cv2
-
     if f0.descriptors is None or f1.descriptors is None or len(f0) < 2 or len(f1) < 2:
         return np.zeros((0, 2), dtype=np.int64)
-    norm = cv2.NORM_L2 if FeatureType(feature) is FeatureType.SIFT else cv2.NORM_HAMMING
-    matcher = cv2.BFMatcher(norm)
+    if FeatureType(feature) is FeatureType.SIFT:
+        return mutual_ratio_matches_l2(f0.descriptors, f1.descriptors, ratio)
+    import cv2
+
+    matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
     fwd = matcher.knnMatch(f0.descriptors, f1.descriptors, k=2)
     bwd = matcher.knnMatch(f1.descriptors, f0.descriptors, k=1)
     best_back = {m[0].queryIdx: m[0].trainIdx for m in bwd if m}
@@ -109,6 +153,50 @@ def match_ratio(f0: Features, f1: Features, ratio: float = DEFAULT_RATIO,
         if a.distance < ratio * b.distance and best_back.get(a.trainIdx) == a.queryIdx:
             out.append((a.queryIdx, a.trainIdx))
     return np.array(out, dtype=np.int64).reshape(-1, 2)
+
+
+def mutual_ratio_matches_l2(d0: np.ndarray, d1: np.ndarray, ratio: float = DEFAULT_RATIO) -> np.ndarray:
+    """Mx2 indices (i0, i1): i1 is i0's nearest neighbour in L2, i0 is i1's, and the nearest
+    distance is below ``ratio`` times the second nearest (Lowe's test).
+
+    Shapes: d0 (N0, D), d1 (N1, D) float descriptors, N1 >= 2. Squared distances
+    ``|a|^2 + |b|^2 - 2 a.b`` in float32, one block of :data:`MATCH_BLOCK_ROWS` query rows at a
+    time; ties go to the lower index (as the brute-force matcher). Rows sorted by i0.
+    """
+    d0 = np.ascontiguousarray(d0, dtype=np.float32)
+    d1 = np.ascontiguousarray(d1, dtype=np.float32)
+    if d0.ndim != 2 or d1.ndim != 2 or d0.shape[1] != d1.shape[1]:
+        raise ValueError(f"descriptors must be (N0, D) and (N1, D), got {d0.shape} and {d1.shape}")
+    if len(d0) == 0 or len(d1) < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    norm1 = np.einsum("ij,ij->i", d1, d1)
+    nn = np.empty(len(d0), dtype=np.int64)
+    best = np.empty(len(d0), dtype=np.float32)
+    second = np.empty(len(d0), dtype=np.float32)
+    col_best = np.full(len(d1), np.inf, dtype=np.float32)
+    col_arg = np.zeros(len(d1), dtype=np.int64)
+    for start in range(0, len(d0), MATCH_BLOCK_ROWS):
+        q = d0[start:start + MATCH_BLOCK_ROWS]
+        dist = q @ d1.T
+        dist *= -2.0
+        dist += np.einsum("ij,ij->i", q, q)[:, None]
+        dist += norm1[None, :]
+        rows = np.arange(len(q))
+        # columns: the first block row with the smallest distance wins a tie, as in one pass
+        arg = dist.argmin(axis=0)
+        val = dist[arg, np.arange(len(d1))]
+        better = val < col_best
+        col_best[better], col_arg[better] = val[better], arg[better] + start
+        i = dist.argmin(axis=1)
+        nn[start:start + len(q)] = i
+        best[start:start + len(q)] = dist[rows, i]
+        dist[rows, i] = np.inf
+        second[start:start + len(q)] = dist.min(axis=1)
+    dist_best = np.sqrt(np.maximum(best, 0.0))
+    dist_second = np.sqrt(np.maximum(second, 0.0))
+    idx0 = np.arange(len(d0))
+    keep = (dist_best < ratio * dist_second) & (col_arg[nn] == idx0)
+    return np.c_[idx0[keep], nn[keep]].astype(np.int64)
 
 
 def per_frame_masks(motion_masks: SequenceABC | None, n: int) -> list:

@@ -1,6 +1,9 @@
 """``opencv_vo``: frame-to-frame essential-matrix visual odometry with OpenCV.
 
-Per pair (i, i+1): SIFT (or ORB) keypoints, mutual ratio-test matches, ``findEssentialMat``
+Per pair (i, i+1): SIFT (or ORB) keypoints, detected once per frame on the grey image at a
+working width of at most ``max_image_width`` pixels (keypoints mapped back to full-resolution
+pixels; narrower images at their own size) and shared by the frame's two pairs, mutual
+ratio-test matches, ``findEssentialMat``
 (RANSAC at ``ransac_threshold_px``) with the sequence's intrinsics, ``recoverPose`` (chirality
 check) -> ``cam1_from_cam0`` with a unit-norm translation. The inliers are triangulated (kept
 when in front of both cameras, reprojecting within ``max_reprojection_px`` and seen under at
@@ -51,6 +54,10 @@ from .scale import gt_cam1_from_cam0, with_translation_scale
 
 #: RANSAC inlier threshold: distance to the epipolar line, pixels.
 DEFAULT_RANSAC_THRESHOLD_PX = 1.0
+#: Keypoints are detected on the grey image shrunk to at most this width (pixels): the speed
+#: and accuracy of each width on the real KITTI frames are in docs/baselines.md. The built-in
+#: scenes (416 and 320 pixels wide) are narrower, so they are detected at their own size.
+DEFAULT_MAX_IMAGE_WIDTH = 720
 #: RANSAC confidence and iteration cap.
 DEFAULT_RANSAC_CONFIDENCE = 0.999
 DEFAULT_RANSAC_MAX_ITERS = 2000
@@ -84,6 +91,8 @@ class VOConfig:
 
     feature: str = FeatureType.SIFT.value
     max_features: int = DEFAULT_MAX_FEATURES
+    #: working width for detection (pixels); None = full resolution (the behaviour before it existed)
+    max_image_width: int | None = DEFAULT_MAX_IMAGE_WIDTH
     ratio: float = DEFAULT_RATIO
     essential_method: str = DEFAULT_ESSENTIAL_METHOD
     ransac_threshold_px: float = DEFAULT_RANSAC_THRESHOLD_PX
@@ -115,6 +124,9 @@ class VOConfig:
         for name in ("ransac_threshold_px", "max_reprojection_px", "pnp_reprojection_px"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"opencv_vo: {name} must be > 0, got {getattr(self, name)}")
+        width = self.max_image_width
+        if width is not None and (isinstance(width, bool) or not isinstance(width, int) or width < 1):
+            raise ValueError(f"opencv_vo: max_image_width must be a positive integer or None, got {self.max_image_width!r}")
         if not 0 < self.ratio <= 1:
             raise ValueError(f"opencv_vo: ratio must be in (0, 1], got {self.ratio}")
         if self.min_matches < 5 or self.min_inliers < 5:
@@ -415,7 +427,8 @@ class OpenCVVO(Method):
         for i, frame in enumerate(sequence.frames):
             gray = to_gray_u8(frame.image)
             shape = gray.shape
-            feat = detect(gray, cfg.feature, cfg.max_features, static_pixels(masks[i], gray.shape, cfg.mask_threshold))
+            feat = detect(gray, cfg.feature, cfg.max_features, static_pixels(masks[i], gray.shape, cfg.mask_threshold),
+                          max_width=cfg.max_image_width)
             if prev_frame is not None:
                 cv2.setRNGSeed(int(ctx.seed) + i - 1)   # per pair, so a pair's result does not depend on the others
                 pairs.append(self.estimate_pair(prev_feat, feat, prev_frame, frame, sequence.intrinsics))

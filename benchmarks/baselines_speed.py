@@ -33,6 +33,7 @@ METHODS = {
     "identity_pose": {},
     "full_mask": {},
     "opencv_vo": {},
+    "opencv_vo[full_res]": {"max_image_width": None},   # detection at 1242 px, as before issue 37
     "opencv_vo[orb]": {"feature": "orb"},
     "opencv_vo[depth_pnp]": {"scale": "depth_pnp"},
     "opencv_rgbd": {},

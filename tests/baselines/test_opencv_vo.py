@@ -21,8 +21,17 @@ KITTI_TDIR_VS_OXTS_DEG = 2.5       # measured 0.46-1.32 deg
 # per pair (and gives 0.46-0.54 m steps where OXTS gives 0.89-0.99 m at 8.7 m/s), so the VO
 # can only agree with it to about that: measured 0.84-1.17 deg.
 KITTI_ROT_VS_POSES_TXT_DEG = 1.5
-KITTI_SILOG_MEAN = 0.25            # per-frame si-log after median scaling, mean over 7 frames: measured 0.15
+# Over the 6 pairs against OXTS, at the default working width (720 px, docs/baselines.md): rotation
+# RMSE measured 0.0156 deg, mean direction error 0.705 deg; at full resolution (the detector
+# before the working width) 0.0152 and 0.789. The bounds are those full-resolution figures + 10 %.
+KITTI_ROT_RMSE_VS_OXTS_DEG = 0.0167
+KITTI_TDIR_MEAN_VS_OXTS_DEG = 0.868
+KITTI_SILOG_MEAN = 0.25            # per-frame si-log after median scaling, mean over 7 frames: measured 0.16
 KITTI_DELTA1_FRACTION = 0.85       # pooled shared pixels within 1.25x of LiDAR: measured 0.92
+# Triangulated pixels that land on a LiDAR pixel: measured 10-22 a frame, 108 in all (full
+# resolution: 22-30, 186), so every frame is scored against some LiDAR depth.
+KITTI_MIN_SHARED_PX_PER_FRAME = 8
+KITTI_MIN_SHARED_PX_TOTAL = 90
 BOX_ROT_DEG = 0.1                  # measured 0.004-0.02 deg (essential matrix, MAGSAC++)
 BOX_TDIR_DEG = 1.5                 # measured 0.14-0.56 deg
 BOX_PNP_TRANS_M = 0.01             # metric translation error with depth: measured 0.7-1.8 mm of 0.26 m steps
@@ -53,6 +62,15 @@ def test_kitti_rotation_and_direction_agree_with_oxts(kitti_preds, kitti_oxts_wo
         assert np.linalg.norm(est[:3, 3]) == pytest.approx(1.0)  # scale protocol "none": unit norm
 
 
+def test_kitti_pose_accuracy_is_pinned(kitti_preds, kitti_oxts_world_from_cam2):
+    """Rotation RMSE and mean translation-direction error over the 6 real pairs (issue 37: a speed
+    change may not cost more than 10 % of either)."""
+    errs = np.array([(angle_deg(p.cam1_from_cam0[:3, :3].T @ g[:3, :3]), direction_deg(p.cam1_from_cam0[:3, 3], g[:3, 3]))
+                     for p, g in zip(kitti_preds[:-1], gt_pairs(kitti_oxts_world_from_cam2))])
+    assert np.sqrt(np.mean(errs[:, 0] ** 2)) < KITTI_ROT_RMSE_VS_OXTS_DEG
+    assert errs[:, 1].mean() < KITTI_TDIR_MEAN_VS_OXTS_DEG
+
+
 def test_kitti_rotation_agrees_with_poses_txt(kitti_preds, kitti_sequence):
     gts = gt_pairs([f.world_from_cam for f in kitti_sequence.frames])
     for pred, gt in zip(kitti_preds[:-1], gts):
@@ -62,16 +80,28 @@ def test_kitti_rotation_agrees_with_poses_txt(kitti_preds, kitti_sequence):
 
 
 def test_kitti_sparse_depth_agrees_with_lidar(kitti_preds, kitti_sequence):
-    silogs, ratios = [], []
+    silogs, ratios, n_shared = [], [], 0
     for pred, frame in zip(kitti_preds, kitti_sequence.frames):
         shared = (pred.depth > 0) & (frame.depth > 0)
-        assert shared.sum() >= 15
+        assert shared.sum() >= KITTI_MIN_SHARED_PX_PER_FRAME
+        n_shared += int(shared.sum())
         d = np.log(pred.depth[shared]) - np.log(frame.depth[shared])
         silogs.append(np.sqrt(np.mean(d**2) - np.mean(d) ** 2))
         d -= np.median(d)  # median scaling
         ratios.append(np.exp(np.abs(d)))
+    assert n_shared >= KITTI_MIN_SHARED_PX_TOTAL
     assert np.mean(silogs) < KITTI_SILOG_MEAN
     assert np.mean(np.concatenate(ratios) < 1.25) > KITTI_DELTA1_FRACTION
+
+
+def test_images_narrower_than_the_working_width_are_detected_at_their_own_size(box_room):
+    seq = Sequence(name="b", intrinsics=box_room.intrinsics, frames=box_room.frames[:3])
+    assert box_room.intrinsics.width < OpenCVVO().cfg.max_image_width
+    for a, b in zip(OpenCVVO().predict(seq, CTX), OpenCVVO(max_image_width=None).predict(seq, CTX)):
+        assert a.info == b.info and np.array_equal(a.depth, b.depth)
+        assert (a.cam1_from_cam0 is None and b.cam1_from_cam0 is None) or np.array_equal(a.cam1_from_cam0, b.cam1_from_cam0)
+    shrunk = OpenCVVO(max_image_width=box_room.intrinsics.width // 2).predict(seq, CTX)
+    assert all(p.info["degenerate"] is False for p in shrunk[:-1])
 
 
 @pytest.mark.parametrize("scale", ["none", "gt_norm", "depth_pnp"])
@@ -216,7 +246,8 @@ def test_pnp_without_depth_is_flagged(box_room):
 
 
 def test_bad_config_is_rejected():
-    for bad in ({"feature": "surf"}, {"scale": "gt_sequence"}, {"ratio": 1.5}, {"essential_method": "x"}):
+    for bad in ({"feature": "surf"}, {"scale": "gt_sequence"}, {"ratio": 1.5}, {"essential_method": "x"},
+                {"max_image_width": 0}, {"max_image_width": 640.5}):
         with pytest.raises(ValueError):
             OpenCVVO(**bad)
 
