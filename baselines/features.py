@@ -174,19 +174,14 @@ def mutual_ratio_matches_l2(d0: np.ndarray, d1: np.ndarray, ratio: float = DEFAU
     best = np.empty(len(d0), dtype=np.float32)
     second = np.empty(len(d0), dtype=np.float32)
     col_best = np.full(len(d1), np.inf, dtype=np.float32)
-    col_arg = np.zeros(len(d1), dtype=np.int64)
     for start in range(0, len(d0), MATCH_BLOCK_ROWS):
         q = d0[start:start + MATCH_BLOCK_ROWS]
         dist = q @ d1.T
         dist *= -2.0
         dist += np.einsum("ij,ij->i", q, q)[:, None]
         dist += norm1[None, :]
+        np.minimum(col_best, dist.min(axis=0), out=col_best)
         rows = np.arange(len(q))
-        # columns: the first block row with the smallest distance wins a tie, as in one pass
-        arg = dist.argmin(axis=0)
-        val = dist[arg, np.arange(len(d1))]
-        better = val < col_best
-        col_best[better], col_arg[better] = val[better], arg[better] + start
         i = dist.argmin(axis=1)
         nn[start:start + len(q)] = i
         best[start:start + len(q)] = dist[rows, i]
@@ -194,9 +189,14 @@ def mutual_ratio_matches_l2(d0: np.ndarray, d1: np.ndarray, ratio: float = DEFAU
         second[start:start + len(q)] = dist.min(axis=1)
     dist_best = np.sqrt(np.maximum(best, 0.0))
     dist_second = np.sqrt(np.maximum(second, 0.0))
-    idx0 = np.arange(len(d0))
-    keep = (dist_best < ratio * dist_second) & (col_arg[nn] == idx0)
-    return np.c_[idx0[keep], nn[keep]].astype(np.int64)
+    # mutual: i0 is i1's nearest too, i.e. its distance is its column's minimum; of several rows
+    # at one column's minimum (an exact tie) the first is i1's nearest, as argmin would pick
+    mutual = best == col_best[nn]
+    first = np.zeros(len(d0), dtype=bool)
+    first[np.unique(np.where(mutual, nn, -1), return_index=True)[1]] = True
+    keep = mutual & first & (dist_best < ratio * dist_second)
+    idx0 = np.flatnonzero(keep)
+    return np.c_[idx0, nn[idx0]].astype(np.int64)
 
 
 def per_frame_masks(motion_masks: SequenceABC | None, n: int) -> list:
