@@ -66,11 +66,11 @@ def depth_bench(n_frames: int, dense: bool) -> None:
     for label, pr, proto in (("kitti protocol, full-res prediction", preds, D.KITTI_PROTOCOL),
                              ("kitti protocol, half-res prediction (bilinear resize)", half, D.KITTI_PROTOCOL),
                              ("no protocol (metric), full-res", preds, D.NO_PROTOCOL)):
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         ev = D.evaluate_depth(Pool(pr, n_frames), Pool(gts, n_frames), proto)
-        dt = time.perf_counter() - t
+        dt, cpu = time.perf_counter() - t, time.process_time() - cpu
         print(f"depth  {label:<55} {n_frames} frames {dt:7.2f} s  {n_frames / dt:8.1f} frames/s  "
-              f"({ev.n_valid_pixels / n_frames:.0f} valid px/frame)")
+              f"(cpu {cpu:.2f} s: {n_frames / cpu:.0f} frames/cpu-s; {ev.n_valid_pixels / n_frames:.0f} valid px/frame)")
 
 
 def rpe_bench(n_poses: int) -> None:

@@ -55,6 +55,13 @@ Pipeline for one image (one implementation, used by every entry point)
    Clamping makes si_log only approximately scale invariant; it is off in ``NO_PROTOCOL``.
 6. All metrics above on the valid set, in float64.
 
+Cost: the valid set is found as flat pixel indices (:func:`valid_gt_indices`: one comparison
+pass over the crop's rows, every other test on the selected pixels only), the medians partition
+the selected values in the maps' own dtype (:func:`median_exact`: the same values), and the
+means are sums over N; every number is the one the whole-image boolean-mask formulation gives,
+to the last bit (tests check it against that formulation on float32 maps with every kind of
+invalid value).
+
 An image whose valid set is empty gets NaN for every metric and ``n_valid = 0``; it is
 left out of the per-image average and counted in ``DepthEvaluation.n_images_empty``. If no
 image has a valid pixel, every summary metric is NaN.
@@ -266,13 +273,45 @@ def crop_mask(shape: tuple[int, int], crop: Crop) -> np.ndarray:
     """Boolean HxW mask of the named crop (all True for ``Crop.NONE``)."""
     h, w = int(shape[0]), int(shape[1])
     mask = np.zeros((h, w), dtype=bool)
-    if crop is Crop.NONE:
-        mask[:] = True
-        return mask
-    top, bottom, left, right = CROP_FRACTIONS[crop]
-    r0, r1, c0, c1 = np.array([top * h, bottom * h, left * w, right * w]).astype(np.int32)
+    r0, r1, c0, c1 = crop_window((h, w), crop)
     mask[r0:r1, c0:c1] = True
     return mask
+
+
+def crop_window(shape: tuple[int, int], crop: Crop) -> tuple[int, int, int, int]:
+    """(r0, r1, c0, c1): the named crop is rows ``r0:r1`` and columns ``c0:c1`` (slice bounds,
+    which numpy clips to the HxW ``shape``); the whole image for ``Crop.NONE``."""
+    h, w = int(shape[0]), int(shape[1])
+    if crop is Crop.NONE:
+        return 0, h, 0, w
+    top, bottom, left, right = CROP_FRACTIONS[crop]
+    r0, r1, c0, c1 = (int(v) for v in np.array([top * h, bottom * h, left * w, right * w]).astype(np.int32))
+    return r0, r1, c0, c1
+
+
+def valid_gt_indices(gt: np.ndarray, protocol: DepthProtocol, mask: np.ndarray | None = None) -> np.ndarray:
+    """Flat indices (row-major, ascending, int64) into ``gt.ravel()`` of the pixels
+    ``valid_gt_mask(gt, protocol) & mask`` selects: ``gt[valid]`` is ``gt.ravel()[indices]``.
+
+    One comparison pass over the crop's rows finds the pixels above ``min_depth`` (NaN and -inf
+    fail it); the upper cap (which +inf fails) and ``mask`` (HxW, truthy = keep) are read at those
+    pixels only, so sparse ground truth costs one pass over the image, not one per test.
+    """
+    gt = _as_depth("gt", gt)
+    h, w = gt.shape
+    r0, r1, c0, c1 = crop_window((h, w), protocol.crop)
+    band = gt[r0:r1]   # whole rows: contiguous, so an index into the band is one into the image
+    r0 = min(r0, h)    # as the slice clipped it
+    with np.errstate(invalid="ignore"):
+        above = band > protocol.min_depth
+    above[:, :c0] = False
+    above[:, c1:] = False
+    flat = np.flatnonzero(above) + r0 * w
+    with np.errstate(invalid="ignore"):
+        keep = gt.ravel()[flat] < protocol.max_depth
+    if mask is not None:
+        keep &= np.asarray(mask).ravel()[flat].astype(bool)
+    return flat[keep]
 
 
 def valid_gt_mask(gt: np.ndarray, protocol: DepthProtocol) -> np.ndarray:
@@ -339,22 +378,43 @@ def invalid_prediction_mask(pred: np.ndarray) -> np.ndarray:
 
 
 def _metrics_of_valid(gt: np.ndarray, pred: np.ndarray) -> dict[str, float]:
-    """All of METRIC_NAMES for 1-D float64 arrays (N >= 1) already known finite and > 0."""
+    """All of METRIC_NAMES for 1-D float64 arrays (N >= 1) already known finite and > 0.
+
+    Each mean is ``sum / N`` (what ``np.mean`` computes, without its per-call overhead) and each
+    delta accuracy a count of pixels over N, so the values are ``np.mean``'s to the last bit.
+    """
+    n = gt.size
     log_ratio = np.log(pred / gt)  # = log pred - log gt
-    centred = log_ratio - log_ratio.mean()
+    centred = log_ratio - log_ratio.sum() / n
     diff = gt - pred
     sq = diff * diff
     ratio = np.maximum(gt / pred, pred / gt)
     return {
-        "si_log": float(np.sqrt(np.mean(centred * centred))),
-        "abs_rel": float(np.mean(np.abs(diff) / gt)),
-        "sq_rel": float(np.mean(sq / gt)),
-        "rmse": float(np.sqrt(np.mean(sq))),
-        "rmse_log": float(np.sqrt(np.mean(log_ratio * log_ratio))),
-        "a1": float(np.mean(ratio < DELTA_THRESHOLD_BASE)),
-        "a2": float(np.mean(ratio < DELTA_THRESHOLD_BASE**2)),
-        "a3": float(np.mean(ratio < DELTA_THRESHOLD_BASE**3)),
+        "si_log": float(np.sqrt((centred * centred).sum() / n)),
+        "abs_rel": float((np.abs(diff) / gt).sum() / n),
+        "sq_rel": float((sq / gt).sum() / n),
+        "rmse": float(np.sqrt(sq.sum() / n)),
+        "rmse_log": float(np.sqrt((log_ratio * log_ratio).sum() / n)),
+        "a1": np.count_nonzero(ratio < DELTA_THRESHOLD_BASE) / n,
+        "a2": np.count_nonzero(ratio < DELTA_THRESHOLD_BASE**2) / n,
+        "a3": np.count_nonzero(ratio < DELTA_THRESHOLD_BASE**3) / n,
     }
+
+
+def median_exact(values: np.ndarray) -> float:
+    """``np.median`` of a 1-D array (N >= 1) of finite values, as a float, partitioning in the
+    array's own dtype: the middle element(s) are the same values whatever float dtype holds them
+    exactly, and two middle elements are averaged in float64 as ``np.median`` averages them. On
+    float32 input (a float32 depth map's pixels) this halves the bytes the partition moves."""
+    values = np.asarray(values).ravel()
+    n = values.size
+    if n == 0:
+        raise ValueError("median of an empty array")
+    half = n // 2
+    if n % 2:
+        return float(np.partition(values, half)[half])
+    part = np.partition(values, (half - 1, half))
+    return float((np.float64(part[half - 1]) + np.float64(part[half])) / 2.0)
 
 
 def si_log_rmse(gt: np.ndarray, pred: np.ndarray) -> float:
@@ -405,7 +465,7 @@ def _scale_of_valid(gt: np.ndarray, pred: np.ndarray, scaling: Scaling) -> float
     if gt.size == 0:
         return math.nan
     if scaling is Scaling.MEDIAN:
-        return float(np.median(gt) / np.median(pred))
+        return median_exact(gt) / median_exact(pred)
     if scaling is Scaling.LEAST_SQUARES:
         return float(np.dot(gt, pred) / np.dot(pred, pred))
     raise ValueError(f"unknown scaling {scaling!r}")
@@ -416,30 +476,30 @@ def _scale_of_valid(gt: np.ndarray, pred: np.ndarray, scaling: Scaling) -> float
 
 @dataclass(frozen=True)
 class _Selected:
-    gt: np.ndarray  # (N,) valid ground truth
-    pred: np.ndarray  # (N,) matching predictions, unscaled
+    gt: np.ndarray  # (N,) valid ground truth, float64
+    pred: np.ndarray  # (N,) matching predictions, unscaled, float64
     n_invalid_pred: int
+    gt_source: np.ndarray  # the same values in the maps' own dtype (for the medians)
+    pred_source: np.ndarray
 
 
 def _select(gt: Any, pred: Any, protocol: DepthProtocol, mask: Any | None, name: str) -> _Selected:
     gt = _as_depth(f"{name}: ground truth", gt)
     pred = resize_prediction(_as_depth(f"{name}: prediction", pred), gt.shape, protocol.resize)
-    valid = valid_gt_mask(gt, protocol)
     if mask is not None:
-        m = np.asarray(mask)
-        if m.shape != gt.shape:
-            raise InputError(f"{name}: mask shape {m.shape} differs from ground truth shape {gt.shape}")
-        valid &= m.astype(bool)
-    gt_v = gt[valid].astype(np.float64)
-    pred_v = pred[valid].astype(np.float64)
-    bad = invalid_prediction_mask(pred_v)
+        mask = np.asarray(mask)
+        if mask.shape != gt.shape:
+            raise InputError(f"{name}: mask shape {mask.shape} differs from ground truth shape {gt.shape}")
+    valid = valid_gt_indices(gt, protocol, mask)   # the pixels of valid_gt_mask & mask, in row-major order
+    gt_s, pred_s = gt.ravel()[valid], pred.ravel()[valid]
+    bad = invalid_prediction_mask(pred_s)
     n_bad = int(bad.sum())
     if n_bad and protocol.invalid_prediction is InvalidPrediction.RAISE:
-        raise InputError(f"{name}: {n_bad} of {gt_v.size} scored pixels have a NaN, infinite or "
+        raise InputError(f"{name}: {n_bad} of {gt_s.size} scored pixels have a NaN, infinite or "
                          "non-positive predicted depth")
     if n_bad:
-        gt_v, pred_v = gt_v[~bad], pred_v[~bad]
-    return _Selected(gt_v, pred_v, n_bad)
+        gt_s, pred_s = gt_s[~bad], pred_s[~bad]
+    return _Selected(gt_s.astype(np.float64), pred_s.astype(np.float64), n_bad, gt_s, pred_s)
 
 
 def _finish(sel: _Selected, scale: float, protocol: DepthProtocol) -> np.ndarray:
@@ -558,7 +618,7 @@ def evaluate_depth(
         for i in range(n):
             sel = select(i)
             if sel.gt.size:
-                ratios.append(float(np.median(sel.gt) / np.median(sel.pred)))
+                ratios.append(median_exact(sel.gt_source) / median_exact(sel.pred_source))
         global_scale = float(np.median(ratios)) if ratios else math.nan
 
     per_image: list[DepthImageResult] = []
@@ -570,7 +630,9 @@ def evaluate_depth(
         elif global_scale is not None:
             scale = global_scale
         else:
-            scale = _scale_of_valid(sel.gt, sel.pred, protocol.scaling)
+            # the medians read the maps' own dtype (the same values, see median_exact)
+            scale = (_scale_of_valid(sel.gt_source, sel.pred_source, protocol.scaling)
+                     if protocol.scaling is Scaling.MEDIAN else _scale_of_valid(sel.gt, sel.pred, protocol.scaling))
         if sel.gt.size:
             pred = _finish(sel, scale, protocol)
             metrics = _image_metrics(sel.gt, pred)

@@ -319,3 +319,90 @@ def test_integer_scale_known_answers():
     assert D.integer_scale((192, 640), kitti) is None                                           # another aspect
     assert D.integer_scale((186, 621), kitti) is None and D.integer_scale((751, 2484), kitti) is None
     assert D.integer_scale((40, 30), (30, 40)) is None and D.integer_scale((15, 20), (30, 40)) == 2
+
+
+# ---- the fast path against the plain float64 formulation (issue 37) --------------------------
+
+def _plain_float64_image(gt, pred, protocol, mask=None):
+    """The pipeline as written before the fast path: boolean masks over the whole image (the caps
+    compared in the map's own dtype, as numpy compares a float32 array with a Python float: a
+    float32 1e-3 is not above the 1e-3 m cap), then float64 values, np.median and np.mean
+    (full-resolution predictions only)."""
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(gt) & (gt > protocol.min_depth) & (gt < protocol.max_depth)
+    valid &= D.crop_mask(gt.shape, protocol.crop)
+    if mask is not None:
+        valid &= mask
+    g, p = gt[valid].astype(np.float64), pred[valid].astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(p) & (p > 0)
+    g, p = g[ok], p[ok]
+    scale = float(np.median(g) / np.median(p)) if protocol.scaling is D.Scaling.MEDIAN else 1.0
+    p = p * scale
+    if protocol.clamp_prediction:
+        p = np.clip(p, protocol.min_depth, protocol.max_depth)
+    lr = np.log(p / g)
+    ratio = np.maximum(g / p, p / g)
+    return scale, int((~ok).sum()), {
+        "si_log": np.sqrt(np.mean((lr - lr.mean()) ** 2)), "abs_rel": np.mean(np.abs(g - p) / g),
+        "sq_rel": np.mean((g - p) ** 2 / g), "rmse": np.sqrt(np.mean((g - p) ** 2)), "rmse_log": np.sqrt(np.mean(lr**2)),
+        "a1": np.mean(ratio < 1.25), "a2": np.mean(ratio < 1.25**2), "a3": np.mean(ratio < 1.25**3)}
+
+
+def _lidar_like(rng, shape=(375, 1242), valid=0.04):
+    """float32 sparse ground truth and a float32 prediction with every kind of bad value."""
+    gt = rng.uniform(0.5, 95, shape).astype(np.float32)        # some beyond the 80 m cap
+    gt[rng.random(shape) > valid] = 0.0
+    gt.flat[rng.choice(gt.size, 50)] = np.nan
+    gt.flat[rng.choice(gt.size, 20)] = np.inf
+    gt.flat[rng.choice(gt.size, 20)] = -np.inf
+    gt.flat[rng.choice(gt.size, 20)] = 1e-3                    # exactly the cap: invalid
+    pred = (np.where(gt > 0, np.nan_to_num(gt, posinf=50), 20) * rng.uniform(0.7, 1.3, shape) * 0.3).astype(np.float32)
+    pred.flat[rng.choice(pred.size, 2000)] = 0.0
+    pred.flat[rng.choice(pred.size, 200)] = -1.0
+    pred.flat[rng.choice(pred.size, 200)] = np.nan
+    return gt, pred
+
+
+@pytest.mark.parametrize("protocol", [D.KITTI_PROTOCOL, D.KITTI_METRIC_PROTOCOL, D.NO_PROTOCOL,
+                                      dataclasses.replace(D.KITTI_PROTOCOL, crop=D.Crop.EIGEN)])
+def test_fast_path_equals_plain_float64_on_sparse_float32_maps(protocol):
+    rng = np.random.default_rng(37)
+    for k in range(4):
+        gt, pred = _lidar_like(rng, valid=(0.04, 0.3, 1.0, 0.001)[k])
+        mask = rng.random(gt.shape) < 0.8 if k == 1 else None
+        ours = D.evaluate_depth_image(pred, gt, protocol, mask=mask)
+        scale, n_bad, ref = _plain_float64_image(gt, pred, protocol, mask)
+        assert ours.n_invalid_pred == n_bad and ours.scale == scale
+        for name, value in ref.items():   # the same arithmetic in the same order: equal to the last bit
+            assert ours.metrics[name] == value, name
+
+
+def test_fast_path_equals_plain_float64_for_a_whole_set():
+    rng = np.random.default_rng(38)
+    pairs = [_lidar_like(rng, shape=(120, 400)) for _ in range(5)]
+    gts, preds = [g for g, _ in pairs], [p for _, p in pairs]
+    refs = [_plain_float64_image(g, p, D.KITTI_PROTOCOL) for g, p in pairs]
+    ours = D.evaluate_depth(preds, gts, D.KITTI_PROTOCOL).summary
+    for name in D.METRIC_NAMES:
+        assert ours[name] == pytest.approx(np.mean([r[2][name] for r in refs]), rel=1e-12, abs=1e-15), name
+    glob = dataclasses.replace(D.KITTI_PROTOCOL, scaling=D.Scaling.GLOBAL_MEDIAN)
+    assert D.evaluate_depth(preds, gts, glob).global_scale == float(np.median([r[0] for r in refs]))
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 10, 1001])
+def test_median_exact_is_np_median(n):
+    values = np.random.default_rng(n).uniform(0.1, 80, n)
+    for arr in (values, values.astype(np.float32)):
+        assert D.median_exact(arr) == float(np.median(arr.astype(np.float64)))
+    with pytest.raises(ValueError):
+        D.median_exact(np.zeros(0))
+
+
+def test_valid_gt_indices_select_what_the_mask_selects():
+    rng = np.random.default_rng(1)
+    gt, _ = _lidar_like(rng, shape=(50, 90), valid=0.5)
+    for protocol in (D.KITTI_PROTOCOL, D.NO_PROTOCOL, dataclasses.replace(D.KITTI_PROTOCOL, crop=D.Crop.EIGEN)):
+        np.testing.assert_array_equal(D.valid_gt_indices(gt, protocol), np.flatnonzero(D.valid_gt_mask(gt, protocol)))
+    tiny = np.ones((2, 3))   # a crop that truncates to nothing
+    assert D.valid_gt_indices(tiny, D.KITTI_PROTOCOL).size == D.valid_gt_mask(tiny, D.KITTI_PROTOCOL).sum()
