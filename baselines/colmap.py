@@ -1,7 +1,8 @@
 """``colmap``: COLMAP incremental reconstruction through pycolmap (CPU), per sequence.
 
 Per sequence, in ``<ctx.work_dir>/colmap/<sequence>/`` (a temporary folder without a work
-dir): the frames as PNG, a fresh database, SIFT extraction (CPU), exhaustive matching for
+dir): the frames as PNG, a fresh database, SIFT extraction (CPU, on the image shrunk to at most
+``max_image_size`` pixels on its longest side), exhaustive matching for
 short sequences (``matching="auto"``: up to ``exhaustive_max_frames``) else sequential,
 incremental mapping with a fixed random seed. Known intrinsics become one fixed camera
 (:func:`colmap_camera`; principal point converted with :meth:`Intrinsics.to_colmap_principal_point`:
@@ -76,6 +77,11 @@ DEFAULT_EXHAUSTIVE_MAX_FRAMES = 30
 #: Sequential matching: each frame against this many following frames.
 DEFAULT_SEQUENTIAL_OVERLAP = 10
 DEFAULT_MAX_NUM_FEATURES = 8192
+#: SIFT extraction: images whose longest side exceeds this (pixels) are shrunk first (COLMAP
+#: returns the keypoints in full-resolution pixels); None = COLMAP's default (3200). As
+#: opencv_vo's working width: speed, accuracy and registered frames per size in
+#: docs/baselines.md; the built-in scenes (416 and 320 px) are not shrunk.
+DEFAULT_MAX_IMAGE_SIZE = 720
 #: Initialisation tuned for forward motion (COLMAP defaults 16 deg, 0.95, 100 fail on driving).
 DEFAULT_INIT_MIN_TRI_ANGLE_DEG = 4.0
 DEFAULT_INIT_MAX_FORWARD_MOTION = 1.0
@@ -163,6 +169,7 @@ class ColmapConfig:
     exhaustive_max_frames: int = DEFAULT_EXHAUSTIVE_MAX_FRAMES
     sequential_overlap: int = DEFAULT_SEQUENTIAL_OVERLAP
     max_num_features: int = DEFAULT_MAX_NUM_FEATURES
+    max_image_size: int | None = DEFAULT_MAX_IMAGE_SIZE
     init_min_tri_angle_deg: float = DEFAULT_INIT_MIN_TRI_ANGLE_DEG
     init_max_forward_motion: float = DEFAULT_INIT_MAX_FORWARD_MOTION
     init_min_num_inliers: int = DEFAULT_INIT_MIN_NUM_INLIERS
@@ -196,6 +203,9 @@ class ColmapConfig:
             raise ValueError(f"colmap: init_pair must be one of {INIT_PAIRS}, got {self.init_pair!r}")
         if not 0 < self.max_h_inlier_ratio <= 1:
             raise ValueError(f"colmap: max_h_inlier_ratio must be in (0, 1], got {self.max_h_inlier_ratio}")
+        size = self.max_image_size
+        if size is not None and (isinstance(size, bool) or not isinstance(size, int) or size < 1):
+            raise ValueError(f"colmap: max_image_size must be a positive integer or None, got {size!r}")
         if self.min_model_size < 2:
             raise ValueError(f"colmap: min_model_size must be >= 2, got {self.min_model_size}")
 
@@ -362,6 +372,8 @@ class Colmap(Method):
         extraction.num_threads = cfg.num_threads
         extraction.use_gpu = False
         extraction.sift.max_num_features = cfg.max_num_features
+        if cfg.max_image_size is not None:
+            extraction.max_image_size = cfg.max_image_size
         matching, verification = matching_options(pycolmap, cfg), verification_options(pycolmap, cfg, seed)
         mode = cfg.matching
         if mode == "auto":

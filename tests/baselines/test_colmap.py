@@ -18,6 +18,12 @@ BOX_GT_SEQ_NORM_REL = 0.02  # |t| vs truth after the gt_sequence protocol: measu
 BOX_DEPTH_MEDREL = 0.03     # median relative error after median scaling: measured 0.009-0.010
 KITTI_ROT_VS_OXTS_DEG = 0.1   # 7-frame run measured <= 0.026 deg; this test uses 3 frames
 KITTI_DEPTH_MEDREL = 0.05     # vs LiDAR after median scaling: 7-frame run measured 0.006-0.014
+# All 7 real frames against OXTS, SIFT at most 720 px (max_image_size): rotation RMSE measured
+# 0.0160 deg, mean direction error 0.805 deg, 7 registered; at COLMAP's default size (before
+# issue 37) 0.0167 and 0.780, 7 registered. The bounds are those figures + 10 %.
+KITTI7_ROT_RMSE_DEG = 0.0184
+KITTI3_MIN_SHARED_PX = 15
+KITTI7_TDIR_MEAN_DEG = 0.858
 # The distorted box room (freiburg1 coefficients): with COLMAP's FULL_OPENCV camera the poses and
 # depth are as good as on a pinhole camera; ignoring the coefficients is worse by these factors.
 DISTORTED_ROT_DEG = 0.1
@@ -110,8 +116,19 @@ def test_kitti_three_frames_agree_with_oxts_and_lidar(kitti_sequence, kitti_oxts
         shared = (pred.depth > 0) & (frame.depth > 0)
         ratios.append(frame.depth[shared] / pred.depth[shared])
     ratio = np.concatenate(ratios)
-    assert ratio.size >= 20
+    # SIFT at 720 px: 19 shared LiDAR pixels, median relative error 0.009 (at COLMAP's default
+    # size, before issue 37: 28 and 0.008); see docs/baselines.md
+    assert ratio.size >= KITTI3_MIN_SHARED_PX
     assert np.median(np.abs(ratio / np.median(ratio) - 1.0)) < KITTI_DEPTH_MEDREL
+
+
+def test_kitti_seven_frames_register_and_keep_their_accuracy(kitti_sequence, kitti_oxts_world_from_cam2):
+    preds = Colmap().predict(kitti_sequence, FitContext(seed=0))
+    assert preds[0].info["n_registered"] == 7 and preds[0].info["matching"] == "exhaustive"
+    errs = np.array([(angle_deg(p.cam1_from_cam0[:3, :3].T @ g[:3, :3]), direction_deg(p.cam1_from_cam0[:3, 3], g[:3, 3]))
+                     for p, g in zip(preds[:-1], gt_pairs(kitti_oxts_world_from_cam2))])
+    assert np.sqrt(np.mean(errs[:, 0] ** 2)) < KITTI7_ROT_RMSE_DEG
+    assert errs[:, 1].mean() < KITTI7_TDIR_MEAN_DEG
 
 
 # ---------------------------------------------------------------- failure paths
@@ -158,6 +175,9 @@ def test_size_mismatch_and_version_check(box_room):
     assert check_pycolmap_version().startswith("4.2.")
     with pytest.raises(ValueError):
         Colmap(scale="depth_pnp")
+    for bad in (0, 720.5, True):
+        with pytest.raises(ValueError, match="max_image_size"):
+            Colmap(max_image_size=bad)
 
 
 def test_colmap_camera_models_for_known_intrinsics():
