@@ -58,6 +58,10 @@ DEFAULT_RANSAC_THRESHOLD_PX = 1.0
 #: and accuracy of each width on the real KITTI frames are in docs/baselines.md. The built-in
 #: scenes (416 and 320 pixels wide) are narrower, so they are detected at their own size.
 DEFAULT_MAX_IMAGE_WIDTH = 720
+#: ``max_image_width="auto"`` (the default) resolves to DEFAULT_MAX_IMAGE_WIDTH for SIFT with the
+#: essential matrix, and to full resolution (None) for ORB and for ``depth_pnp``, whose accuracy
+#: on the real KITTI frames the smaller working width costs (docs/baselines.md).
+AUTO_WIDTH = "auto"
 #: RANSAC confidence and iteration cap.
 DEFAULT_RANSAC_CONFIDENCE = 0.999
 DEFAULT_RANSAC_MAX_ITERS = 2000
@@ -91,8 +95,9 @@ class VOConfig:
 
     feature: str = FeatureType.SIFT.value
     max_features: int = DEFAULT_MAX_FEATURES
-    #: working width for detection (pixels); None = full resolution (the behaviour before it existed)
-    max_image_width: int | None = DEFAULT_MAX_IMAGE_WIDTH
+    #: working width for detection (pixels); None = full resolution (the behaviour before it
+    #: existed); "auto" is resolved at construction (see AUTO_WIDTH), so config() holds the number
+    max_image_width: int | str | None = AUTO_WIDTH
     ratio: float = DEFAULT_RATIO
     essential_method: str = DEFAULT_ESSENTIAL_METHOD
     ransac_threshold_px: float = DEFAULT_RANSAC_THRESHOLD_PX
@@ -125,6 +130,10 @@ class VOConfig:
             if not getattr(self, name) > 0:
                 raise ValueError(f"opencv_vo: {name} must be > 0, got {getattr(self, name)}")
         width = self.max_image_width
+        if width == AUTO_WIDTH:
+            sift_essential = FeatureType(self.feature) is FeatureType.SIFT and scale is not ScaleSource.DEPTH_PNP
+            width = DEFAULT_MAX_IMAGE_WIDTH if sift_essential else None
+            object.__setattr__(self, "max_image_width", width)
         if width is not None and (isinstance(width, bool) or not isinstance(width, int) or width < 1):
             raise ValueError(f"opencv_vo: max_image_width must be a positive integer or None, got {self.max_image_width!r}")
         if not 0 < self.ratio <= 1:

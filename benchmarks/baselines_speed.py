@@ -34,6 +34,7 @@ METHODS = {
     "full_mask": {},
     "opencv_vo": {},
     "opencv_vo[full_res]": {"max_image_width": None},   # detection at 1242 px, as before issue 37
+    "opencv_vo[orb@720]": {"feature": "orb", "max_image_width": 720},
     "opencv_vo[orb]": {"feature": "orb"},
     "opencv_vo[depth_pnp]": {"scale": "depth_pnp"},
     "opencv_rgbd": {},

@@ -245,9 +245,22 @@ def test_pnp_without_depth_is_flagged(box_room):
     assert pred.info["degenerate"] is True and pred.info["reason"] == "no_depth"
 
 
+def test_working_width_defaults():
+    from sfmbench.baselines.opencv_vo import DEFAULT_MAX_IMAGE_WIDTH
+
+    assert OpenCVVO().cfg.max_image_width == DEFAULT_MAX_IMAGE_WIDTH
+    assert OpenCVVO(scale="gt_norm").config()["max_image_width"] == DEFAULT_MAX_IMAGE_WIDTH
+    # ORB and depth_pnp lose accuracy on the real frames at the smaller width: full resolution
+    assert OpenCVVO(feature="orb").cfg.max_image_width is None
+    assert OpenCVVO(scale="depth_pnp").cfg.max_image_width is None
+    assert OpenCVVO(feature="orb", max_image_width=640).cfg.max_image_width == 640
+    cfg = OpenCVVO().config()
+    assert OpenCVVO(**{k: v for k, v in cfg.items() if k != "name"}).config() == cfg
+
+
 def test_bad_config_is_rejected():
     for bad in ({"feature": "surf"}, {"scale": "gt_sequence"}, {"ratio": 1.5}, {"essential_method": "x"},
-                {"max_image_width": 0}, {"max_image_width": 640.5}):
+                {"max_image_width": 0}, {"max_image_width": 640.5}, {"max_image_width": "full"}):
         with pytest.raises(ValueError):
             OpenCVVO(**bad)
 
