@@ -282,53 +282,51 @@ class LayoutPrior(_FittedFloor):
         return [Prediction(depth=depth.copy(), info=info) for _ in range(len(sequence.frames))]
 
 
-class IdentityPose(Method):
+class _PairFloor(Method):
+    """A floor with one fixed answer for every pair (:meth:`pair`, of the frame size); nothing for
+    the last frame."""
+
+    supervision = frozenset({Supervision.NONE})
+    pose_scale = Scale.NONE
+    depth_scale = Scale.NONE
+
+    def config(self) -> dict[str, Any]:
+        return {"name": self.name}
+
+    def pair(self, height: int, width: int) -> Prediction:
+        raise NotImplementedError
+
+    def predict(self, sequence: Sequence, ctx: FitContext) -> list[Prediction]:
+        h, w = sequence.intrinsics.height, sequence.intrinsics.width
+        return _pair_predictions(len(sequence.frames), lambda i: self.pair(h, w))
+
+
+class IdentityPose(_PairFloor):
     """No motion: ``cam1_from_cam0`` is the 4x4 identity for every pair (metric: zero translation)."""
 
     name = "identity_pose"
     capabilities = frozenset({Capability.POSE})
-    supervision = frozenset({Supervision.NONE})
     pose_scale = Scale.METRIC
-    depth_scale = Scale.NONE
 
-    def config(self) -> dict[str, Any]:
-        return {"name": self.name}
-
-    def predict(self, sequence: Sequence, ctx: FitContext) -> list[Prediction]:
-        return _pair_predictions(len(sequence.frames), lambda i: Prediction(cam1_from_cam0=np.eye(4)))
+    def pair(self, height: int, width: int) -> Prediction:
+        return Prediction(cam1_from_cam0=np.eye(4))
 
 
-class FullMask(Method):
+class FullMask(_PairFloor):
     """One motion mask of ones covering the frame (1xHxW float32) for every pair."""
 
     name = "full_mask"
     capabilities = frozenset({Capability.MASKS})
-    supervision = frozenset({Supervision.NONE})
-    pose_scale = Scale.NONE
-    depth_scale = Scale.NONE
 
-    def config(self) -> dict[str, Any]:
-        return {"name": self.name}
-
-    def predict(self, sequence: Sequence, ctx: FitContext) -> list[Prediction]:
-        h, w = sequence.intrinsics.height, sequence.intrinsics.width
-        return _pair_predictions(len(sequence.frames),
-                                 lambda i: Prediction(masks=np.ones((1, h, w), dtype=np.float32)))
+    def pair(self, height: int, width: int) -> Prediction:
+        return Prediction(masks=np.ones((1, height, width), dtype=np.float32))
 
 
-class ZeroFlow(Method):
+class ZeroFlow(_PairFloor):
     """No motion: zero optical flow (HxWx2 float32) for every pair, the flow floor."""
 
     name = "zero_flow"
     capabilities = frozenset({Capability.FLOW})
-    supervision = frozenset({Supervision.NONE})
-    pose_scale = Scale.NONE
-    depth_scale = Scale.NONE
 
-    def config(self) -> dict[str, Any]:
-        return {"name": self.name}
-
-    def predict(self, sequence: Sequence, ctx: FitContext) -> list[Prediction]:
-        h, w = sequence.intrinsics.height, sequence.intrinsics.width
-        return _pair_predictions(len(sequence.frames),
-                                 lambda i: Prediction(flow=np.zeros((h, w, 2), dtype=np.float32)))
+    def pair(self, height: int, width: int) -> Prediction:
+        return Prediction(flow=np.zeros((height, width, 2), dtype=np.float32))

@@ -194,34 +194,27 @@ class ResultsFolder(Method):
     def _depth(folder: Path, seq: str, frame: str) -> Prediction:
         from .prediction_io import read_depth_file
 
-        for stem in (folder / seq / frame, folder / frame):
-            found = [stem.with_name(stem.name + s) for s in DEPTH_SUFFIXES if stem.with_name(stem.name + s).is_file()]
-            if len(found) > 1:
-                raise PluginError(f"{stem.parent}: two files for frame {frame}: {', '.join(p.name for p in found)}")
-            if found:
-                try:
-                    return Prediction(depth=read_depth_file(found[0]), info={"file": str(found[0])})
-                except InputError as exc:
-                    raise PluginError(str(exc)) from exc
-        return Prediction(info={"missing": f"{folder / frame}.npy (or .npz, .png; or under {seq}/)"})
+        path = _frame_file(folder, seq, frame, DEPTH_SUFFIXES)
+        if path is None:
+            return Prediction(info={"missing": f"{folder / frame}.npy (or .npz, .png; or under {seq}/)"})
+        try:
+            return Prediction(depth=read_depth_file(path), info={"file": str(path)})
+        except InputError as exc:
+            raise PluginError(str(exc)) from exc
 
     @staticmethod
     def _flow(folder: Path, seq: str, frame: str) -> Prediction:
         from ..io.flow_files import read_flow
         from ..metrics.flow import fill_missing
 
-        for stem in (folder / seq / frame, folder / frame):
-            found = [stem.with_name(stem.name + s) for s in FLOW_SUFFIXES if stem.with_name(stem.name + s).is_file()]
-            if len(found) > 1:
-                raise PluginError(f"{stem.parent}: two files for frame {frame}: {', '.join(p.name for p in found)}")
-            if found:
-                try:
-                    flow, valid = read_flow(found[0])
-                except InputError as exc:
-                    raise PluginError(str(exc)) from exc
-                return Prediction(flow=fill_missing(flow, valid),
-                                  info={"file": str(found[0]), "density": float(valid.mean())})
-        return Prediction(info={"missing": f"{folder / frame}.png (or .flo, .npy; or under {seq}/)"})
+        path = _frame_file(folder, seq, frame, FLOW_SUFFIXES)
+        if path is None:
+            return Prediction(info={"missing": f"{folder / frame}.png (or .flo, .npy; or under {seq}/)"})
+        try:
+            flow, valid = read_flow(path)
+        except InputError as exc:
+            raise PluginError(str(exc)) from exc
+        return Prediction(flow=fill_missing(flow, valid), info={"file": str(path), "density": float(valid.mean())})
 
     @staticmethod
     def _masks(folder: Path, seq: str, frame: str) -> Prediction:
@@ -254,6 +247,18 @@ class ResultsFolder(Method):
         out = [Prediction(cam1_from_cam0=se3_inverse(poses[i + 1]) @ poses[i], info={"file": str(path)})
                for i in range(n - 1)]
         return [*out, Prediction(info={"file": str(path)})]
+
+
+def _frame_file(folder: Path, seq: str, frame: str, suffixes: tuple[str, ...]) -> Path | None:
+    """``<folder>/<seq>/<frame><suffix>`` or else ``<folder>/<frame><suffix>`` for the one suffix
+    of ``suffixes`` that exists there (None: no file; two: a PluginError naming both)."""
+    for stem in (folder / seq / frame, folder / frame):
+        found = [stem.with_name(stem.name + s) for s in suffixes if stem.with_name(stem.name + s).is_file()]
+        if len(found) > 1:
+            raise PluginError(f"{stem.parent}: two files for frame {frame}: {', '.join(p.name for p in found)}")
+        if found:
+            return found[0]
+    return None
 
 
 def _at_frame_stamps(path: Path, stamps: np.ndarray, poses: np.ndarray, seq: Sequence) -> np.ndarray:
