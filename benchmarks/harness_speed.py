@@ -264,8 +264,8 @@ def preflight_speed(args) -> None:
 
 
 # --- parallel --------------------------------------------------------------------------------------
-CLASSICAL = ("opencv_vo", "colmap", "opencv_rgbd", "opencv_sgbm", "motion_seg_classical", "const_depth",
-             "layout_prior", "identity_pose", "full_mask")
+#: The rows whose results depend on torch's thread count (threads_change_results); the others are "classical".
+LEARNED_PREFIX = b"sfmnet_"
 
 
 def _run(args, out: Path, *extra: str, wait: bool = True):
@@ -281,8 +281,8 @@ def _run(args, out: Path, *extra: str, wait: bool = True):
 def _tables(out: Path, classical: bool = False) -> dict[str, bytes]:
     files = {p.relative_to(out).as_posix(): p.read_bytes() for p in sorted(out.glob("*/*")) if p.name in
              ("results.csv", "table.csv", "table.md") and (not classical or p.name == "results.csv")}
-    if classical:   # the lines of the classical rows (results.csv: suite,dataset,method,...)
-        files = {k: b"".join(x for x in v.splitlines(True) if x.split(b",")[2].decode() in CLASSICAL)
+    if classical:   # the lines of the classical rows and floors (results.csv: suite,dataset,method,...)
+        files = {k: b"".join(x for x in v.splitlines(True) if not x.split(b",")[2].startswith(LEARNED_PREFIX))
                  for k, v in files.items()}
     return files
 
