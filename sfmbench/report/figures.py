@@ -51,6 +51,20 @@ def _masks_rgb(masks: np.ndarray | None) -> np.ndarray | None:
     return rgb
 
 
+def _objects_rgb(labels: np.ndarray | None) -> np.ndarray | None:
+    """HxW object map (0 background, k > 0 object k) -> HxWx3 float: background black, object k
+    in matplotlib's tab10 colour k (mod 10)."""
+    if labels is None:
+        return None
+    from matplotlib import colormaps
+
+    lab = np.asarray(labels)
+    palette = np.asarray(colormaps["tab10"].colors, dtype=np.float32)
+    rgb = palette[np.mod(lab, len(palette))]
+    rgb[lab <= 0] = 0.0
+    return rgb
+
+
 def _grid(n_rows: int, columns: tuple[str, ...], image_shape: tuple[int, ...]):
     import matplotlib
 
@@ -99,16 +113,14 @@ def write_flow_figure(path: Path, title: str, image: np.ndarray, rows: Mapping[s
     for r, label in enumerate(labels):
         pred = rows.get(label)
         flow = getattr(pred, "flow", None)
-        panels = [image, _masks_rgb(getattr(pred, "masks", None)), gt_objects,
+        panels = [image, _masks_rgb(getattr(pred, "masks", None)), _objects_rgb(gt_objects),
                   None if flow is None else flow_to_color(flow, max_flow=max_flow), gt_panel]
         for c, panel in enumerate(panels):
             ax = axes[r, c]
             if panel is None:
                 _na(ax)
-            elif panel.ndim == 3:
-                ax.imshow(panel if panel.dtype == np.uint8 else np.clip(panel, 0, 1))
-            else:   # the object map: one colour per object, background dark
-                ax.imshow(np.asarray(panel), cmap="tab10", vmin=0, vmax=9, interpolation="nearest")
+            else:
+                ax.imshow(panel if panel.dtype == np.uint8 else np.clip(panel, 0, 1), interpolation="nearest")
     _save(plt, fig, path, title, axes, labels)
 
 
