@@ -1,5 +1,5 @@
 """Catalogue of malformed inputs: ground-truth files validated (not repaired), test images
-checked before anything computes, and bad files for ``sfmbench evaluate pose|depth|masks``.
+checked before anything computes, and bad files for ``sfmbench evaluate pose|depth|masks|flow``.
 See catalogue.py for what every case asserts (no traceback, the exit status, the file and line).
 
 ``sfmbench run`` cases here are all refused before computing (exit 2); ``evaluate`` cases exit 2
@@ -39,6 +39,7 @@ RUN_TUM = _run("tum_pose", "identity_pose", "--sequences", "360,desk")  # the bu
 RUN_DEPTH = _run("kitti_depth", "const_depth,layout_prior")
 RUN_ODO = _run("kitti_odometry", "identity_pose")
 RUN_MOSEG = _run("moseg_iou", "full_mask")
+RUN_FLOW = _run("kitti_flow", "zero_flow")
 
 
 def _pose(*extra: str, gt: str = "files/gt.txt", est: str = "files/est.txt"):
@@ -47,6 +48,10 @@ def _pose(*extra: str, gt: str = "files/gt.txt", est: str = "files/est.txt"):
 
 def _depth(*extra: str, gt: str = "kitti_stereo_2015"):
     return lambda data, out, tmp: ["evaluate", "depth", "--gt", str(data / gt), "--pred", str(data / "pred"), *extra]
+
+
+def _flow(*extra: str):
+    return lambda data, out, tmp: ["evaluate", "flow", "--gt", str(data / S15), "--pred", str(data / "flow"), *extra]
 
 
 def _masks(*extra: str):
@@ -202,6 +207,22 @@ def _mask_preds(shape=(2, *ROOM_HW), value=0.0, first=None):
     return corrupt
 
 
+def _flow_preds(shape=(*KITTI_HW, 2), suffix=".npy", frames=("000000_10", "000001_10"), raw: bytes | None = None):
+    def corrupt(data: Path) -> None:
+        from sfmbench.io.flow_files import write_flow
+
+        (data / "flow").mkdir()
+        for name in frames:
+            path = data / "flow" / f"{name}{suffix}"
+            if raw is not None:
+                path.write_bytes(raw)
+            elif suffix == ".npy":
+                np.save(path, np.zeros(shape, np.float32))
+            else:
+                write_flow(path, np.zeros(shape, np.float32))
+    return corrupt
+
+
 def _first_line(rel: str):
     return lambda lines: lines[3]
 
@@ -339,6 +360,20 @@ CASES = [
     Case("depth-ground-truth-disparity-8-bit", ("kitti_stereo_2015",),
          _both(_depth_preds(), _to_8bit(f"{S15}/disp_occ_0/000001_10.png")), _depth(),
          EXIT_BAD_INPUT, ("disp_occ_0/000001_10.png: expected a single-channel 16-bit PNG",)),
+    # --- evaluate flow -------------------------------------------------------------------------
+    Case("flow-fine", (), _flow_preds(), _flow(), EXIT_OK, ("Fl (%)",)),
+    Case("flow-prediction-transposed", (), _flow_preds(shape=(KITTI_HW[1], KITTI_HW[0], 2)), _flow(),
+         EXIT_BAD_INPUT, ("flow/000000_10.npy is 128x416 (WxH)", "is 416x128: expected the ground truth's size")),
+    Case("flow-prediction-one-channel", (), _flow_preds(shape=(*KITTI_HW, 1)), _flow(),
+         EXIT_BAD_INPUT, ("flow/000000_10.npy: expected an HxWx2 flow array", "(128, 416, 1)")),
+    Case("flow-flo-wrong-magic", (), _flow_preds(suffix=".flo", raw=b"FLOW" + bytes(16)), _flow(),
+         EXIT_BAD_INPUT, ("flow/000000_10.flo", "magic")),
+    Case("flow-prediction-missing", (), _flow_preds(frames=("000000_10",)), _flow(),
+         EXIT_BAD_INPUT, ("000001_10",)),
+    Case("flow-ground-truth-8-bit", ("kitti_stereo_2015",), _both(_flow_preds(), _to_8bit(f"{S15}/flow_occ/000001_10.png")),
+         _flow(), EXIT_BAD_INPUT, ("flow_occ/000001_10.png",)),
+    Case("flow-run-ground-truth-truncated", ("kitti_stereo_2015",), _truncate(f"{S15}/flow_occ/000000_10.png"),
+         RUN_FLOW, EXIT_BAD_INPUT, ("flow_occ/000000_10.png", "truncated")),
     # --- evaluate masks ------------------------------------------------------------------------
     Case("masks-fine", (), _mask_preds(), _masks(), EXIT_OK, ("MoSeg best-match IoU",)),
     Case("masks-values-outside-0-1", (), _mask_preds(first=255.0), _masks(),
