@@ -88,13 +88,18 @@ def synth_code_hash() -> str:
 
 def builtin_root(fmt: str, preset: str, seed: int = DATA_SEED) -> Path:
     """The built-in ``fmt`` dataset, generated on first use with ``sfmbench.data.synth.write_format``
-    (idempotent: the generator writes its completion marker last and skips finished datasets)."""
+    (idempotent: the generator writes its completion marker last and skips finished datasets),
+    under a lock (:func:`~sfmbench.runner.unit_lock.unit_lock`) so that concurrent runs generate it once."""
     from sfmbench.data.synth import write_format
+
+    from .unit_lock import unit_lock
 
     target = cache_dir() / "synth" / f"{preset}-{seed}-{synth_code_hash()}" / fmt
     target.parent.mkdir(parents=True, exist_ok=True)
     try:
-        return Path(write_format(target, fmt, preset=preset, seed=seed))
+        # two runs starting together on a fresh cache: one generates, the other waits and finds it done
+        with unit_lock(target.parent, f"synth-{fmt}"):
+            return Path(write_format(target, fmt, preset=preset, seed=seed))
     except ImportError as exc:
         raise DatasetError(f"the built-in scene generator cannot write {fmt} ({exc}); "
                            f"give a real dataset with --data-root or ${ENV_VARS.get(fmt, '?')}") from exc

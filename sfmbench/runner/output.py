@@ -32,7 +32,8 @@ from ..io.atomic import is_temporary, output_error, write_bytes
 
 #: OUT/<this>: the result cache and fits (the runner's CACHE_DIRNAME).
 CACHE_DIRNAME = ".cache"
-#: The probe file written (and removed) in each output folder before a run.
+#: The probe file written (and removed) in each output folder before a run; each process writes
+#: ``<this>.<pid>``, so that two runs starting together on one OUT never remove each other's.
 PROBE_NAME = ".sfmbench-write-probe"
 #: The probe's size: a full disk fails here rather than after the compute.
 PROBE_BYTES = 1 << 20
@@ -61,12 +62,17 @@ def check_writable(folder: str | Path) -> None:
                               "(give --out a folder)", path=str(part))
         if part.exists():
             break
-    probe = folder / PROBE_NAME
+    probe = folder / f"{PROBE_NAME}.{os.getpid()}"
     write_bytes(probe, bytes(PROBE_BYTES))
     try:
         probe.unlink()
     except OSError as exc:
         raise output_error(probe, exc) from exc
+
+
+def is_probe(name: str) -> bool:
+    """Whether a file name is a probe file of :func:`check_writable` (left by a killed check)."""
+    return name == PROBE_NAME or name.startswith(PROBE_NAME + ".")
 
 
 def remove_stale_temporaries(folders: Iterable[str | Path], started: float, alone: bool) -> list[Path]:
@@ -78,7 +84,7 @@ def remove_stale_temporaries(folders: Iterable[str | Path], started: float, alon
     for folder in folders:
         for root, _dirs, files in os.walk(folder):
             for name in files:
-                if not (is_temporary(name) or name == PROBE_NAME):
+                if not (is_temporary(name) or is_probe(name)):
                     continue
                 path = Path(root) / name
                 with contextlib.suppress(FileNotFoundError):   # another run may have removed it

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from sfmbench.io.atomic import is_temporary
-from sfmbench.runner.output import PROBE_NAME
+from sfmbench.runner.output import is_probe
 
 DRIVER = Path(__file__).with_name("write_faults.py")
 ARGS = ("run", "--suite", "kitti_depth", "--profile", "smoke", "--models", "const_depth,layout_prior,opencv_sgbm",
@@ -28,7 +28,7 @@ def _run(out: Path, env: dict, **faults: object) -> subprocess.CompletedProcess:
 
 
 def _leftovers(out: Path) -> list[Path]:
-    return [p for p in out.rglob("*") if p.is_file() and (is_temporary(p.name) or p.name == PROBE_NAME)]
+    return [p for p in out.rglob("*") if p.is_file() and (is_temporary(p.name) or is_probe(p.name))]
 
 
 @pytest.fixture
