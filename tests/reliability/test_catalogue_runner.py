@@ -174,7 +174,7 @@ def _mount(args: list[str]) -> str | None:
 MOUNTED = {   # id -> (mount arguments after the folder, or a bind, the expected names)
     "out-on-a-read-only-file-system": ("bind-ro", ("/disk/out/.cache", "cannot write: the file system is read-only")),
     "out-on-a-full-disk": (["-t", "tmpfs", "-o", "size=512k", "tmpfs"],
-                           ("/disk/out/.cache/.sfmbench-write-probe: cannot write: no space left on the device",)),
+                           ("/disk/out/.cache/.sfmbench-write-probe.", ": cannot write: no space left on the device")),
 }
 
 
