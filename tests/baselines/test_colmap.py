@@ -18,9 +18,9 @@ BOX_GT_SEQ_NORM_REL = 0.02  # |t| vs truth after the gt_sequence protocol: measu
 BOX_DEPTH_MEDREL = 0.03     # median relative error after median scaling: measured 0.009-0.010
 KITTI_ROT_VS_OXTS_DEG = 0.1   # 7-frame run measured <= 0.026 deg; this test uses 3 frames
 KITTI_DEPTH_MEDREL = 0.05     # vs LiDAR after median scaling: 7-frame run measured 0.006-0.014
-# All 7 real frames against OXTS, SIFT at most 720 px (max_image_size): rotation RMSE measured
-# 0.0160 deg, mean direction error 0.805 deg, 7 registered; at COLMAP's default size (before
-# issue 37) 0.0167 and 0.780, 7 registered. The bounds are those figures + 10 %.
+# All 7 real frames against OXTS, SIFT at most 720 px (max_image_size): the bounds are the rotation
+# RMSE and mean direction error measured at COLMAP's own size, before the working size, + 10 %
+# (both sizes' figures in docs/baselines.md, "Speed of the classical baselines"); 7 registered.
 KITTI7_ROT_RMSE_DEG = 0.0184
 KITTI3_MIN_SHARED_PX = 15
 KITTI7_TDIR_MEAN_DEG = 0.858
@@ -116,8 +116,7 @@ def test_kitti_three_frames_agree_with_oxts_and_lidar(kitti_sequence, kitti_oxts
         shared = (pred.depth > 0) & (frame.depth > 0)
         ratios.append(frame.depth[shared] / pred.depth[shared])
     ratio = np.concatenate(ratios)
-    # SIFT at 720 px: 19 shared LiDAR pixels, median relative error 0.009 (at COLMAP's default
-    # size, before issue 37: 28 and 0.008); see docs/baselines.md
+    # SIFT at 720 px gives fewer shared LiDAR pixels at the same accuracy (docs/baselines.md)
     assert ratio.size >= KITTI3_MIN_SHARED_PX
     assert np.median(np.abs(ratio / np.median(ratio) - 1.0)) < KITTI_DEPTH_MEDREL
 

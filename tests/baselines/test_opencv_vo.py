@@ -21,12 +21,12 @@ KITTI_TDIR_VS_OXTS_DEG = 2.5       # measured 0.46-1.32 deg
 # per pair (and gives 0.46-0.54 m steps where OXTS gives 0.89-0.99 m at 8.7 m/s), so the VO
 # can only agree with it to about that: measured 0.84-1.17 deg.
 KITTI_ROT_VS_POSES_TXT_DEG = 1.5
-# Over the 6 pairs against OXTS, at the default working width (720 px, docs/baselines.md): rotation
-# RMSE measured 0.0156 deg, mean direction error 0.705 deg; at full resolution (the detector
-# before the working width) 0.0152 and 0.789. The bounds are those full-resolution figures + 10 %.
+# Over the 6 pairs against OXTS, at the default working width: the bounds are the full-resolution
+# detector's rotation RMSE and mean direction error + 10 % (both widths' figures in
+# docs/baselines.md, "Speed of the classical baselines").
 KITTI_ROT_RMSE_VS_OXTS_DEG = 0.0167
 KITTI_TDIR_MEAN_VS_OXTS_DEG = 0.868
-KITTI_SILOG_MEAN = 0.25            # per-frame si-log after median scaling, mean over 7 frames: measured 0.16
+KITTI_SILOG_MEAN = 0.25            # per-frame si-log after median scaling, mean over 7 frames (docs/baselines.md)
 KITTI_DELTA1_FRACTION = 0.85       # pooled shared pixels within 1.25x of LiDAR: measured 0.92
 # Triangulated pixels that land on a LiDAR pixel: measured 10-22 a frame, 108 in all (full
 # resolution: 22-30, 186), so every frame is scored against some LiDAR depth.
