@@ -34,8 +34,8 @@ import numpy as np
 from ..data.kitti_flow import decode_flow
 from ..data.kitti_stereo import read_label_png
 from ..errors import InputError
-from ..io.flow_files import (BGR_BLUE, FLOW_SUFFIXES, PNG_SUFFIX, read_flow, read_kitti_flow_valid,
-                              read_png16_bgr)
+from ..io.flow_files import FLOW_SUFFIXES, PNG_SUFFIX, read_flow, read_kitti_flow_valid
+from ..io.images import BGR_BLUE, read_png_u16_bgr
 from ..metrics import flow as fm
 
 KITTI_LAYOUT, FOLDER_LAYOUT = "kitti", "folder"
@@ -158,7 +158,7 @@ def score_image(gt: FlowGroundTruth, pred_path: str | Path) -> FlowImageScore:
     """Read one ground-truth image and its prediction, fill the prediction's missing pixels
     (devkit rule) and count its regions with :func:`sfmbench.metrics.flow.flow_image_errors`."""
     pred_path = Path(pred_path)
-    occ = read_png16_bgr(gt.occ)
+    occ = read_png_u16_bgr(gt.occ, InputError)
     shape = occ.shape[:2]
     gt_valid = occ[:, :, BGR_BLUE] > 0
     box = ground_truth_box(gt_valid)

@@ -51,7 +51,6 @@ MAX_STAMP_DIFFERENCE_S = MAX_DIFFERENCE_S
 KIND_FOLDER = {Task.POSE: "trajectories", Task.DEPTH: "predictions", Task.MASKS: "masks", Task.FLOW: "flow"}
 KITTI_FORMATS = ("kitti_raw", "kitti_stereo_2012", "kitti_stereo_2015", "kitti_odometry")
 DEPTH_SUFFIXES = (".npy", ".npz", ".png")
-FLOW_SUFFIXES = (".png", ".flo", ".npy")
 NAME_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
 SCALE_ALIASES = {"metric": ScaleProtocol.METRIC, "median": ScaleProtocol.MEDIAN,
                  "scale-invariant": ScaleProtocol.SCALE_INVARIANT, "gt_pair": ScaleProtocol.GT_PAIR_NORM,
@@ -204,7 +203,7 @@ class ResultsFolder(Method):
 
     @staticmethod
     def _flow(folder: Path, seq: str, frame: str) -> Prediction:
-        from ..io.flow_files import read_flow
+        from ..io.flow_files import FLOW_SUFFIXES, read_flow
         from ..metrics.flow import fill_missing
 
         path = _frame_file(folder, seq, frame, FLOW_SUFFIXES)

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import InputError
 from .atomic import atomic_path, write_npy
+from .images import BGR_BLUE, read_png_u16_bgr
 
 PNG_SUFFIX, FLO_SUFFIX, NPY_SUFFIX = ".png", ".flo", ".npy"
 FLOW_SUFFIXES = (PNG_SUFFIX, FLO_SUFFIX, NPY_SUFFIX)
@@ -40,11 +41,7 @@ FLO_UNKNOWN_VALUE = np.float32(1e10)
 #: A header's width or height above this is refused as damaged before anything is allocated
 #: (KITTI images are 1242 px wide; the largest flow benchmarks a few thousand).
 MAX_FLOW_SIDE = 1 << 16
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-PNG_IEND = b"IEND\xaeB`\x82"     # the last 8 bytes of every complete PNG
 FLOW_CHANNELS = 2
-PNG_FLOW_CHANNELS = 3
-BGR_BLUE = 0                     # OpenCV's channel order: B, G, R
 
 
 def _suffix(path: Path) -> str:
@@ -108,36 +105,16 @@ def _flow_and_valid(flow: Any, valid: Any | None) -> tuple[np.ndarray, np.ndarra
 
 
 # --- KITTI PNG ------------------------------------------------------------------------------------
-def read_png16_bgr(path: str | Path) -> np.ndarray:
-    """A 3-channel 16-bit PNG -> HxWx3 uint16 in OpenCV's order (B, G, R), with InputErrors that
-    say what the file is instead (missing, truncated, 8-bit, another channel count)."""
-    import cv2
-
-    path = Path(path)
-    data = _read_bytes(path)
-    if not data.startswith(PNG_SIGNATURE):
-        raise InputError(f"{path}: not a PNG file (no PNG signature); expected a KITTI 16-bit flow PNG")
-    arr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
-    if arr is None:
-        why = "truncated: no IEND chunk at its end" if not data.endswith(PNG_IEND) else "damaged"
-        raise InputError(f"{path}: cannot decode the PNG ({why}); expected a complete KITTI 16-bit flow PNG")
-    channels = 1 if arr.ndim == 2 else arr.shape[2]
-    if channels != PNG_FLOW_CHANNELS or arr.dtype != np.uint16:
-        raise InputError(f"{path}: expected a 3-channel 16-bit PNG (KITTI flow encoding), got a {channels}-channel "
-                         f"{8 * arr.dtype.itemsize}-bit image")
-    return arr
-
-
 def read_kitti_flow(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """KITTI flow PNG -> ``(flow HxWx2 float32 px, NaN where B = 0; valid HxW bool)``."""
     from ..data.kitti_flow import decode_flow
 
-    return decode_flow(read_png16_bgr(path)[:, :, ::-1])
+    return decode_flow(read_png_u16_bgr(path, InputError)[:, :, ::-1])
 
 
 def read_kitti_flow_valid(path: str | Path) -> np.ndarray:
     """Only the validity (B > 0) of a KITTI flow PNG, HxW bool (e.g. ``flow_noc``'s)."""
-    return read_png16_bgr(path)[:, :, BGR_BLUE] > 0
+    return read_png_u16_bgr(path, InputError)[:, :, BGR_BLUE] > 0
 
 
 # --- Middlebury .flo ----------------------------------------------------------------------------

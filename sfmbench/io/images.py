@@ -45,22 +45,48 @@ def read_gray_or_color(path: str | Path) -> np.ndarray:
     return np.asarray(img.convert("RGB"), dtype=np.uint8).copy()
 
 
+#: OpenCV's channel order of a colour image: B, G, R.
+BGR_BLUE = 0
+
+
+def read_png_u16_bgr(path: str | Path, error: type[Exception] = DatasetError) -> np.ndarray:
+    """A 3-channel 16-bit PNG (KITTI flow) -> HxWx3 uint16 in OpenCV's order (B, G, R). Pillow does
+    not decode 16-bit RGB, so it goes through OpenCV, which says nothing about damage: the file's
+    bytes are checked first, and ``error`` (DatasetError for a dataset, InputError for a user's
+    prediction) says what the file is instead (missing, not a PNG, truncated, 8-bit, another
+    channel count)."""
+    import cv2
+
+    from .headers import PNG_IEND_CHUNK, PNG_SIGNATURE
+
+    path = Path(path)
+    if not path.is_file():
+        raise error(f"{path}: image file not found")
+    data = path.read_bytes()
+    if not data.startswith(PNG_SIGNATURE):
+        raise error(f"{path}: not a PNG file (no PNG signature); expected a 3-channel 16-bit PNG (KITTI flow encoding)")
+    arr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if arr is None:
+        why = "truncated: no IEND chunk at its end" if not data.endswith(PNG_IEND_CHUNK) else "damaged"
+        raise error(f"{path}: cannot decode the PNG ({why}); expected a complete 3-channel 16-bit PNG "
+                    "(KITTI flow encoding)")
+    channels = 1 if arr.ndim == 2 else arr.shape[2]
+    if channels != 3 or arr.dtype != np.uint16:
+        raise error(f"{path}: expected a 3-channel 16-bit PNG (KITTI flow encoding), got a {channels}-channel "
+                    f"{8 * arr.dtype.itemsize}-bit image")
+    return arr
+
+
 def read_png_u16(path: str | Path, channels: int = 1) -> np.ndarray:
-    """Read a 16-bit PNG as uint16: HxW for ``channels=1``, HxWx3 (file channel order R,G,B) for 3.
+    """Read a 16-bit PNG as uint16: HxW for ``channels=1``, HxWx3 (file channel order R,G,B) for 3
+    (:func:`read_png_u16_bgr`).
 
     Used for KITTI disparity/depth (value / 256), TUM depth (value / 5000) and KITTI flow
-    (3-channel 16-bit). Pillow does not decode 16-bit RGB, so 3-channel files go through OpenCV.
+    (3-channel 16-bit).
     """
     path = Path(path)
     if channels == 3:
-        import cv2
-
-        if not path.is_file():
-            raise DatasetError(f"{path}: image file not found")
-        arr = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        if arr is None or arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint16:
-            raise DatasetError(f"{path}: expected a 3-channel 16-bit PNG (KITTI flow encoding)")
-        return arr[:, :, ::-1].copy()  # OpenCV gives BGR
+        return read_png_u16_bgr(path)[:, :, ::-1].copy()
     img = _open(path)
     arr = np.asarray(img)
     if arr.ndim != 2 or arr.dtype not in (np.uint16, np.int32, np.uint8):
