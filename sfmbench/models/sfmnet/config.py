@@ -63,8 +63,6 @@ class LossWeights:
     smooth_flow: float = 0.0
     #: first-order smoothness of the motion masks (the paper's)
     smooth_mask: float = 0.0
-    #: hinge on each motion mask's area: relu(mean mask value over the image - mask_area_max)
-    mask_area: float = 0.0
     #: forward-backward depth consistency |d_t + W_t - d_t+1(x + U, y + V)| in metres (the paper's)
     fb_consistency: float = 0.0
     #: masked L1 against ground-truth depth (mode ``depth``)
@@ -117,14 +115,6 @@ class SfMNetConfig:
     translation_scale: float = 0.01
     object_translation_scale: float = 0.01
     rotation_scale: float = 0.01
-    #: seq_masks with ``pose_net="corr_encoder"``: object k's motion from the correlation volume,
-    #: the disparity and the pixel position averaged under mask k, with the camera's outputs
-    #: (detached), instead of from the global encoding (issue 39's attempts, not a preset's)
-    mask_pooled_objects: bool = False
-    #: the share of the image a mask may cover before ``weights.mask_area`` charges for it
-    mask_area_max: float = 0.2
-    #: standard deviation of the mask head's initial weights (0: PyTorch's default init)
-    mask_head_init_std: float = 0.0
     #: initial mask logit (bias of the mask head); the growing logit factor multiplies it too
     mask_init_logit: float = -2.0
     #: mask logits multiplied by min(mask_logit_max, 1 + mask_logit_growth * step)
@@ -185,8 +175,6 @@ class SfMNetConfig:
             raise ValueError(f"pose_net must be one of {POSE_NETS}, got {self.pose_net!r}")
         if self.motion_activation not in ACTIVATIONS:
             raise ValueError(f"motion_activation must be one of {ACTIVATIONS}, got {self.motion_activation!r}")
-        if self.mask_pooled_objects and self.pose_net != "corr_encoder":
-            raise ValueError("mask_pooled_objects pools the correlation volume of pose_net='corr_encoder'")
         if not self.corr_pose_widths:
             raise ValueError("corr_pose_widths must name at least one layer")
         if self.corr_downsample < 0 or self.corr_max_disp < 0 or self.corr_feature_width < 1:

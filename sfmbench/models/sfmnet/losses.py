@@ -94,15 +94,6 @@ def smoothness_second_order(x: torch.Tensor) -> torch.Tensor:
     return dxx.abs().mean() + dyy.abs().mean()
 
 
-def mask_area_excess(masks: torch.Tensor, max_share: float) -> torch.Tensor:
-    """Mean over masks and batch of relu(mean of mask k over the image - ``max_share``): masks
-    (B, K, H, W) in [0, 1]; 0 for K = 0. A mask may cover up to that share of the image for free."""
-    _check_img("masks", masks)
-    if masks.shape[1] == 0:
-        return masks.new_zeros(())
-    return F.relu(masks.mean(dim=(2, 3)) - max_share).mean()
-
-
 def fb_depth_consistency(depth_t: torch.Tensor, w_z: torch.Tensor, depth_t1: torch.Tensor, coords: torch.Tensor,
                          valid: torch.Tensor) -> torch.Tensor:
     """|d_t + W_t - d_t+1(x + U, y + V)| averaged over ``valid`` pixels (metres); scalar.
@@ -317,8 +308,6 @@ def sfmnet_losses(cfg: SfMNetConfig, batch: dict, depths: list[torch.Tensor], mo
         terms["smooth_flow"] = smoothness_first_order(full.flow)
     if w.smooth_mask and motion is not None and motion.masks.shape[1]:
         terms["smooth_mask"] = smoothness_first_order(motion.masks)
-    if w.mask_area and motion is not None and motion.masks.shape[1]:
-        terms["mask_area"] = mask_area_excess(motion.masks, cfg.mask_area_max)
     if w.fb_consistency and depths_t1 is not None:
         terms["fb_consistency"] = fb_depth_consistency(depths[0], full.w_z, depths_t1[0], full.coords, full.valid)
     if w.depth_sup and batch.get("depth_t") is not None:

@@ -185,7 +185,7 @@ class _SfMNetMethod(Method):
             kwargs: dict[str, Any] = {"depth": depth.cpu().numpy().astype(np.float32)}
             if nxt is not None and model.motion is not None:
                 img_t1 = img_next = self._tensor(nxt.image)
-                motion = model.motion(torch.cat([img_t, img_t1], 1), intr_n, step=self._mask_step, depth=depth_t)
+                motion = model.motion(torch.cat([img_t, img_t1], 1), intr_n, step=self._mask_step)
                 geo = pair_geometry(depth_t, img_t1, intr_n, cfg, motion)
                 flow = F.interpolate(geo.flow, size=(h, w), mode="bilinear", align_corners=False)[0]
                 flow[0] *= w / cfg.width

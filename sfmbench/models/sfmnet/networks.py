@@ -193,7 +193,6 @@ class CorrPoseEncoder(nn.Module):
             cin = 16 * 2 ** i
         layers.append(nn.Conv2d(cin, feature_width, 3, padding=1))
         self.features = nn.Sequential(*layers)
-        self.feature_width = feature_width
         self.max_disp = max_disp
         layers, cin = [], (2 * max_disp + 1) ** 2 + feature_width
         for cout in widths:
@@ -201,41 +200,11 @@ class CorrPoseEncoder(nn.Module):
             cin = cout
         self.net = nn.Sequential(*layers)
 
-    @property
-    def volume_channels(self) -> int:
-        """Channels of the volume (correlation + frame t's features) that :meth:`forward` returns."""
-        return (2 * self.max_disp + 1) ** 2 + self.feature_width
-
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(encoding (B, widths[-1], H / 2^(down + L), W / 2^(down + L)), the volume it encodes
-        (B, :attr:`volume_channels`, H / 2^down, W / 2^down))."""
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.dim() != 4 or x.shape[1] != 6:
             raise ValueError(f"pair must be (B, 6, H, W), got {tuple(x.shape)}")
         f0, f1 = F.normalize(self.features(torch.cat([x[:, :3], x[:, 3:]], dim=0)), dim=1).chunk(2, dim=0)
-        volume = torch.cat([correlation(f0, f1, self.max_disp), f0], dim=1)
-        return self.net(volume), volume
-
-
-OBJECT_CUES = 3  # channels of _object_cues
-
-
-def _object_cues(depth: torch.Tensor, hw: tuple[int, int], init_depth_m: float) -> torch.Tensor:
-    """Where each pixel is, for the object heads: (B, 3, h, w) = the disparity of ``depth``
-    (B, 1, H, W) metres in units of 1 / ``init_depth_m``, average-pooled to ``hw``, and the
-    pixel's x and y in [-1, 1]."""
-    disp = F.adaptive_avg_pool2d(init_depth_m / depth, hw)
-    ys, xs = torch.meshgrid(torch.linspace(-1.0, 1.0, hw[0], dtype=depth.dtype, device=depth.device),
-                            torch.linspace(-1.0, 1.0, hw[1], dtype=depth.dtype, device=depth.device), indexing="ij")
-    grid = torch.stack([xs, ys]).unsqueeze(0).expand(depth.shape[0], -1, -1, -1)
-    return torch.cat([disp, grid], dim=1)
-
-
-def _object_inputs(masks: torch.Tensor, volume: torch.Tensor, encoding: torch.Tensor) -> torch.Tensor:
-    """Per object: the ``volume`` (B, C, h, w) averaged under its mask (masks (B, K, H, W) in
-    [0, 1], average-pooled to (h, w)), then ``encoding`` (B, E) of the pair: (B, K, C + E)."""
-    m = F.adaptive_avg_pool2d(masks, volume.shape[-2:])
-    pooled = torch.einsum("bkhw,bchw->bkc", m, volume) / (m.sum(dim=(2, 3)).unsqueeze(-1) + 1e-6)
-    return torch.cat([pooled, encoding.unsqueeze(1).expand(-1, masks.shape[1], -1)], dim=-1)
+        return self.net(torch.cat([correlation(f0, f1, self.max_disp), f0], dim=1))
 
 
 @dataclass
@@ -277,20 +246,10 @@ class MotionNet(nn.Module):
         self.n_motions = n_motions
         # per motion: 3 sines, 3 translation, 1 pivot depth
         self.fc = self.pose_encoder = None
-        self.object_head = None
         if own_pose:
             self.pose_encoder = CorrPoseEncoder(cfg.corr_pose_widths, cfg.corr_feature_width, cfg.corr_max_disp,
                                                 cfg.corr_downsample, cfg.motion_activation)
-            pooled = self.k and cfg.mask_pooled_objects
-            self.motion_head = nn.Conv2d(cfg.corr_pose_widths[-1], (1 if pooled else n_motions) * 7, 1)
-            if pooled:
-                # object k's motion from the correlation volume and cues averaged under mask k,
-                # with the camera's outputs: a motion tied to where its mask is
-                self.object_head = nn.Sequential(
-                    nn.Linear(self.pose_encoder.volume_channels + OBJECT_CUES + 7, cfg.fc_width),
-                    _activation(cfg.motion_activation), nn.Linear(cfg.fc_width, 7))
-                nn.init.zeros_(self.object_head[-1].weight)
-                nn.init.zeros_(self.object_head[-1].bias)
+            self.motion_head = nn.Conv2d(cfg.corr_pose_widths[-1], n_motions * 7, 1)
         else:
             self.fc = nn.Sequential(nn.Linear(widths[-1], cfg.fc_width), _activation(cfg.motion_activation),
                                     nn.Linear(cfg.fc_width, cfg.fc_width), _activation(cfg.motion_activation))
@@ -301,16 +260,11 @@ class MotionNet(nn.Module):
         self.mask_head = nn.Conv2d(widths[0], self.k, 1) if self.k else None
         if self.mask_head is not None:
             nn.init.constant_(self.mask_head.bias, cfg.mask_init_logit)
-            if cfg.mask_head_init_std:
-                nn.init.normal_(self.mask_head.weight, std=cfg.mask_head_init_std)
         # He initialisation of the trunk and the FC layers: with PyTorch's default init and no
         # batch norm the pooled features varied across inputs by ~1e-6 and the predicted motion
         # stayed the same for every pair through training.
         he = [mod for mod in (self.trunk, self.fc, self.pose_encoder) if mod is not None]
-        he_modules = [m for mod in he for m in mod.modules()]
-        if self.object_head is not None:
-            he_modules.append(self.object_head[0])
-        for m in he_modules:
+        for m in [m for mod in he for m in mod.modules()]:
             if isinstance(m, (nn.Conv2d, nn.Linear)):
                 nn.init.kaiming_normal_(m.weight, a=LEAKY_SLOPE if cfg.motion_activation == "leaky_relu" else 0.0,
                                         nonlinearity="leaky_relu")
@@ -321,31 +275,20 @@ class MotionNet(nn.Module):
     def mask_logit_factor(self, step: int) -> float:
         return min(self.cfg.mask_logit_max, 1.0 + self.cfg.mask_logit_growth * float(step))
 
-    def forward(self, pair: torch.Tensor, intr_n: torch.Tensor, step: int = 0,
-                depth: torch.Tensor | None = None) -> MotionOutput:
+    def forward(self, pair: torch.Tensor, intr_n: torch.Tensor, step: int = 0) -> MotionOutput:
         """``pair`` (B, 6, H, W) in [0, 1]; ``intr_n`` (B, 4) normalised intrinsics (for the
-        pivots); ``step`` the training step (the masks' logit factor); ``depth`` (B, 1, H, W)
-        metres, frame t's predicted depth (``mask_pooled_objects``: where each object is)."""
+        pivots); ``step`` the training step (the masks' logit factor)."""
         b, c, h, w = pair.shape
         if c != 6:
             raise ValueError(f"pair must be (B, 6, H, W), got {tuple(pair.shape)}")
         cfg = self.cfg
         bottom, feats = self.trunk(pair - 0.5) if self.trunk is not None else (None, None)
-        masks = (torch.sigmoid(self.mask_head(feats[0]) * self.mask_logit_factor(step)) if self.k
-                 else pair.new_zeros(b, 0, h, w))
         if self.pose_encoder is not None:
-            enc, volume = self.pose_encoder(pair - 0.5)
-            raw = self.motion_head(enc).mean(dim=(2, 3)).view(b, -1, 7)
-            if self.object_head is not None:
-                # the camera's outputs, detached: the object heads see the camera motion without
-                # training the camera's encoding for their own ends
-                if depth is None:
-                    raise ValueError("mask_pooled_objects needs frame t's depth")
-                cues = _object_cues(depth.detach(), volume.shape[-2:], cfg.init_depth_m)
-                volume = torch.cat([volume, cues], dim=1)
-                raw = torch.cat([raw, self.object_head(_object_inputs(masks, volume, raw[:, 0].detach()))], dim=1)
+            raw = self.motion_head(self.pose_encoder(pair - 0.5)).mean(dim=(2, 3)).view(b, self.n_motions, 7)
         else:
             raw = self.motion_head(self.fc(bottom.mean(dim=(2, 3)))).view(b, self.n_motions, 7)
+        masks = (torch.sigmoid(self.mask_head(feats[0]) * self.mask_logit_factor(step)) if self.k
+                 else pair.new_zeros(b, 0, h, w))
         sines = (cfg.rotation_scale * raw[..., 0:3]).clamp(-1.0, 1.0)
         scale = torch.tensor([cfg.translation_scale] + [cfg.object_translation_scale] * self.k,
                              dtype=pair.dtype, device=pair.device).view(1, -1, 1)
@@ -399,10 +342,9 @@ class SfMNet(nn.Module):
         motion = motion_prev = None
         depths_t1 = None
         if self.motion is not None and image_t1 is not None:
-            motion = self.motion(torch.cat([image_t, image_t1], dim=1), intr_n, step, depths[0])
+            motion = self.motion(torch.cat([image_t, image_t1], dim=1), intr_n, step)
         if self.motion is not None and image_tm1 is not None:
-            # frame t's depth stands in for t-1's: only this pair's camera motion is used
-            motion_prev = self.motion(torch.cat([image_tm1, image_t], dim=1), intr_n, step, depths[0])
+            motion_prev = self.motion(torch.cat([image_tm1, image_t], dim=1), intr_n, step)
         if depth_of_t1 and image_t1 is not None:
             depths_t1 = self.structure(image_t1)
         return depths, motion, depths_t1, motion_prev
