@@ -12,13 +12,22 @@ fully self-supervised (no motion prior), and measures what the masks are for:
   IoU of the masks at 0.5 and their complements (``sfmbench.metrics.segmentation``), the mean over
   every (frame, object).
 
+With ``--ladder`` one link gets the truth (:data:`LADDER`: the true masks, the true object
+motions, or masks pretrained on the truth), and with ``--sources`` a fitted ``seq_masks`` model's
+flow is recomposed with each factor taken from the truth (:func:`flow_error_sources`): which link
+the moving objects' flow error comes from.
+
 Usage::
 
     python benchmarks/sfmnet_masks.py [--runs seq_masks,seq_nomasks] [--seeds 0,1,2] [--steps N]
-        [--tasks flow,moseg] [--work DIR] [--threads 1] [--json OUT.json]
+        [--tasks flow,moseg] [--ladder masks|motions|pretrain] [--sources] [--work DIR]
+        [--threads 1] [--json OUT.json]
 
-Runs (name -> registry model, config overrides) are listed in :data:`RUNS`; the issue's targets:
-``epe_fg`` of seq_masks <= 0.8 x seq_nomasks' with ``epe_bg`` at most 5 % worse, MoSeg IoU >= 0.29.
+Runs (name -> registry model, config overrides) are listed in :data:`RUNS`; the targets of the
+motion masks (issue 39): ``epe_fg`` of seq_masks at most 0.8 x seq_nomasks' with ``epe_bg`` at
+most 5 % worse, MoSeg IoU at least 0.29 (the paper's). What was measured, and the attempts that
+are no longer runs here (they run at the commit the record names): docs/sfmnet_learning.md,
+*Motion masks on the moving objects' flow and on MoSeg*.
 """
 from __future__ import annotations
 
@@ -36,23 +45,6 @@ _NO_PRIOR = {"translation_prior_m": [0.0, 0.0, 0.0]}
 RUNS: dict[str, tuple[str, dict]] = {
     "seq_masks": ("sfmnet_seq_masks", dict(_NO_PRIOR)),
     "seq_nomasks": ("sfmnet_seq_nomasks", dict(_NO_PRIOR)),
-    # attempt 1: object motions pooled under their masks, no logit sharpening, weaker mask
-    # smoothness, larger object translations (+ spatially varied initial masks)
-    "a1_pooled": ("sfmnet_seq_masks", {**_NO_PRIOR, "mask_pooled_objects": True, "mask_logit_growth": 0.0,
-                                       "object_translation_scale": 0.2, "weights": {"smooth_mask": 0.005}}),
-    "a1_pooled_varied": ("sfmnet_seq_masks", {**_NO_PRIOR, "mask_pooled_objects": True, "mask_logit_growth": 0.0,
-                                              "object_translation_scale": 0.2, "weights": {"smooth_mask": 0.005},
-                                              "mask_head_init_std": 3.0}),
-    # attempt 2: attempt 1 with the object heads reading the camera's outputs (detached) instead of
-    # the shared encoding, and object translations at 0.1 x the output
-    "a2_pooled": ("sfmnet_seq_masks", {**_NO_PRIOR, "mask_pooled_objects": True, "mask_logit_growth": 0.0,
-                                       "object_translation_scale": 0.1, "weights": {"smooth_mask": 0.005},
-                                       "mask_head_init_std": 3.0}),
-    # attempt 3: attempt 2 with the object heads told where each object is (its mean disparity
-    # and image position under the mask) and a hinge on each mask's area beyond 20 % of the image
-    "a3_pooled_cues": ("sfmnet_seq_masks", {**_NO_PRIOR, "mask_pooled_objects": True, "mask_logit_growth": 0.0,
-                                            "object_translation_scale": 0.1, "mask_head_init_std": 3.0,
-                                            "weights": {"smooth_mask": 0.005, "mask_area": 1.0}}),
 }
 
 
@@ -100,10 +92,12 @@ class _Truth:
     step = 0
 
 
-def _frame_truth(seq, i: int, k: int, h: int, w: int, gt_root: Path | None):
-    """(masks (K, h, w), object motions (K, 4, 4) in camera i's frame) of frame ``i`` of ``seq``:
-    from the generator's sfmbench_gt file under ``gt_root`` where it has one (KITTI raw), else the
-    frame's instance mask (motions identity)."""
+def frame_truth(seq, i: int, k: int, h: int, w: int, gt_root: Path | None):
+    """(masks (K, h, w), object motions (K, 4, 4) metres) of frame ``i`` of ``seq``, channel c the
+    c-th largest moving object (:func:`true_channels`), its motion in camera i's frame from time
+    i to i+1: ``inv(world_from_cam) world_from_body_next inv(world_from_body) world_from_cam``
+    (identity for an empty channel). From the generator's sfmbench_gt file under ``gt_root``
+    where it has one, else the frame's instance mask with identity motions."""
     eye = np.tile(np.eye(4, dtype=np.float32), (k, 1, 1))
     f = seq.frames[i]
     path = gt_root / seq.name / f"{f.name}.npz" if gt_root is not None else None
@@ -140,7 +134,7 @@ def install_ladder(rung: str, gt_root: Path | None) -> _Truth:
         n = 0
         for seq in sequences:
             for i, _ in consecutive_pairs(seq):
-                m, mo = _frame_truth(seq, i, 3, height, width, gt_root)
+                m, mo = frame_truth(seq, i, 3, height, width, gt_root)
                 self.samples[n] |= {"true_masks": m, "true_motions": mo}
                 n += 1
 
@@ -164,15 +158,15 @@ def install_ladder(rung: str, gt_root: Path | None) -> _Truth:
         truth.depth = batch.get("depth_t")
         return batch
 
-    def forward(self, pair, intr_n, step=0, depth=None):
-        if rung == "masks":
+    def forward(self, pair, intr_n, step=0):
+        if rung == "masks" and (self.training or truth.queue):  # (an empty queue: a probe's own hook)
             given = truth.masks if self.training else torch.from_numpy(truth.queue.pop(0))[None]
             hook = self.mask_head.register_forward_hook(lambda mod, inp, out: (given * 2.0 - 1.0) * 20.0)
             try:
-                return motion_forward(self, pair, intr_n, step, depth)
+                return motion_forward(self, pair, intr_n, step)
             finally:
                 hook.remove()
-        out = motion_forward(self, pair, intr_n, step, depth)
+        out = motion_forward(self, pair, intr_n, step)
         if rung == "motions" and self.training and truth.motions is not None:
             return _with_true_motions(out, truth)
         return out
@@ -211,6 +205,75 @@ def install_ladder(rung: str, gt_root: Path | None) -> _Truth:
     if rung == "motions":
         N.SfMNet.forward = sfmnet_forward
     return truth
+
+
+#: the factors of the composed flow that :func:`flow_error_sources` replaces by the truth, per row
+SOURCES = {"predicted": (), "true masks": ("masks",), "true masks + object motions": ("masks", "objects"),
+           "true depth": ("depth",), "true camera": ("camera",), "true depth + camera": ("depth", "camera"),
+           "all true": ("masks", "objects", "depth", "camera")}
+
+
+def flow_error_sources(model, test, gt_root: Path) -> dict[str, dict[str, float]]:
+    """Where a fitted ``sfmnet_seq_masks`` model's flow error on the KITTI 2015 pairs ``test``
+    comes from: per row of :data:`SOURCES`, ``epe_bg`` / ``epe_fg`` (px, mean of per-image means)
+    of the flow it composes at its input resolution (upsampled as ``predict`` does) with those
+    factors taken from the generator's truth under ``gt_root``. True depth and translations are
+    put in the prediction's scale (the median ratio of predicted to true depth); masks as in
+    :func:`frame_truth`, pixels without true depth keep the predicted one. "all true" checks the
+    conventions: it must be near 0."""
+    import copy
+
+    import torch
+    import torch.nn.functional as F
+
+    from sfmbench.metrics import flow as mflow
+    from sfmbench.models.sfmnet.data import normalized_intrinsics, resize_image
+    from sfmbench.models.sfmnet.losses import pair_geometry
+
+    net, cfg = model.model, model.net_config
+    h, w = cfg.height, cfg.width
+    tensor = lambda img: torch.from_numpy(resize_image(img, w, h)).permute(2, 0, 1).float().div(255).unsqueeze(0)  # noqa: E731
+    epe: dict[tuple[str, str], list[float]] = {}
+    for seq in test:
+        f0, f1 = seq.frames[0], seq.frames[1]
+        masks, motions = (torch.from_numpy(a)[None] for a in frame_truth(seq, 0, cfg.k, h, w, gt_root))
+        with np.load(gt_root / seq.name / f"{f0.name}.npz") as z:
+            true_depth = torch.from_numpy(np.asarray(z["depth"], np.float32))[None, None]
+            true_cam = torch.from_numpy(np.asarray(z["cam_next_from_cam"], np.float32))
+        intr = torch.from_numpy(normalized_intrinsics(seq.intrinsics, w, h)).unsqueeze(0)
+        img_t, img_t1 = tensor(f0.image), tensor(f1.image)
+        gt = np.asarray(f0.flow, np.float64)
+        with torch.no_grad():
+            depth = net.structure.test_depth(img_t)
+            outs = {}
+            for given in (False, True):
+                hook = net.motion.mask_head.register_forward_hook(lambda mod, inp, out: (masks * 2.0 - 1.0) * 20.0) \
+                    if given else None
+                outs[given] = net.motion(torch.cat([img_t, img_t1], 1), intr, step=model._mask_step)
+                if hook is not None:
+                    hook.remove()
+            small = F.interpolate(true_depth, size=(h, w), mode="nearest")
+            ok = small > 0
+            scale = float((depth[ok] / small[ok]).median())
+            for row, swap in SOURCES.items():
+                out = copy.copy(outs["masks" in swap])
+                if "objects" in swap:
+                    out.obj_rot, out.obj_trans = motions[..., :3, :3], motions[..., :3, 3] * scale
+                    out.obj_pivot = torch.zeros_like(out.obj_trans)
+                if "camera" in swap:
+                    out.cam_rot, out.cam_trans = true_cam[None, :3, :3], true_cam[None, :3, 3] * scale
+                    out.cam_pivot = torch.zeros(1, 3)
+                d = torch.where(ok, small * scale, depth) if "depth" in swap else depth
+                flow = F.interpolate(pair_geometry(d, img_t1, intr, cfg, out).flow, size=gt.shape[:2], mode="bilinear",
+                                     align_corners=False)[0]
+                flow[0] *= gt.shape[1] / w
+                flow[1] *= gt.shape[0] / h
+                res = mflow.flow_image_errors(flow.permute(1, 2, 0).numpy(), gt, np.isfinite(gt).all(-1), None,
+                                              f0.instance_mask, name=f"{seq.name}/{f0.name}")
+                for region in ("bg", "fg"):
+                    if region in res and res[region].n_valid:
+                        epe.setdefault((row, region), []).append(res[region].epe)
+    return {row: {f"epe_{r}": float(np.mean(epe[(row, r)])) for r in ("bg", "fg") if (row, r) in epe} for row in SOURCES}
 
 
 def flow_scores(preds, seqs) -> dict[str, float]:
@@ -281,6 +344,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--json", default=None, help="append one JSON line per (run, task, seed) here")
     ap.add_argument("--ladder", default=None, choices=LADDER, help="give one link the truth (see LADDER)")
+    ap.add_argument("--sources", action="store_true",
+                    help="flow task, runs with masks: also where the flow error comes from (flow_error_sources)")
     args = ap.parse_args(argv)
 
     import torch
@@ -333,6 +398,10 @@ def main(argv: list[str] | None = None) -> int:
                        "ladder": args.ladder}
                 row |= flow_scores(preds, test) if task == "flow" else {"moseg_iou": moseg_iou(preds, test)}
                 row |= mask_cover(preds, test)
+                if args.sources and task == "flow" and model.net_config.k:
+                    from sfmbench.runner.scoring import SYNTH_GT_FOLDER
+
+                    row["sources"] = flow_error_sources(model, test, roots["kitti_stereo_2015"] / SYNTH_GT_FOLDER)
                 print(json.dumps(row), flush=True)
                 if args.json:
                     with open(args.json, "a") as fh:

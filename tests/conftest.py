@@ -23,7 +23,10 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 TEST_HELPERS = {"sfmbench_test_data_fixtures": REPO_ROOT / "tests" / "data" / "fixtures.py",
                 "sfmbench_test_pose_checks": REPO_ROOT / "tests" / "baselines" / "pose_checks.py",
                 "sfmbench_test_sfmnet": REPO_ROOT / "tests" / "models" / "sfmnet_helpers.py",
-                "sfmbench_test_catalogue": REPO_ROOT / "tests" / "reliability" / "catalogue.py"}
+                "sfmbench_test_catalogue": REPO_ROOT / "tests" / "reliability" / "catalogue.py",
+                # the benchmark scripts whose scoring the tests check (not packages either)
+                "sfmbench_bench_sfmnet_learning": REPO_ROOT / "benchmarks" / "sfmnet_learning.py",
+                "sfmbench_bench_sfmnet_masks": REPO_ROOT / "benchmarks" / "sfmnet_masks.py"}
 
 
 def _register_test_helpers() -> None:

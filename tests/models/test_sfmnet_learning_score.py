@@ -1,22 +1,17 @@
 """Known answers of the learning benchmark's depth scoring (benchmarks/sfmnet_learning.py)."""
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-_PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "sfmnet_learning.py"
-
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("sfmnet_learning", _PATH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    import sfmbench_bench_sfmnet_learning
+
+    return sfmbench_bench_sfmnet_learning
 
 
 def test_score_splits_static_and_moving_pixels(bench):
