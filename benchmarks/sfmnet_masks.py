@@ -81,15 +81,20 @@ def true_channels(inst: np.ndarray | None, k: int, height: int, width: int) -> t
     return out, order + [0] * (k - len(order))
 
 
+#: channels of the truth: the CPU preset's number of masks
+TRUE_CHANNELS = 3
+
+
 class _Truth:
     """What the hooks hand the networks: the current batch's truth, or a test sequence's queue."""
 
-    masks = None       # (B, K, h, w) tensor
-    motions = None     # (B, K, 4, 4) tensor, metres
-    depth = None       # (B, 1, h, w) ground-truth depth of the batch (0 = none)
-    pred_depth = None  # (B, 1, h, w) the structure net's depth of the batch
-    queue: list = []  # test time: per pair, (K, h, w) masks
-    step = 0
+    def __init__(self):
+        self.masks = None       # (B, K, h, w) tensor
+        self.motions = None     # (B, K, 4, 4) tensor, metres
+        self.depth = None       # (B, 1, h, w) ground-truth depth of the batch (0 = none)
+        self.pred_depth = None  # (B, 1, h, w) the structure net's depth of the batch
+        self.queue = []         # test time: per pair, (K, h, w) masks
+        self.step = 0           # training steps seen (the loss is called once a step)
 
 
 def frame_truth(seq, i: int, k: int, h: int, w: int, gt_root: Path | None):
@@ -120,7 +125,6 @@ def install_ladder(rung: str, gt_root: Path | None) -> _Truth:
     import torch.nn.functional as F
 
     from sfmbench.models.sfmnet import data as D
-    from sfmbench.models.sfmnet import losses as L
     from sfmbench.models.sfmnet import networks as N
     from sfmbench.models.sfmnet import train as T
     from sfmbench.models.sfmnet.data import consecutive_pairs
@@ -134,7 +138,7 @@ def install_ladder(rung: str, gt_root: Path | None) -> _Truth:
         n = 0
         for seq in sequences:
             for i, _ in consecutive_pairs(seq):
-                m, mo = frame_truth(seq, i, 3, height, width, gt_root)
+                m, mo = frame_truth(seq, i, TRUE_CHANNELS, height, width, gt_root)
                 self.samples[n] |= {"true_masks": m, "true_motions": mo}
                 n += 1
 
@@ -391,7 +395,7 @@ def main(argv: list[str] | None = None) -> int:
                 preds = []
                 for seq in test:
                     if truth is not None:
-                        truth.queue = [true_channels(seq.frames[i].instance_mask, 3, model.net_config.height,
+                        truth.queue = [true_channels(seq.frames[i].instance_mask, TRUE_CHANNELS, model.net_config.height,
                                                      model.net_config.width)[0] for i in range(len(seq.frames) - 1)]
                     preds.append(model.predict(seq, ctx))
                 row = {"run": name, "task": task, "seed": seed, "steps": model.steps, "fit_s": round(fit_s, 1),
