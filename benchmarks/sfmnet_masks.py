@@ -91,8 +91,6 @@ class _Truth:
     def __init__(self):
         self.masks = None       # (B, K, h, w) tensor
         self.motions = None     # (B, K, 4, 4) tensor, metres
-        self.depth = None       # (B, 1, h, w) ground-truth depth of the batch (0 = none)
-        self.pred_depth = None  # (B, 1, h, w) the structure net's depth of the batch
         self.queue = []         # test time: per pair, (K, h, w) masks
         self.step = 0           # training steps seen (the loss is called once a step)
 
@@ -121,6 +119,8 @@ def frame_truth(seq, i: int, k: int, h: int, w: int, gt_root: Path | None):
 
 def install_ladder(rung: str, gt_root: Path | None) -> _Truth:
     """Patch the SfM-Net modules of this process for ``rung`` (:data:`LADDER`)."""
+    import copy
+
     import torch
     import torch.nn.functional as F
 
@@ -159,7 +159,6 @@ def install_ladder(rung: str, gt_root: Path | None) -> _Truth:
     def coll(samples, device):
         batch = collate(samples, device)
         truth.masks, truth.motions = batch.pop("true_masks", None), batch.pop("true_motions", None)
-        truth.depth = batch.get("depth_t")
         return batch
 
     def forward(self, pair, intr_n, step=0):
@@ -170,12 +169,11 @@ def install_ladder(rung: str, gt_root: Path | None) -> _Truth:
                 return motion_forward(self, pair, intr_n, step)
             finally:
                 hook.remove()
-        out = motion_forward(self, pair, intr_n, step)
-        if rung == "motions" and self.training and truth.motions is not None:
-            return _with_true_motions(out, truth)
-        return out
+        return motion_forward(self, pair, intr_n, step)
 
     def loss(cfg, batch, depths, motion, *args, **kw):
+        if rung == "motions" and motion is not None and truth.motions is not None:
+            motion = _with_true_motions(motion, depths[0].detach(), batch["depth_t"])
         total, terms, full = losses(cfg, batch, depths, motion, *args, **kw)
         if rung == "pretrain" and truth.step < PRETRAIN_STEPS and motion is not None:
             bce = F.binary_cross_entropy(motion.masks.clamp(1e-6, 1 - 1e-6), truth.masks)
@@ -184,30 +182,20 @@ def install_ladder(rung: str, gt_root: Path | None) -> _Truth:
         truth.step += 1 if motion is not None and truth.masks is not None else 0
         return total, terms, full
 
-    def _with_true_motions(out, truth):
-        # the translations in the network's depth scale: the batch's median depth ratio
-        gt = truth.depth
-        scale = []
-        for b in range(gt.shape[0]):
-            ok = gt[b] > 0
-            scale.append(float(truth.pred_depth[b][ok].median() / gt[b][ok].median()) if ok.any() else 1.0)
+    def _with_true_motions(out, pred_depth, gt_depth):
+        # the translations in the network's depth scale: each pair's median ratio of predicted
+        # to true depth (both (B, 1, h, w) at the training resolution)
+        scale = [float(p[g > 0].median() / g[g > 0].median()) if (g > 0).any() else 1.0
+                 for p, g in zip(pred_depth, gt_depth)]
         mot = truth.motions.clone()
         mot[..., :3, 3] *= torch.tensor(scale).view(-1, 1, 1)
+        out = copy.copy(out)
         out.obj_rot, out.obj_trans = mot[..., :3, :3], mot[..., :3, 3]
         out.obj_pivot = torch.zeros_like(out.obj_trans)
         return out
 
-    net_forward = N.SfMNet.forward
-
-    def sfmnet_forward(self, image_t, *args, **kw):
-        depths = self.structure(image_t)
-        truth.pred_depth = F.interpolate(depths[0].detach(), size=truth.depth.shape[-2:]) if truth.depth is not None else None
-        return net_forward(self, image_t, *args, **kw)
-
     D.SequencePairs.__init__, D._PairDataset.__getitem__, T.augment_pair, T.collate = init, item, aug, coll
     N.MotionNet.forward, T.sfmnet_losses = forward, loss
-    if rung == "motions":
-        N.SfMNet.forward = sfmnet_forward
     return truth
 
 

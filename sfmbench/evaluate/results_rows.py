@@ -193,26 +193,21 @@ class ResultsFolder(Method):
     def _depth(folder: Path, seq: str, frame: str) -> Prediction:
         from .prediction_io import read_depth_file
 
-        path = _frame_file(folder, seq, frame, DEPTH_SUFFIXES)
-        if path is None:
+        found = _read_frame_file(folder, seq, frame, DEPTH_SUFFIXES, read_depth_file)
+        if found is None:
             return Prediction(info={"missing": f"{folder / frame}.npy (or .npz, .png; or under {seq}/)"})
-        try:
-            return Prediction(depth=read_depth_file(path), info={"file": str(path)})
-        except InputError as exc:
-            raise PluginError(str(exc)) from exc
+        path, depth = found
+        return Prediction(depth=depth, info={"file": str(path)})
 
     @staticmethod
     def _flow(folder: Path, seq: str, frame: str) -> Prediction:
         from ..io.flow_files import FLOW_SUFFIXES, read_flow
         from ..metrics.flow import fill_missing
 
-        path = _frame_file(folder, seq, frame, FLOW_SUFFIXES)
-        if path is None:
+        found = _read_frame_file(folder, seq, frame, FLOW_SUFFIXES, read_flow)
+        if found is None:
             return Prediction(info={"missing": f"{folder / frame}.png (or .flo, .npy; or under {seq}/)"})
-        try:
-            flow, valid = read_flow(path)
-        except InputError as exc:
-            raise PluginError(str(exc)) from exc
+        path, (flow, valid) = found
         return Prediction(flow=fill_missing(flow, valid), info={"file": str(path), "density": float(valid.mean())})
 
     @staticmethod
@@ -246,6 +241,18 @@ class ResultsFolder(Method):
         out = [Prediction(cam1_from_cam0=se3_inverse(poses[i + 1]) @ poses[i], info={"file": str(path)})
                for i in range(n - 1)]
         return [*out, Prediction(info={"file": str(path)})]
+
+
+def _read_frame_file(folder: Path, seq: str, frame: str, suffixes: tuple[str, ...], read):
+    """(path, ``read(path)``) of the frame's file (:func:`_frame_file`), None without one; a
+    file that ``read`` refuses (InputError) is the plugin's error (PluginError, its message)."""
+    path = _frame_file(folder, seq, frame, suffixes)
+    if path is None:
+        return None
+    try:
+        return path, read(path)
+    except InputError as exc:
+        raise PluginError(str(exc)) from exc
 
 
 def _frame_file(folder: Path, seq: str, frame: str, suffixes: tuple[str, ...]) -> Path | None:

@@ -94,6 +94,15 @@ def remove_stale_temporaries(folders: Iterable[str | Path], started: float, alon
     return removed
 
 
+def open_lock_file(path: Path) -> int:
+    """A read-write descriptor of the lock file ``path`` (created if absent, mode 0o666 less the
+    umask), for ``flock``; an OutputError naming it when it cannot be opened."""
+    try:
+        return os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as exc:
+        raise output_error(path, exc) from exc
+
+
 def _lock(cache: Path) -> tuple[int | None, bool]:
     """(descriptor holding a shared lock on cache/run.lock, whether no other run held it), or
     (None, False) where the system has no ``flock`` (then only old temporaries are removed)."""
@@ -101,11 +110,7 @@ def _lock(cache: Path) -> tuple[int | None, bool]:
         import fcntl
     except ImportError:   # not POSIX
         return None, False
-    path = cache / LOCK_NAME
-    try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-    except OSError as exc:
-        raise output_error(path, exc) from exc
+    fd = open_lock_file(cache / LOCK_NAME)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         alone = True

@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from ..io.atomic import output_error
+from .output import open_lock_file
 
 #: OUT/.cache/<this>/<name>.lock
 LOCKS_DIRNAME = "locks"
@@ -54,10 +55,7 @@ def unit_lock(cache: str | Path, name: str, log: Callable[[str], None] | None = 
         raise output_error(path.parent, exc) from exc
     t0 = notice = clock()
     while True:
-        try:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-        except OSError as exc:
-            raise output_error(path, exc) from exc
+        fd = open_lock_file(path)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
